@@ -1,0 +1,410 @@
+//! Intersections of rays from different spotters (thesis chapter 5.3.2).
+//!
+//! Both implementations enumerate the pairs of rays (from different
+//! spotters) whose closest points lie within the pair threshold and whose
+//! midpoint lies inside the capture volume; everything after that (threeway
+//! triples, merging, twoway points, final positions) is shared code, so the
+//! two find the same points whenever they find the same pairs.
+//!
+//! - [`Method::Reference`]: the thesis's O(n^2) loop over every pair of rays.
+//! - [`Method::Production`]: per camera pair, rays sorted by their epipolar
+//!   angle about the baseline; a ray of camera A is only tested against the
+//!   rays of camera B whose angle lies within a window that provably holds
+//!   every ray it can meet within the threshold inside the volume.
+
+use nalgebra::{Matrix3, Point3, Unit, Vector3};
+
+/// One observed ray.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayObs {
+    /// The spotter that saw it.
+    pub spotter_id: u16,
+    /// Camera centre, world metres.
+    pub origin_m: Point3<f64>,
+    /// Unit direction, world frame.
+    pub direction: Unit<Vector3<f64>>,
+}
+
+/// How a point's final position is computed from its rays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PointEstimate {
+    /// The thesis: centroid of the pairwise closest-point midpoints.
+    Centroid,
+    /// The point nearest (least squares) to all of the point's rays.
+    LeastSquares,
+}
+
+/// Which pair enumeration to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// The thesis's every-pair loop (the oracle).
+    Reference,
+    /// Epipolar-angle windows per camera pair.
+    Production,
+}
+
+/// Thresholds (the thesis's values are the defaults).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntersectConfig {
+    /// Threeway: rays of three spotters agree within this distance, metres (thesis: 1 cm).
+    pub threeway_threshold_m: f64,
+    /// Threeway points closer than this are merged, metres (thesis: 1 cm).
+    pub merge_distance_m: f64,
+    /// Twoway: two rays pass within this distance, metres (thesis: 7 mm).
+    pub twoway_threshold_m: f64,
+    /// Final position of a point.
+    pub estimate: PointEstimate,
+    /// Capture volume (world metres): intersections outside are ignored.
+    pub volume_min_m: [f64; 3],
+    /// Capture volume (world metres), upper corner.
+    pub volume_max_m: [f64; 3],
+}
+
+impl Default for IntersectConfig {
+    /// Thesis thresholds, least-squares positions, a volume of 8 x 8 m
+    /// around the studio and from 10 cm below the floor to 2.6 m.
+    fn default() -> Self {
+        IntersectConfig {
+            threeway_threshold_m: 0.01,
+            merge_distance_m: 0.01,
+            twoway_threshold_m: 0.007,
+            estimate: PointEstimate::LeastSquares,
+            volume_min_m: [-3.4, -3.6, -0.1],
+            volume_max_m: [4.6, 4.4, 2.6],
+        }
+    }
+}
+
+/// A reconstructed point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Point {
+    /// Position, world metres.
+    pub position_m: Point3<f64>,
+    /// Indices (into the frame's ray list) of the rays that made it.
+    pub rays: Vec<usize>,
+}
+
+/// A frame's intersections.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Intersections {
+    /// Seen by three or more spotters.
+    pub threeway: Vec<Point>,
+    /// Seen by two spotters (only from rays no threeway point used).
+    pub twoway: Vec<Point>,
+}
+
+/// Closest approach of two rays, with both ray parameters (t >= 0 is in front).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Approach {
+    /// Parameter on the first ray, metres.
+    pub t1: f64,
+    /// Parameter on the second ray, metres.
+    pub t2: f64,
+    /// Distance between the two closest points, metres.
+    pub distance: f64,
+    /// Midpoint of the two closest points.
+    pub midpoint: Point3<f64>,
+}
+
+/// Closest points of two rays (Graphics Gems, as in the thesis);
+/// `None` for (nearly) parallel rays.
+pub fn approach(a: &RayObs, b: &RayObs) -> Option<Approach> {
+    let d1 = a.direction.into_inner();
+    let d2 = b.direction.into_inner();
+    let c = d1.cross(&d2);
+    let c2 = c.norm_squared();
+    if c2 < 1e-14 {
+        return None;
+    }
+    let w = b.origin_m - a.origin_m;
+    // t1 = det[o2-o1, d2, d1xd2] / |d1xd2|^2, t2 = det[o2-o1, d1, d1xd2] / |d1xd2|^2
+    let t1 = Matrix3::from_columns(&[w, d2, c]).determinant() / c2;
+    let t2 = Matrix3::from_columns(&[w, d1, c]).determinant() / c2;
+    let p1 = a.origin_m + d1 * t1;
+    let p2 = b.origin_m + d2 * t2;
+    Some(Approach {
+        t1,
+        t2,
+        distance: (p1 - p2).norm(),
+        midpoint: Point3::from((p1.coords + p2.coords) / 2.0),
+    })
+}
+
+/// A pair of rays that meet.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pair {
+    /// Lower ray index.
+    pub a: usize,
+    /// Higher ray index.
+    pub b: usize,
+    /// Their closest approach.
+    pub approach: Approach,
+}
+
+fn inside(p: &Point3<f64>, cfg: &IntersectConfig) -> bool {
+    (0..3).all(|i| p[i] >= cfg.volume_min_m[i] && p[i] <= cfg.volume_max_m[i])
+}
+
+fn accept(rays: &[RayObs], i: usize, j: usize, cfg: &IntersectConfig) -> Option<Pair> {
+    let ap = approach(&rays[i], &rays[j])?;
+    (ap.t1 > 0.0 && ap.t2 > 0.0 && ap.distance < cfg.threeway_threshold_m.max(cfg.twoway_threshold_m) && inside(&ap.midpoint, cfg))
+        .then_some(Pair {
+            a: i.min(j),
+            b: i.max(j),
+            approach: ap,
+        })
+}
+
+/// The thesis's enumeration: every pair of rays from different spotters.
+pub fn pairs_reference(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
+    let mut out = Vec::new();
+    for i in 0..rays.len() {
+        for j in i + 1..rays.len() {
+            if rays[i].spotter_id != rays[j].spotter_id {
+                if let Some(p) = accept(rays, i, j, cfg) {
+                    out.push(p);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Entry and exit parameters of a ray in an axis-aligned box.
+fn box_span(o: &Point3<f64>, d: &Vector3<f64>, lo: &[f64; 3], hi: &[f64; 3]) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for i in 0..3 {
+        if d[i].abs() < 1e-15 {
+            if o[i] < lo[i] || o[i] > hi[i] {
+                return None;
+            }
+        } else {
+            let a = (lo[i] - o[i]) / d[i];
+            let b = (hi[i] - o[i]) / d[i];
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+    }
+    (t0 <= t1).then_some((t0, t1))
+}
+
+/// Epipolar enumeration: per pair of spotters, rays sorted by the angle of
+/// their epipolar half-plane about the baseline.
+pub fn pairs_production(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
+    // Group ray indices by spotter (sorted, so the output order is stable).
+    let mut by_spotter: Vec<(u16, Vec<usize>)> = Vec::new();
+    let mut order: Vec<usize> = (0..rays.len()).collect();
+    order.sort_by_key(|&i| (rays[i].spotter_id, i));
+    for i in order {
+        match by_spotter.last_mut() {
+            Some((id, v)) if *id == rays[i].spotter_id => v.push(i),
+            _ => by_spotter.push((rays[i].spotter_id, vec![i])),
+        }
+    }
+    let d = cfg.threeway_threshold_m.max(cfg.twoway_threshold_m);
+    // Midpoints inside the volume put each closest point within d/2 of it.
+    let grow = d;
+    let lo = cfg.volume_min_m.map(|v| v - grow);
+    let hi = cfg.volume_max_m.map(|v| v + grow);
+    let mut out = Vec::new();
+    let mut angles_b: Vec<(f64, usize)> = Vec::new();
+    for ia in 0..by_spotter.len() {
+        for ib in ia + 1..by_spotter.len() {
+            let (a_rays, b_rays) = (&by_spotter[ia].1, &by_spotter[ib].1);
+            // All rays of one spotter share its centre; use the first.
+            let oa = rays[a_rays[0]].origin_m;
+            let ob = rays[b_rays[0]].origin_m;
+            let base = ob - oa;
+            let same_origins = a_rays.iter().all(|&i| (rays[i].origin_m - oa).norm() < 1e-9)
+                && b_rays.iter().all(|&i| (rays[i].origin_m - ob).norm() < 1e-9);
+            if base.norm() < 1e-6 || !same_origins {
+                // Degenerate geometry: test every pair, as the reference does.
+                for &i in a_rays {
+                    for &j in b_rays {
+                        if let Some(p) = accept(rays, i, j, cfg) {
+                            out.push(p);
+                        }
+                    }
+                }
+                continue;
+            }
+            let u = base.normalize();
+            let e1 = if u.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            let e1 = (e1 - u * e1.dot(&u)).normalize();
+            let e2 = u.cross(&e1);
+            let angle = |v: &Vector3<f64>| v.dot(&e2).atan2(v.dot(&e1));
+            angles_b.clear();
+            angles_b.extend(b_rays.iter().map(|&j| (angle(&rays[j].direction), j)));
+            angles_b.sort_by(|x, y| x.0.total_cmp(&y.0));
+            for &i in a_rays {
+                let da = rays[i].direction.into_inner();
+                let Some((t_in, _)) = box_span(&oa, &da, &lo, &hi) else { continue };
+                // Distance of the ray's points from the baseline grows with t.
+                let sin_alpha = da.cross(&u).norm();
+                let rho_min = t_in * sin_alpha;
+                let theta = angle(&da);
+                let window = if rho_min > d { (d / rho_min).asin() } else { std::f64::consts::PI };
+                let mut test = |j: usize| {
+                    if let Some(p) = accept(rays, i, j, cfg) {
+                        out.push(p);
+                    }
+                };
+                if window >= std::f64::consts::PI {
+                    angles_b.iter().for_each(|&(_, j)| test(j));
+                    continue;
+                }
+                // The window [theta - w, theta + w], wrapped around +-pi.
+                let mut ranges = vec![(theta - window, theta + window)];
+                if theta - window < -std::f64::consts::PI {
+                    ranges = vec![(-std::f64::consts::PI, theta + window), (theta - window + std::f64::consts::TAU, std::f64::consts::PI)];
+                } else if theta + window > std::f64::consts::PI {
+                    ranges = vec![(theta - window, std::f64::consts::PI), (-std::f64::consts::PI, theta + window - std::f64::consts::TAU)];
+                }
+                for (lo_a, hi_a) in ranges {
+                    let start = angles_b.partition_point(|x| x.0 < lo_a);
+                    for &(ang, j) in &angles_b[start..] {
+                        if ang > hi_a {
+                            break;
+                        }
+                        test(j);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The least-squares point of a set of rays.
+pub fn least_squares_point(rays: &[RayObs], indices: &[usize]) -> Option<Point3<f64>> {
+    let mut m = Matrix3::zeros();
+    let mut v = Vector3::zeros();
+    for &i in indices {
+        let d = rays[i].direction.into_inner();
+        let p = Matrix3::identity() - d * d.transpose();
+        m += p;
+        v += p * rays[i].origin_m.coords;
+    }
+    m.try_inverse().map(|inv| Point3::from(inv * v))
+}
+
+/// Builds threeway and twoway points from the meeting pairs (shared by both methods).
+pub fn intersections_from_pairs(rays: &[RayObs], pairs: &[Pair], cfg: &IntersectConfig) -> Intersections {
+    let thr = cfg.threeway_threshold_m;
+    // Per ray: its intersections (t on this ray, point, other ray), sorted by t.
+    let mut lists: Vec<Vec<(f64, Point3<f64>, usize)>> = vec![Vec::new(); rays.len()];
+    for p in pairs.iter().filter(|p| p.approach.distance < thr) {
+        lists[p.a].push((p.approach.t1, p.approach.midpoint, p.b));
+        lists[p.b].push((p.approach.t2, p.approach.midpoint, p.a));
+    }
+    for l in &mut lists {
+        l.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.2.cmp(&y.2)));
+    }
+    // Threeway triples: on ray r, two intersections with rays of two other
+    // spotters within the threshold, and those two rays meeting there too.
+    let mut triples: Vec<(Point3<f64>, [usize; 3])> = Vec::new();
+    for (r, list) in lists.iter().enumerate() {
+        for x in 0..list.len() {
+            for y in x + 1..list.len() {
+                let (t1, p1, s1) = list[x];
+                let (t2, p2, s2) = list[y];
+                // Midpoints lie within thr/2 of the ray, so their t values
+                // differ by at most their distance plus thr.
+                if t2 - t1 > 2.0 * thr {
+                    break;
+                }
+                let (sp_r, sp1, sp2) = (rays[r].spotter_id, rays[s1].spotter_id, rays[s2].spotter_id);
+                if sp1 == sp2 || sp1 == sp_r || sp2 == sp_r || (p1 - p2).norm() >= thr {
+                    continue;
+                }
+                // Each triple is found from its lowest ray only.
+                if r > s1 || r > s2 {
+                    continue;
+                }
+                let Some(ap) = approach(&rays[s1], &rays[s2]) else { continue };
+                if ap.distance >= thr || (ap.midpoint - p1).norm() >= thr || (ap.midpoint - p2).norm() >= thr {
+                    continue;
+                }
+                let c = Point3::from((p1.coords + p2.coords + ap.midpoint.coords) / 3.0);
+                let mut ids = [r, s1, s2];
+                ids.sort_unstable();
+                triples.push((c, ids));
+            }
+        }
+    }
+    triples.sort_by(|a, b| a.1.cmp(&b.1));
+    triples.dedup_by(|a, b| a.1 == b.1);
+    // Merge threeway points closer than the merge distance.
+    struct Cluster {
+        sum: Vector3<f64>,
+        n: usize,
+        rays: Vec<usize>,
+    }
+    let mut clusters: Vec<Cluster> = Vec::new();
+    for (c, ids) in &triples {
+        let hit = clusters
+            .iter_mut()
+            .find(|k| (k.sum / k.n as f64 - c.coords).norm() < cfg.merge_distance_m);
+        match hit {
+            Some(k) => {
+                k.sum += c.coords;
+                k.n += 1;
+                k.rays.extend_from_slice(ids);
+            }
+            None => clusters.push(Cluster {
+                sum: c.coords,
+                n: 1,
+                rays: ids.to_vec(),
+            }),
+        }
+    }
+    let mut used = vec![false; rays.len()];
+    let mut threeway = Vec::with_capacity(clusters.len());
+    for k in clusters {
+        let centroid = Point3::from(k.sum / k.n as f64);
+        let mut ids = k.rays;
+        ids.sort_unstable();
+        ids.dedup();
+        // One ray per spotter: the one passing closest to the point.
+        let dist = |i: usize| {
+            let v = centroid - rays[i].origin_m;
+            (v - rays[i].direction.into_inner() * v.dot(&rays[i].direction)).norm()
+        };
+        ids.sort_by(|&x, &y| rays[x].spotter_id.cmp(&rays[y].spotter_id).then(dist(x).total_cmp(&dist(y))));
+        ids.dedup_by(|x, y| rays[*x].spotter_id == rays[*y].spotter_id);
+        ids.sort_unstable();
+        let position_m = match cfg.estimate {
+            PointEstimate::Centroid => centroid,
+            PointEstimate::LeastSquares => least_squares_point(rays, &ids).unwrap_or(centroid),
+        };
+        for &i in &ids {
+            used[i] = true;
+        }
+        threeway.push(Point { position_m, rays: ids });
+    }
+    let twoway = pairs
+        .iter()
+        .filter(|p| p.approach.distance < cfg.twoway_threshold_m && !used[p.a] && !used[p.b])
+        .map(|p| Point {
+            position_m: p.approach.midpoint,
+            rays: vec![p.a, p.b],
+        })
+        .collect();
+    Intersections { threeway, twoway }
+}
+
+/// Threeway and twoway points of one frame's rays.
+pub fn intersect(rays: &[RayObs], cfg: &IntersectConfig, method: Method) -> Intersections {
+    let pairs = match method {
+        Method::Reference => pairs_reference(rays, cfg),
+        Method::Production => {
+            let mut p = pairs_production(rays, cfg);
+            // Same order as the reference, so the shared steps agree exactly.
+            p.sort_by_key(|p| (p.a, p.b));
+            p
+        }
+    };
+    intersections_from_pairs(rays, &pairs, cfg)
+}

@@ -1,0 +1,208 @@
+//! Mimikry's reconstruction and labelling, as a pure library: no sockets,
+//! threads or clocks. Time and frames are arguments, so every step is
+//! deterministic and testable against the virtual studio's truth.
+//!
+//! - [`assembly`]: frames assembled by frame number from the spotters' rays.
+//! - [`intersect`]: threeway and twoway points (reference and production).
+//! - [`matching`]: model matching from the T-pose.
+//! - [`tracking`]: tracking, learned skeleton, re-acquisition from any pose.
+//! - [`Processor`]: the state machine Idle -> Matching -> Tracking -> Lost.
+
+#![forbid(unsafe_code)]
+
+pub mod assembly;
+pub mod intersect;
+pub mod matching;
+pub mod tracking;
+
+use mimikry_protocol::{JointSample, TrackingState};
+use nalgebra::Point3;
+
+pub use intersect::{IntersectConfig, Intersections, Method, Point, PointEstimate, RayObs};
+pub use matching::{MatchConfig, MatchFailure};
+pub use tracking::{Skeleton, TrackConfig, Tracker};
+
+/// Joint indices, in the order of [`mimikry_protocol::JOINT_NAMES`].
+pub mod joint {
+    #![expect(missing_docs, reason = "the names are the documentation")]
+    pub const HEAD: usize = 0;
+    pub const CHEST: usize = 1;
+    pub const HIP: usize = 2;
+    pub const LEFT_SHOULDER: usize = 3;
+    pub const LEFT_ELBOW: usize = 4;
+    pub const LEFT_HAND: usize = 5;
+    pub const RIGHT_SHOULDER: usize = 6;
+    pub const RIGHT_ELBOW: usize = 7;
+    pub const RIGHT_HAND: usize = 8;
+    pub const LEFT_KNEE: usize = 9;
+    pub const LEFT_FOOT: usize = 10;
+    pub const RIGHT_KNEE: usize = 11;
+    pub const RIGHT_FOOT: usize = 12;
+}
+
+/// Everything the processor can be told (the `[processing]` part of the
+/// beholder's config).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProcessorConfig {
+    /// Intersection thresholds.
+    pub intersect: IntersectConfig,
+    /// Model matching thresholds.
+    pub matching: MatchConfig,
+    /// Tracking thresholds.
+    pub tracking: TrackConfig,
+}
+
+/// One frame's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameOutput {
+    /// The beholder frame number.
+    pub frame: u64,
+    /// State after this frame.
+    pub state: TrackingState,
+    /// The 13 joints.
+    pub joints: [JointSample; 13],
+    /// The frame's intersections.
+    pub intersections: Intersections,
+    /// Why matching failed this frame, while matching.
+    pub match_failure: Option<MatchFailure>,
+}
+
+/// The processing state machine (thesis figure 5.13, plus Lost).
+#[derive(Debug, Clone)]
+pub struct Processor {
+    config: ProcessorConfig,
+    method: Method,
+    state: TrackingState,
+    tracker: Option<Tracker>,
+    last: [Option<Point3<f64>>; 13],
+}
+
+impl Processor {
+    /// A processor in the Idle state.
+    pub fn new(config: ProcessorConfig, method: Method) -> Processor {
+        Processor {
+            config,
+            method,
+            state: TrackingState::Idle,
+            tracker: None,
+            last: [None; 13],
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> TrackingState {
+        self.state
+    }
+
+    /// The mimic's "match model": look for the T-pose (forgets the skeleton).
+    pub fn start_matching(&mut self) {
+        self.state = TrackingState::Matching;
+        self.tracker = None;
+    }
+
+    /// Back to Idle (e.g. a spotter lost its calibration).
+    pub fn set_idle(&mut self) {
+        self.state = TrackingState::Idle;
+    }
+
+    /// The learned skeleton, once matched.
+    pub fn skeleton(&self) -> Option<&Skeleton> {
+        self.tracker.as_ref().map(|t| &t.skeleton)
+    }
+
+    /// Processes one assembled frame.
+    pub fn process(&mut self, frame: u64, rays: &[RayObs]) -> FrameOutput {
+        let intersections = intersect::intersect(rays, &self.config.intersect, self.method);
+        let three: Vec<Point3<f64>> = intersections.threeway.iter().map(|p| p.position_m).collect();
+        let two: Vec<Point3<f64>> = intersections.twoway.iter().map(|p| p.position_m).collect();
+        let mut measured = [false; 13];
+        let mut match_failure = None;
+        match self.state {
+            TrackingState::Idle => {}
+            TrackingState::Matching => match matching::match_tpose(&three, &self.config.matching) {
+                Ok(ids) => {
+                    let pose = ids.map(|i| three[i]);
+                    self.tracker = Some(Tracker::new(self.config.tracking, Skeleton::from_pose(&pose), pose));
+                    self.last = pose.map(Some);
+                    measured = [true; 13];
+                    self.state = TrackingState::Tracking;
+                }
+                Err(f) => match_failure = Some(f),
+            },
+            TrackingState::Tracking => {
+                if let Some(t) = &mut self.tracker {
+                    let mut step = t.step(&three, &two);
+                    // A second opinion twice a second: where every joint is
+                    // seen and the skeleton fits another assignment, it wins
+                    // (labels gone wrong while the actor was half out of
+                    // view are put right).
+                    if frame % 30 == 0 && three.len() >= 13 {
+                        let tolerance = self.config.tracking.segment_tolerance_m;
+                        if let Some(pose) = tracking::reacquire(&three, &t.skeleton, tolerance) {
+                            if pose.iter().all(|p| p.is_some()) && !t.agrees_with_pose(&pose) {
+                                t.resume(pose);
+                                step.positions = *t.positions();
+                                step.measured = [true; 13];
+                            }
+                        }
+                    }
+                    measured = step.measured;
+                    for j in 0..13 {
+                        if step.measured[j] || self.last[j].is_some() {
+                            self.last[j] = Some(step.positions[j]);
+                        }
+                    }
+                    if step.lost {
+                        self.state = TrackingState::Lost;
+                    }
+                }
+            }
+            TrackingState::Lost => {
+                let tolerance = self.config.tracking.segment_tolerance_m;
+                let found = self
+                    .tracker
+                    .as_ref()
+                    .and_then(|t| tracking::reacquire(&three, &t.skeleton, tolerance));
+                if let (Some(pose), Some(t)) = (found, &mut self.tracker) {
+                    t.resume(pose);
+                    for j in 0..13 {
+                        if let Some(p) = pose[j] {
+                            self.last[j] = Some(p);
+                            measured[j] = true;
+                        }
+                    }
+                    self.state = TrackingState::Tracking;
+                } else if let (Ok(ids), Some(t)) = (matching::match_tpose(&three, &self.config.matching), &mut self.tracker) {
+                    // A T-pose works as well, if it is the same actor.
+                    let pose = ids.map(|i| three[i]);
+                    if t.skeleton.agrees_with(&pose, tolerance) && tracking::plausible(&pose.map(Some), &t.skeleton, tolerance) {
+                        t.resume(pose.map(Some));
+                        self.last = pose.map(Some);
+                        measured = [true; 13];
+                        self.state = TrackingState::Tracking;
+                    }
+                }
+            }
+        }
+        let joints = std::array::from_fn(|j| match self.last[j] {
+            Some(p) => JointSample {
+                position_m: [p.x, p.y, p.z],
+                measured: measured[j],
+                known: true,
+            },
+            None => JointSample {
+                position_m: [0.0; 3],
+                measured: false,
+                known: false,
+            },
+        });
+        FrameOutput {
+            frame,
+            state: self.state,
+            joints,
+            intersections,
+            match_failure,
+        }
+    }
+}

@@ -1,0 +1,253 @@
+//! Model matching from the T-pose (thesis chapter 5.3.3), threeway points only.
+
+use nalgebra::{Point3, Vector3};
+
+use crate::joint::*;
+
+/// Thresholds of the matching (the thesis's values are the defaults).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MatchConfig {
+    /// Largest height difference of a left/right pair (feet, knees, shoulders), metres.
+    pub pair_height_tolerance_m: f64,
+    /// Feet distance, metres (DIN 33402: > 95th percentile of adults).
+    pub feet_min_m: f64,
+    /// Feet distance, metres.
+    pub feet_max_m: f64,
+    /// Radius of the body cylinder between the feet, metres.
+    pub cylinder_radius_m: f64,
+    /// Highest knee, metres.
+    pub knee_max_height_m: f64,
+    /// Largest angle between a pair's axis (or an arm segment) and the feet axis, degrees.
+    pub axis_tolerance_deg: f64,
+    /// Largest height difference of an elbow to its shoulder, and a hand to its elbow, metres.
+    pub arm_height_tolerance_m: f64,
+}
+
+impl Default for MatchConfig {
+    /// The thesis's numbers.
+    fn default() -> Self {
+        MatchConfig {
+            pair_height_tolerance_m: 0.05,
+            feet_min_m: 0.25,
+            feet_max_m: 0.50,
+            cylinder_radius_m: 0.25,
+            knee_max_height_m: 0.60,
+            axis_tolerance_deg: 30.0,
+            arm_height_tolerance_m: 0.10,
+        }
+    }
+}
+
+/// Why matching did not succeed this frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MatchFailure {
+    /// No pair of points like two feet.
+    NoFeet,
+    /// Nothing in the cylinder above the feet.
+    NoHead,
+    /// No pair of points like two knees.
+    NoKnees,
+    /// No shoulders with elbows and hands.
+    NoArms,
+    /// No chest between shoulders and knees.
+    NoChest,
+    /// No hip between chest and knees.
+    NoHip,
+    /// The left/right test was ambiguous.
+    Sides,
+}
+
+impl MatchFailure {
+    /// A plain explanation for the user.
+    pub fn explain(self) -> &'static str {
+        match self {
+            MatchFailure::NoFeet => "no two feet 25 to 50 cm apart on the floor",
+            MatchFailure::NoHead => "no head above the feet",
+            MatchFailure::NoKnees => "no pair of knees",
+            MatchFailure::NoArms => "arms not stretched out sideways",
+            MatchFailure::NoChest => "no chest marker between shoulders and knees",
+            MatchFailure::NoHip => "no hip marker between chest and knees",
+            MatchFailure::Sides => "left and right could not be told apart",
+        }
+    }
+}
+
+/// Angle between two lines (direction-agnostic), degrees, in the floor plane.
+fn axis_angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let a = Vector3::new(a.x, a.y, 0.0);
+    let b = Vector3::new(b.x, b.y, 0.0);
+    let (na, nb) = (a.norm(), b.norm());
+    if na < 1e-9 || nb < 1e-9 {
+        return 90.0;
+    }
+    (a.dot(&b).abs() / (na * nb)).clamp(0.0, 1.0).acos().to_degrees()
+}
+
+/// Signed area of triangle (c, f, s) seen from above (Z up): positive when s
+/// is on the left of the direction c -> f.
+pub fn signed_area(c: &Point3<f64>, f: &Point3<f64>, s: &Point3<f64>) -> f64 {
+    let u = f - c;
+    let v = s - c;
+    0.5 * (u.x * v.y - u.y * v.x)
+}
+
+/// Matches threeway points to the 13 joints from a T-pose. Returns the
+/// index of the point for each joint, in the order of the joint names.
+pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 13], MatchFailure> {
+    let n = points.len();
+    let z = |i: usize| points[i].z;
+    let mut by_height: Vec<usize> = (0..n).collect();
+    by_height.sort_by(|&a, &b| z(a).total_cmp(&z(b)));
+    // 1. Feet: the lowest pair at about the same height, 25..50 cm apart.
+    let mut feet = None;
+    let mut best = f64::INFINITY;
+    for (x, &i) in by_height.iter().enumerate() {
+        // Any pair with i as its lower point sums to at least 2 z(i).
+        if 2.0 * z(i) > best {
+            break;
+        }
+        for &j in &by_height[x + 1..] {
+            if z(j) - z(i) > cfg.pair_height_tolerance_m {
+                break;
+            }
+            let d = (points[i] - points[j]).norm();
+            if d >= cfg.feet_min_m && d <= cfg.feet_max_m && z(i) + z(j) < best {
+                best = z(i) + z(j);
+                feet = Some((i, j));
+            }
+        }
+    }
+    let (f1, f2) = feet.ok_or(MatchFailure::NoFeet)?;
+    let feet_axis = points[f2] - points[f1];
+    let centre = Point3::from((points[f1].coords + points[f2].coords) / 2.0);
+    let in_cylinder = |i: usize| {
+        let p = points[i];
+        (p.x - centre.x).hypot(p.y - centre.y) <= cfg.cylinder_radius_m && i != f1 && i != f2
+    };
+    let feet_top = z(f1).max(z(f2));
+    // 2. Head: the highest point in the cylinder.
+    let head = by_height
+        .iter()
+        .rev()
+        .copied()
+        .find(|&i| in_cylinder(i) && z(i) > feet_top)
+        .ok_or(MatchFailure::NoHead)?;
+    let mut taken = vec![false; n];
+    for i in [f1, f2, head] {
+        taken[i] = true;
+    }
+    let pair_like = |i: usize, j: usize| {
+        (z(i) - z(j)).abs() <= cfg.pair_height_tolerance_m
+            && axis_angle_deg(&(points[j] - points[i]), &feet_axis) <= cfg.axis_tolerance_deg
+    };
+    // 3. Knees: the lowest pair in the cylinder above the feet, at most 60 cm high.
+    let knee_cands: Vec<usize> = by_height
+        .iter()
+        .copied()
+        .filter(|&i| in_cylinder(i) && !taken[i] && z(i) > feet_top && z(i) <= cfg.knee_max_height_m)
+        .collect();
+    let mut knees = None;
+    'k: for (x, &i) in knee_cands.iter().enumerate() {
+        for &j in &knee_cands[x + 1..] {
+            if pair_like(i, j) {
+                knees = Some((i, j));
+                break 'k;
+            }
+        }
+    }
+    let (k1, k2) = knees.ok_or(MatchFailure::NoKnees)?;
+    taken[k1] = true;
+    taken[k2] = true;
+    let knee_top = z(k1).max(z(k2));
+    // 4. Shoulders, elbows, hands together; only if all six are found.
+    let shoulder_cands: Vec<usize> = by_height
+        .iter()
+        .rev()
+        .copied()
+        .filter(|&i| in_cylinder(i) && !taken[i] && z(i) > knee_top)
+        .collect();
+    let arm_step = |from: usize, away: Vector3<f64>, taken: &[bool], exclude: &[usize]| -> Option<usize> {
+        (0..n)
+            .filter(|&j| !taken[j] && !exclude.contains(&j))
+            .filter(|&j| (z(j) - z(from)).abs() <= cfg.arm_height_tolerance_m)
+            .filter(|&j| {
+                let v = points[j] - points[from];
+                v.dot(&away) > 0.0 && axis_angle_deg(&v, &feet_axis) <= cfg.axis_tolerance_deg
+            })
+            .min_by(|&a, &b| (points[a] - points[from]).norm().total_cmp(&(points[b] - points[from]).norm()))
+    };
+    let mut arms = None;
+    'arms: for (x, &s1) in shoulder_cands.iter().enumerate() {
+        for &s2 in &shoulder_cands[x + 1..] {
+            if !pair_like(s1, s2) {
+                continue;
+            }
+            let out1 = points[s1] - points[s2];
+            let out2 = -out1;
+            let Some(e1) = arm_step(s1, out1, &taken, &[s1, s2]) else { continue };
+            let Some(e2) = arm_step(s2, out2, &taken, &[s1, s2, e1]) else { continue };
+            let Some(h1) = arm_step(e1, points[e1] - points[s1], &taken, &[s1, s2, e1, e2]) else { continue };
+            let Some(h2) = arm_step(e2, points[e2] - points[s2], &taken, &[s1, s2, e1, e2, h1]) else { continue };
+            arms = Some([s1, e1, h1, s2, e2, h2]);
+            break 'arms;
+        }
+    }
+    let [s1, e1, h1, s2, e2, h2] = arms.ok_or(MatchFailure::NoArms)?;
+    for i in [s1, e1, h1, s2, e2, h2] {
+        taken[i] = true;
+    }
+    let shoulder_low = z(s1).min(z(s2));
+    // 5. Chest below the shoulders and above the knees; hip below the chest.
+    let chest = by_height
+        .iter()
+        .rev()
+        .copied()
+        .find(|&i| in_cylinder(i) && !taken[i] && z(i) < shoulder_low && z(i) > knee_top)
+        .ok_or(MatchFailure::NoChest)?;
+    taken[chest] = true;
+    let hip = by_height
+        .iter()
+        .rev()
+        .copied()
+        .find(|&i| in_cylinder(i) && !taken[i] && z(i) < z(chest) && z(i) > knee_top)
+        .ok_or(MatchFailure::NoHip)?;
+    // 6. Left and right from the signed area, seen from above, with a point
+    // in front of the chest.
+    let c = points[chest];
+    let fwd = ((c - points[s1]) + (c - points[s2])).normalize();
+    let f = c + fwd;
+    let side = |i: usize| signed_area(&c, &f, &points[i]);
+    let order = |a: usize, b: usize| -> Result<(usize, usize), MatchFailure> {
+        let (sa, sb) = (side(a), side(b));
+        if sa > 0.0 && sb < 0.0 {
+            Ok((a, b))
+        } else if sb > 0.0 && sa < 0.0 {
+            Ok((b, a))
+        } else {
+            Err(MatchFailure::Sides)
+        }
+    };
+    let (ls, rs) = order(s1, s2)?;
+    let ((le, lh), (re, rh)) = if ls == s1 { ((e1, h1), (e2, h2)) } else { ((e2, h2), (e1, h1)) };
+    // Elbows and hands follow their shoulder, but must pass the test too.
+    order(le, re)?;
+    order(lh, rh)?;
+    let (lk, rk) = order(k1, k2)?;
+    let (lf, rf) = order(f1, f2)?;
+    let mut out = [0usize; 13];
+    out[HEAD] = head;
+    out[CHEST] = chest;
+    out[HIP] = hip;
+    out[LEFT_SHOULDER] = ls;
+    out[LEFT_ELBOW] = le;
+    out[LEFT_HAND] = lh;
+    out[RIGHT_SHOULDER] = rs;
+    out[RIGHT_ELBOW] = re;
+    out[RIGHT_HAND] = rh;
+    out[LEFT_KNEE] = lk;
+    out[LEFT_FOOT] = lf;
+    out[RIGHT_KNEE] = rk;
+    out[RIGHT_FOOT] = rf;
+    Ok(out)
+}

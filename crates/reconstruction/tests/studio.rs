@@ -1,0 +1,330 @@
+//! Reconstruction and labelling against the virtual studio's truth.
+//!
+//! Every scenario: builtin:ring6, pixel noise 0.2 px, the actor starting in
+//! a T-pose; the processor starts matching at the first frame. Labels are
+//! right in a frame when every joint measured that frame lies within 30 mm
+//! of its own true joint (a swapped or mislabelled joint is far from it).
+
+use mimikry_geometry::Rig;
+use mimikry_protocol::TrackingState;
+use mimikry_reconstruction::intersect::{self, IntersectConfig, Method, PointEstimate};
+use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, joint};
+use mimikry_sim::occlusion::Body;
+use mimikry_sim::rays::{RayOptions, detect, rng_for};
+use mimikry_sim::{Motion, MotionOptions, Placement};
+
+const CMU_CLIP: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
+
+struct Scenario {
+    motion: &'static str,
+    place: Placement,
+    scale: f64,
+    frames: Option<u64>,
+    rays: RayOptions,
+    /// Markers hidden from every camera in frames [from, to).
+    hide: Option<(Vec<usize>, u64, u64)>,
+}
+
+impl Scenario {
+    fn new(motion: &'static str) -> Scenario {
+        // The walk's circle is centred on the studio: the actor covers the
+        // 2 m cylinder.
+        let c = mimikry_geometry::STUDIO_CENTRE_M;
+        let place = if motion == "builtin:walk" {
+            Placement { x_m: c[0], y_m: c[1] - 0.6, yaw_deg: 0.0 }
+        } else if motion == CMU_CLIP {
+            // The clip jumps 3.5 m forward and back: start at the edge of
+            // the cylinder so it crosses the studio, leaves it and returns.
+            Placement { x_m: c[0] - 0.9, y_m: c[1], yaw_deg: 0.0 }
+        } else {
+            Placement::default()
+        };
+        Scenario {
+            motion,
+            place,
+            scale: 1.0,
+            frames: None,
+            rays: RayOptions {
+                noise_px: 0.2,
+                ..RayOptions::default()
+            },
+            hide: None,
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+struct Stats {
+    errors_m: Vec<f64>,
+    frames: u64,
+    tracked: u64,
+    all_right: u64,
+    swaps: u64,
+    matched_at: Option<u64>,
+    measured_joints: u64,
+    /// Per frame: (frame, state, measured flags, per-joint error).
+    log: Vec<(u64, TrackingState, [bool; 13], [f64; 13], bool)>,
+}
+
+impl Stats {
+    fn rms_mm(&self) -> f64 {
+        (self.errors_m.iter().map(|e| e * e).sum::<f64>() / self.errors_m.len() as f64).sqrt() * 1e3
+    }
+    fn percentile_mm(&self, q: f64) -> f64 {
+        let mut v = self.errors_m.clone();
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * q).round() as usize] * 1e3
+    }
+    fn max_mm(&self) -> f64 {
+        self.errors_m.iter().copied().fold(0.0, f64::max) * 1e3
+    }
+    fn right_fraction(&self) -> f64 {
+        self.all_right as f64 / self.tracked.max(1) as f64
+    }
+    fn summary(&self) -> String {
+        format!(
+            "frames {} matched at {:?} tracked {} labels right {:.4} swaps {} | error rms {:.3} mm p99 {:.3} mm max {:.3} mm over {} measured joints",
+            self.frames,
+            self.matched_at,
+            self.tracked,
+            self.right_fraction(),
+            self.swaps,
+            self.rms_mm(),
+            self.percentile_mm(0.99),
+            self.max_mm(),
+            self.measured_joints
+        )
+    }
+}
+
+fn frame_rays(rig: &Rig, motion: &Motion, k: u64, s: &Scenario) -> (Vec<RayObs>, mimikry_sim::Markers) {
+    let markers = motion.markers_at_frame(k);
+    let body = Body::from_markers(&markers);
+    let mut rays = Vec::new();
+    for (i, cam) in rig.cameras().iter().enumerate() {
+        let mut rng = rng_for(s.rays.seed, k + 1, i);
+        for d in detect(cam, &markers, &body, &s.rays, &mut rng).unwrap() {
+            if let (Some(m), Some((hidden, from, to))) = (d.marker, &s.hide) {
+                if hidden.contains(&m) && (*from..*to).contains(&k) {
+                    continue;
+                }
+            }
+            rays.push(RayObs {
+                spotter_id: (i + 1) as u16,
+                origin_m: d.ray.origin_m,
+                direction: d.ray.direction,
+            });
+        }
+    }
+    (rays, markers)
+}
+
+fn run(s: &Scenario) -> Stats {
+    let rig = Rig::load("builtin:ring6").unwrap();
+    let options = MotionOptions {
+        place: s.place,
+        scale: s.scale,
+        ..MotionOptions::default()
+    };
+    let motion = Motion::load(s.motion, None, options).unwrap();
+    let frames = s.frames.unwrap_or_else(|| motion.natural_frames());
+    let mut p = Processor::new(ProcessorConfig::default(), Method::Production);
+    p.start_matching();
+    let mut st = Stats::default();
+    for k in 0..frames {
+        let (rays, truth) = frame_rays(&rig, &motion, k, s);
+        let out = p.process(k + 1, &rays);
+        let mut errs = [f64::NAN; 13];
+        let mut measured = [false; 13];
+        // Scored only while the whole actor is inside the 2 m x 2 m
+        // cylinder (1 m around the studio centre, up to 2 m high).
+        let c = mimikry_geometry::STUDIO_CENTRE_M;
+        let inside = truth.iter().all(|t| (t.x - c[0]).hypot(t.y - c[1]) <= 1.0 && t.z <= 2.0);
+        if inside {
+            st.frames += 1;
+        }
+        if out.state == TrackingState::Tracking {
+            st.matched_at.get_or_insert(k);
+        }
+        for j in 0..13 {
+            errs[j] = (nalgebra::Point3::from(out.joints[j].position_m) - truth[j]).norm();
+            measured[j] = out.joints[j].measured;
+        }
+        if out.state == TrackingState::Tracking && inside {
+            st.tracked += 1;
+            let mut right = true;
+            for j in 0..13 {
+                let js = out.joints[j];
+                let e = errs[j];
+                if js.measured {
+                    st.measured_joints += 1;
+                    st.errors_m.push(e);
+                    if e > 0.03 {
+                        right = false;
+                    }
+                }
+            }
+            // A left/right swap: a measured joint sits on its twin's truth.
+            for (l, r) in [
+                (joint::LEFT_SHOULDER, joint::RIGHT_SHOULDER),
+                (joint::LEFT_ELBOW, joint::RIGHT_ELBOW),
+                (joint::LEFT_HAND, joint::RIGHT_HAND),
+                (joint::LEFT_KNEE, joint::RIGHT_KNEE),
+                (joint::LEFT_FOOT, joint::RIGHT_FOOT),
+            ] {
+                let pl = nalgebra::Point3::from(out.joints[l].position_m);
+                if out.joints[l].measured && (pl - truth[r]).norm() < 0.03 {
+                    st.swaps += 1;
+                }
+                let pr = nalgebra::Point3::from(out.joints[r].position_m);
+                if out.joints[r].measured && (pr - truth[l]).norm() < 0.03 {
+                    st.swaps += 1;
+                }
+            }
+            if right {
+                st.all_right += 1;
+            }
+        }
+        st.log.push((k, out.state, measured, errs, inside));
+    }
+    st
+}
+
+fn assert_accuracy(name: &str, st: &Stats) {
+    println!("{name}: {}", st.summary());
+    assert!(st.matched_at.is_some_and(|k| k < 90), "{name}: matching did not succeed in the T-pose: {}", st.summary());
+    assert!(st.tracked as f64 >= 0.95 * (st.frames - st.matched_at.unwrap_or(0).min(st.frames)) as f64, "{name}: lost tracking: {}", st.summary());
+    assert!(st.rms_mm() <= 0.8, "{name}: RMS {:.3} mm", st.rms_mm());
+    assert!(st.percentile_mm(0.99) <= 2.5, "{name}: p99 {:.3} mm", st.percentile_mm(0.99));
+    assert!(st.max_mm() <= 10.0, "{name}: max {:.3} mm", st.max_mm());
+    assert!(st.right_fraction() >= 0.999, "{name}: labels right in {:.4} of tracked frames", st.right_fraction());
+    assert_eq!(st.swaps, 0, "{name}: left/right swaps");
+}
+
+#[test]
+fn builtin_motions_meet_the_accuracy_targets() {
+    for motion in ["builtin:tpose", "builtin:walk", "builtin:wave", "builtin:squat", "builtin:turn"] {
+        assert_accuracy(motion, &run(&Scenario::new(motion)));
+    }
+}
+
+#[test]
+fn cmu_clip_meets_the_accuracy_targets() {
+    assert_accuracy("cmu 01_01", &run(&Scenario::new(CMU_CLIP)));
+}
+
+#[test]
+fn matching_works_for_any_facing_and_body_size() {
+    for yaw in (0..360).step_by(30) {
+        for scale in [1.5 / 1.75, 1.0, 2.0 / 1.75] {
+            let mut s = Scenario::new("builtin:tpose");
+            s.place.yaw_deg = f64::from(yaw);
+            s.scale = scale;
+            s.frames = Some(20);
+            let st = run(&s);
+            assert!(st.matched_at.is_some(), "yaw {yaw} scale {scale}: no match: {}", st.summary());
+            assert_eq!(st.all_right, st.tracked, "yaw {yaw} scale {scale}: {}", st.summary());
+        }
+    }
+}
+
+#[test]
+fn robust_to_dropouts_and_ghosts() {
+    for motion in ["builtin:walk", "builtin:wave", "builtin:squat", "builtin:turn", CMU_CLIP] {
+        let mut s = Scenario::new(motion);
+        s.rays.dropout = 0.05;
+        s.rays.ghosts = 2;
+        s.rays.seed = 11;
+        let st = run(&s);
+        println!("{motion} with dropouts and ghosts: {}", st.summary());
+        assert!(st.matched_at.is_some(), "{motion}: {}", st.summary());
+        let right = st.all_right as f64 / (st.frames - st.matched_at.unwrap()) as f64;
+        assert!(right >= 0.99, "{motion}: labels right in {right:.4} of frames: {}", st.summary());
+        assert_eq!(st.swaps, 0, "{motion}");
+    }
+}
+
+#[test]
+fn a_hidden_arm_is_tracked_again_within_five_frames() {
+    let mut s = Scenario::new("builtin:wave");
+    let (from, to) = (200, 230);
+    s.hide = Some((vec![joint::RIGHT_ELBOW, joint::RIGHT_HAND], from, to));
+    s.frames = Some(400);
+    let st = run(&s);
+    println!("hidden arm: {}", st.summary());
+    for (k, state, measured, _, _) in &st.log[from as usize..to as usize] {
+        assert_eq!(*state, TrackingState::Tracking, "frame {k}");
+        assert!(!measured[joint::RIGHT_HAND], "frame {k}: hand measured while hidden");
+    }
+    // Measured again, and right, within 5 frames of reappearing.
+    let back = st.log[to as usize..]
+        .iter()
+        .position(|(_, _, m, e, _)| m[joint::RIGHT_HAND] && m[joint::RIGHT_ELBOW] && e[joint::RIGHT_HAND] < 0.03)
+        .expect("the arm is tracked again");
+    assert!(back <= 5, "arm tracked again {back} frames after reappearing");
+    assert!(st.right_fraction() >= 0.999 && st.swaps == 0, "{}", st.summary());
+}
+
+#[test]
+fn reacquires_after_losing_the_torso_without_a_t_pose() {
+    // Hide everything for 20 frames in the middle of the walk: tracking is
+    // lost, then re-acquired from the walking pose.
+    let mut s = Scenario::new("builtin:walk");
+    s.hide = Some(((0..13).collect(), 300, 320));
+    s.frames = Some(500);
+    let st = run(&s);
+    println!("torso lost: {}", st.summary());
+    assert!(st.log[300..330].iter().any(|l| l.1 == TrackingState::Lost), "tracking should fail");
+    let back = st.log[320..].iter().position(|l| l.1 == TrackingState::Tracking).expect("re-acquired");
+    assert!(back <= 5, "re-acquired {back} frames after reappearing");
+    assert!(st.log[320 + back..].iter().all(|l| l.1 == TrackingState::Tracking));
+    assert!(st.right_fraction() >= 0.999 && st.swaps == 0, "{}", st.summary());
+}
+
+#[test]
+fn production_finds_the_same_points_as_the_reference() {
+    let rig = Rig::load("builtin:ring6").unwrap();
+    for (motion, ghosts) in [("builtin:walk", 0), ("builtin:squat", 2), ("builtin:wave", 5), (CMU_CLIP, 2)] {
+        let mut s = Scenario::new(motion);
+        s.rays.ghosts = ghosts;
+        s.rays.dropout = 0.05;
+        let m = Motion::load(motion, None, MotionOptions { place: s.place, ..MotionOptions::default() }).unwrap();
+        for k in (0..400).step_by(7) {
+            let (rays, _) = frame_rays(&rig, &m, k, &s);
+            let cfg = IntersectConfig::default();
+            let a = intersect::intersect(&rays, &cfg, Method::Reference);
+            let b = intersect::intersect(&rays, &cfg, Method::Production);
+            assert_eq!(a, b, "{motion} frame {k}");
+            assert!(!a.threeway.is_empty());
+        }
+    }
+}
+
+#[test]
+fn least_squares_beats_the_centroid() {
+    // Measured on the walk: the thesis's centroid of pairwise midpoints
+    // against the least-squares point of all rays.
+    let rig = Rig::load("builtin:ring6").unwrap();
+    let s = Scenario::new("builtin:walk");
+    let m = Motion::load(s.motion, None, MotionOptions { place: s.place, ..MotionOptions::default() }).unwrap();
+    let mut errs = [Vec::new(), Vec::new()];
+    for k in (0..600).step_by(3) {
+        let (rays, truth) = frame_rays(&rig, &m, k, &s);
+        for (slot, estimate) in [(0, PointEstimate::Centroid), (1, PointEstimate::LeastSquares)] {
+            let cfg = IntersectConfig { estimate, ..IntersectConfig::default() };
+            // Errors of the points that belong to a marker (false
+            // intersections far from every marker are not a matter of
+            // position estimation).
+            for p in intersect::intersect(&rays, &cfg, Method::Production).threeway {
+                let e = truth.iter().map(|t| (t - p.position_m).norm()).fold(f64::INFINITY, f64::min);
+                if e < 0.02 {
+                    errs[slot].push(e);
+                }
+            }
+        }
+    }
+    let rms = |v: &Vec<f64>| (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt() * 1e3;
+    println!("threeway point error: centroid rms {:.3} mm, least squares rms {:.3} mm", rms(&errs[0]), rms(&errs[1]));
+    assert!(rms(&errs[1]) < rms(&errs[0]));
+    assert!(rms(&errs[1]) < 0.8);
+}

@@ -1,0 +1,86 @@
+//! The virtual studio.
+//!
+//! A [`Motion`] moves an actor with 13 markers (procedural motions, BVH clips
+//! with a marker map, or joints CSV files); a [`mimikry_geometry::Rig`] of
+//! cameras watches it. From them this crate makes what real spotters would:
+//! ray recordings ([`rays`]), grey camera frames and floor-target images
+//! ([`render`]), each with its ground truth. Deterministic for a seed; no
+//! clocks, sockets or threads.
+
+#![forbid(unsafe_code)]
+
+pub mod body;
+pub mod bvh;
+pub mod joints_csv;
+pub mod motion;
+pub mod occlusion;
+pub mod rays;
+pub mod render;
+
+use nalgebra::Point3;
+
+pub use motion::{Motion, MotionOptions, Placement};
+
+/// The 13 markers of one frame in the world frame, metres, in the order of
+/// [`mimikry_protocol::JOINT_NAMES`].
+pub type Markers = [Point3<f64>; 13];
+
+/// Marker indices by name.
+pub mod joint {
+    /// head
+    pub const HEAD: usize = 0;
+    /// chest
+    pub const CHEST: usize = 1;
+    /// hip
+    pub const HIP: usize = 2;
+    /// left_shoulder
+    pub const LEFT_SHOULDER: usize = 3;
+    /// left_elbow
+    pub const LEFT_ELBOW: usize = 4;
+    /// left_hand
+    pub const LEFT_HAND: usize = 5;
+    /// right_shoulder
+    pub const RIGHT_SHOULDER: usize = 6;
+    /// right_elbow
+    pub const RIGHT_ELBOW: usize = 7;
+    /// right_hand
+    pub const RIGHT_HAND: usize = 8;
+    /// left_knee
+    pub const LEFT_KNEE: usize = 9;
+    /// left_foot
+    pub const LEFT_FOOT: usize = 10;
+    /// right_knee
+    pub const RIGHT_KNEE: usize = 11;
+    /// right_foot
+    pub const RIGHT_FOOT: usize = 12;
+}
+
+/// Marker sphere radius (2 cm spheres), metres.
+pub const MARKER_RADIUS_M: f64 = 0.01;
+
+/// Errors of the virtual studio.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// An input file or option is wrong.
+    #[error("{what}: {reason}")]
+    Input {
+        /// The file or option.
+        what: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A camera model error.
+    #[error(transparent)]
+    Geometry(#[from] mimikry_geometry::GeometryError),
+    /// Writing a recording failed.
+    #[error(transparent)]
+    Recording(#[from] mimikry_recording::RecordingError),
+    /// Writing an output file failed.
+    #[error("{path}: {reason}")]
+    Output {
+        /// The file.
+        path: String,
+        /// What failed.
+        reason: String,
+    },
+}

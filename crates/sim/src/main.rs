@@ -1,0 +1,286 @@
+//! `mimikry-sim`: the virtual studio on the command line.
+
+#![forbid(unsafe_code)]
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use mimikry_geometry::{PoseFile, Rig};
+use mimikry_sim::occlusion::Body;
+use mimikry_sim::rays::{RayOptions, rng_for, write_ray_recording};
+use mimikry_sim::render::{Board, BoardOptions, FrameOptions, random_board_view, render_board, render_frame};
+use mimikry_sim::{Motion, MotionOptions, Placement};
+
+const MOTION_HELP: &str = "Motion: builtin:tpose, builtin:walk, builtin:wave, builtin:squat, builtin:turn, \
+a BVH clip (FILE.bvh, with --marker-map), or a joints CSV (FILE.csv, millimetres)";
+
+/// The Mimikry virtual studio: simulated cameras and actor, with ground truth.
+#[derive(Debug, Parser)]
+#[command(name = "mimikry-sim", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Write a ray recording (.mrec) as if every camera of the rig had
+    /// detected the markers it sees, and the truth joints CSV.
+    Rays(RaysArgs),
+    /// Render 8-bit grey PGM frames as one camera sees the markers, with
+    /// blobs.csv holding the true centre of every visible marker.
+    Frames(FramesArgs),
+    /// Render a chessboard as one camera sees it (the floor target, or random
+    /// intrinsic-calibration views), with its true pose and corners beside it.
+    Board(BoardArgs),
+}
+
+#[derive(Debug, Args)]
+struct MotionArgs {
+    /// Rig: builtin:ring4, builtin:ring6, builtin:ring8 or a rig TOML file.
+    #[arg(long)]
+    rig: String,
+    #[arg(long, help = MOTION_HELP)]
+    motion: String,
+    /// Marker map for BVH clips: builtin:cmu or a TOML file.
+    #[arg(long, default_value = "builtin:cmu")]
+    marker_map: String,
+    /// Frames to write (default: the whole motion with its T-pose lead-in).
+    #[arg(long)]
+    frames: Option<u64>,
+    /// Frame rate, frames per second.
+    #[arg(long, default_value_t = 60.0)]
+    fps: f64,
+    /// Random seed (every output is deterministic for a seed).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Frames of T-pose before the motion (then a 1 s blend into it).
+    #[arg(long, default_value_t = 60)]
+    tpose_frames: u32,
+    /// Where the actor starts: x,y in metres and facing in degrees from +X.
+    #[arg(long, value_name = "X,Y,YAW_DEG", allow_hyphen_values = true)]
+    place: Option<Placement>,
+    /// Body size factor.
+    #[arg(long, default_value_t = 1.0)]
+    scale: f64,
+}
+
+impl MotionArgs {
+    fn load(&self) -> Result<(Rig, Motion)> {
+        let rig = Rig::load(&self.rig)?;
+        let options = MotionOptions {
+            fps: self.fps,
+            tpose_frames: self.tpose_frames,
+            place: self.place.unwrap_or_default(),
+            scale: self.scale,
+        };
+        let motion = Motion::load(&self.motion, Some(&self.marker_map), options)?;
+        Ok((rig, motion))
+    }
+}
+
+#[derive(Debug, Args)]
+struct RaysArgs {
+    #[command(flatten)]
+    motion: MotionArgs,
+    /// Gaussian pixel noise per axis, pixels.
+    #[arg(long, default_value_t = 0.0)]
+    noise_px: f64,
+    /// Probability that a visible marker is missed.
+    #[arg(long, default_value_t = 0.0)]
+    dropout: f64,
+    /// False detections per camera per frame.
+    #[arg(long, default_value_t = 0)]
+    ghosts: u32,
+    /// The ray recording to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// The truth joints CSV to write (millimetres).
+    #[arg(long)]
+    truth: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct FramesArgs {
+    #[command(flatten)]
+    motion: MotionArgs,
+    /// The camera of the rig.
+    #[arg(long)]
+    camera: String,
+    /// Sensor noise, grey levels.
+    #[arg(long, default_value_t = FrameOptions::default().sensor_noise)]
+    sensor_noise: f64,
+    /// Ambient light amplitude, grey levels (0 = a dark studio).
+    #[arg(long, default_value_t = 0.0)]
+    ambient: f64,
+    /// Output directory (created).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct BoardArgs {
+    /// Rig: builtin:ring4, builtin:ring6, builtin:ring8 or a rig TOML file.
+    #[arg(long)]
+    rig: String,
+    /// The camera of the rig.
+    #[arg(long)]
+    camera: String,
+    /// Inner corners, COLSxROWS (the floor target is 11x8).
+    #[arg(long, default_value = "11x8")]
+    board: String,
+    /// Square size, millimetres.
+    #[arg(long, default_value_t = 121.0)]
+    square_mm: f64,
+    /// floor: the board lies on the floor at the world origin and the camera
+    /// has its rig pose; random: random views for intrinsic calibration.
+    #[arg(long, default_value = "floor", value_parser = ["floor", "random"])]
+    pose: String,
+    /// With --pose random: how many views (written into the --out directory).
+    #[arg(long, default_value_t = 1)]
+    views: u32,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Sensor noise, grey levels.
+    #[arg(long, default_value_t = BoardOptions::default().sensor_noise)]
+    sensor_noise: f64,
+    /// Output: FILE.pgm for one image (FILE.pose.toml and FILE.corners.csv
+    /// beside it), a directory for several views.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Rays(a) => rays(a),
+        Command::Frames(a) => frames(a),
+        Command::Board(a) => board(a),
+    };
+    if let Err(e) = result {
+        eprintln!("mimikry-sim: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn rays(a: RaysArgs) -> Result<()> {
+    let (rig, motion) = a.motion.load()?;
+    if !(0.0..=1.0).contains(&a.dropout) {
+        bail!("--dropout must be between 0 and 1, got {}", a.dropout);
+    }
+    if !(a.noise_px.is_finite() && a.noise_px >= 0.0) {
+        bail!("--noise-px must be zero or positive, got {}", a.noise_px);
+    }
+    let options = RayOptions {
+        noise_px: a.noise_px,
+        dropout: a.dropout,
+        ghosts: a.ghosts,
+        seed: a.motion.seed,
+    };
+    let summary = write_ray_recording(&rig, &motion, a.motion.frames, &options, &a.out, &a.truth)?;
+    println!(
+        "wrote {} frames, {} rays from {} cameras to {} (truth: {})",
+        summary.frames,
+        summary.rays,
+        rig.cameras().len(),
+        a.out.display(),
+        a.truth.display()
+    );
+    Ok(())
+}
+
+fn frames(a: FramesArgs) -> Result<()> {
+    let (rig, motion) = a.motion.load()?;
+    let camera = rig
+        .camera(&a.camera)
+        .with_context(|| format!("--camera: rig {} has no camera {:?}", rig.source_name, a.camera))?;
+    let index = rig.cameras().iter().position(|c| c.name == a.camera).unwrap_or(0);
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let options = FrameOptions {
+        sensor_noise: a.sensor_noise,
+        ambient: a.ambient,
+        ..FrameOptions::default()
+    };
+    let frames = a.motion.frames.unwrap_or_else(|| motion.natural_frames());
+    let blobs_path = a.out.join("blobs.csv");
+    let mut blobs = std::io::BufWriter::new(
+        std::fs::File::create(&blobs_path).with_context(|| format!("creating {}", blobs_path.display()))?,
+    );
+    writeln!(blobs, "file,x_px,y_px,area_px,mean_intensity")?;
+    for k in 0..frames {
+        let markers = motion.markers_at_frame(k);
+        let body = Body::from_markers(&markers);
+        let mut rng = rng_for(a.motion.seed, k + 1, index);
+        let (image, truth) = render_frame(camera, &markers, &body, &options, &mut rng);
+        let name = format!("frame_{:06}.pgm", k + 1);
+        image.write_pgm(&a.out.join(&name))?;
+        for b in truth {
+            writeln!(
+                blobs,
+                "{name},{:.4},{:.4},{:.2},{:.1}",
+                b.centre.x, b.centre.y, b.area_px, b.mean_intensity
+            )?;
+        }
+    }
+    blobs.flush()?;
+    println!("wrote {frames} frames of {} to {}", a.camera, a.out.display());
+    Ok(())
+}
+
+fn write_board_view(
+    view: &mimikry_geometry::Camera,
+    board: &Board,
+    spec: &str,
+    options: &BoardOptions,
+    seed: u64,
+    n: u64,
+    out: &std::path::Path,
+) -> Result<()> {
+    let mut rng = rng_for(seed, n, 0);
+    let image = render_board(view, board, options, &mut rng)?;
+    image.write_pgm(out)?;
+    let pose = PoseFile::new(view.world_from_camera(), 0.0, spec, board.square_m * 1000.0);
+    pose.write(&out.with_extension("pose.toml"))?;
+    let corners_path = out.with_extension("corners.csv");
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(&corners_path).with_context(|| format!("creating {}", corners_path.display()))?,
+    );
+    writeln!(f, "i,j,x_mm,y_mm,x_px,y_px")?;
+    for (i, j, p) in board.corners() {
+        if let Some(px) = view.project_point(&p) {
+            writeln!(f, "{i},{j},{:.1},{:.1},{:.6},{:.6}", p.x * 1000.0, p.y * 1000.0, px.x, px.y)?;
+        }
+    }
+    f.flush()?;
+    Ok(())
+}
+
+fn board(a: BoardArgs) -> Result<()> {
+    let rig = Rig::load(&a.rig)?;
+    let camera = rig
+        .camera(&a.camera)
+        .with_context(|| format!("--camera: rig {} has no camera {:?}", rig.source_name, a.camera))?;
+    let board = Board::parse(&a.board, a.square_mm)?;
+    let options = BoardOptions {
+        sensor_noise: a.sensor_noise,
+        ..BoardOptions::default()
+    };
+    if a.pose == "floor" {
+        write_board_view(camera, &board, &a.board, &options, a.seed, 0, &a.out)?;
+        println!("wrote {} ({} as {} sees it)", a.out.display(), a.board, a.camera);
+        return Ok(());
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    for v in 0..a.views {
+        let mut rng = rng_for(a.seed, u64::from(v) + 1, 1);
+        let view = random_board_view(camera, &board, &mut rng)
+            .with_context(|| format!("no view of a {} board fits the image of {}", a.board, a.camera))?;
+        let path = a.out.join(format!("view_{:03}.pgm", v + 1));
+        write_board_view(&view, &board, &a.board, &options, a.seed, u64::from(v) + 1, &path)?;
+    }
+    println!("wrote {} views of a {} board to {}", a.views, a.board, a.out.display());
+    Ok(())
+}

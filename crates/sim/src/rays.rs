@@ -1,0 +1,266 @@
+//! Ray-level simulation: what each spotter would send, as if it had detected
+//! the markers it sees.
+
+use std::path::Path;
+
+use mimikry_geometry::{Camera, DistortedPx, RayInWorld, Rig};
+use mimikry_protocol::{Envelope, Hello, Message, Ray, Rays, Trigger, encode};
+use mimikry_recording::{Content, FileHeader, Writer};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::joints_csv::TruthWriter;
+use crate::occlusion::Body;
+use crate::{MARKER_RADIUS_M, Markers, Motion, SimError};
+
+/// Synthetic wall clock of simulated recordings: 2026-01-01T00:00:00Z in
+/// nanoseconds since the Unix epoch, so recordings are byte-for-byte
+/// reproducible.
+pub const SIM_EPOCH_UNIX_NS: u64 = 1_767_225_600_000_000_000;
+
+/// How the simulated detections deviate from the truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayOptions {
+    /// Gaussian pixel noise per axis, pixels (standard deviation).
+    pub noise_px: f64,
+    /// Probability that a visible marker is not detected.
+    pub dropout: f64,
+    /// False detections per camera per frame.
+    pub ghosts: u32,
+    /// Random seed.
+    pub seed: u64,
+}
+
+impl Default for RayOptions {
+    /// Noise-free, no dropouts, no ghosts, seed 1.
+    fn default() -> Self {
+        RayOptions {
+            noise_px: 0.0,
+            dropout: 0.0,
+            ghosts: 0,
+            seed: 1,
+        }
+    }
+}
+
+/// One simulated detection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// Detected blob centre (with noise), distorted pixels.
+    pub distorted_px: DistortedPx,
+    /// The ray through it.
+    pub ray: RayInWorld,
+    /// The marker it came from; `None` for a ghost.
+    pub marker: Option<usize>,
+    /// Apparent radius of the marker, pixels.
+    pub radius_px: f64,
+}
+
+/// Apparent radius in pixels of a marker at `depth_m` in front of `camera`.
+pub fn apparent_radius_px(camera: &Camera, depth_m: f64) -> f64 {
+    camera.intrinsics.fx * MARKER_RADIUS_M / depth_m.max(1e-6)
+}
+
+/// A deterministic random generator for one (seed, frame, camera).
+pub fn rng_for(seed: u64, frame: u64, camera: usize) -> ChaCha8Rng {
+    let mut x = seed ^ 0x9e37_79b9_7f4a_7c15;
+    for v in [frame, camera as u64] {
+        x = (x ^ v).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        x ^= x >> 31;
+    }
+    ChaCha8Rng::seed_from_u64(x)
+}
+
+/// The markers `camera` sees: in front of it, inside the image, not hidden
+/// by the body. Returns (marker index, true distorted pixel, depth in metres).
+pub fn visible_markers(camera: &Camera, markers: &Markers, body: &Body) -> Vec<(usize, DistortedPx, f64)> {
+    let eye = camera.centre_m();
+    let projected = camera.project_world_to_distorted_px(markers);
+    projected
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, px)| {
+            let px = px?;
+            let depth = camera.camera_from_world_point(&markers[i]).z;
+            (depth > 0.1 && camera.intrinsics.contains(px) && !body.hides(&markers[i], &eye))
+                .then_some((i, px, depth))
+        })
+        .collect()
+}
+
+/// Simulates one camera's detections of one frame (in random order, as a
+/// real detector gives no label).
+pub fn detect(
+    camera: &Camera,
+    markers: &Markers,
+    body: &Body,
+    options: &RayOptions,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<Detection>, SimError> {
+    let noise = Normal::new(0.0, options.noise_px.max(0.0)).map_err(|e| SimError::Input {
+        what: "--noise-px".into(),
+        reason: e.to_string(),
+    })?;
+    let mut out = Vec::new();
+    for (i, px, depth) in visible_markers(camera, markers, body) {
+        if options.dropout > 0.0 && rng.random::<f64>() < options.dropout {
+            continue;
+        }
+        let noisy = DistortedPx {
+            x: px.x + noise.sample(rng),
+            y: px.y + noise.sample(rng),
+        };
+        if !camera.intrinsics.contains(noisy) {
+            continue;
+        }
+        out.push(Detection {
+            distorted_px: noisy,
+            ray: camera.ray_in_world(noisy)?,
+            marker: Some(i),
+            radius_px: apparent_radius_px(camera, depth),
+        });
+    }
+    let (w, h) = (f64::from(camera.intrinsics.width_px), f64::from(camera.intrinsics.height_px));
+    for _ in 0..options.ghosts {
+        let px = DistortedPx {
+            x: rng.random_range(0.0..w - 1.0),
+            y: rng.random_range(0.0..h - 1.0),
+        };
+        out.push(Detection {
+            distorted_px: px,
+            ray: camera.ray_in_world(px)?,
+            marker: None,
+            radius_px: rng.random_range(1.5..4.0),
+        });
+    }
+    out.shuffle(rng);
+    Ok(out)
+}
+
+/// The protocol ray of a detection.
+pub fn to_wire(d: &Detection) -> Ray {
+    let o = d.ray.origin_m;
+    let v = d.ray.direction;
+    Ray {
+        origin_m: [o.x, o.y, o.z],
+        direction: [v.x, v.y, v.z],
+        distorted_px: [d.distorted_px.x as f32, d.distorted_px.y as f32],
+        area_px: (std::f64::consts::PI * d.radius_px * d.radius_px).round().max(1.0) as u32,
+        mean_intensity: 230.0,
+    }
+}
+
+/// What a ray recording run produced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RaysSummary {
+    /// Frames written.
+    pub frames: u64,
+    /// Rays written (including ghosts).
+    pub rays: u64,
+    /// Records in the recording.
+    pub records: u64,
+}
+
+/// Epoch of simulated spotter `spotter_id` (0 = the beholder) for `seed`.
+pub fn sim_epoch(seed: u64, spotter_id: u16) -> u64 {
+    rng_for(seed, u64::MAX, usize::from(spotter_id)).random::<u64>() | 1
+}
+
+/// Writes a ray recording of `frames` frames (default: the whole motion)
+/// and its truth CSV. Spotter ids are the camera's 1-based position in the rig.
+pub fn write_ray_recording(
+    rig: &Rig,
+    motion: &Motion,
+    frames: Option<u64>,
+    options: &RayOptions,
+    out: &Path,
+    truth: &Path,
+) -> Result<RaysSummary, SimError> {
+    let frames = frames.unwrap_or_else(|| motion.natural_frames());
+    let fps = motion.options().fps;
+    let names: Vec<String> = rig.cameras().iter().map(|c| format!("{:?}", c.name)).collect();
+    let metadata = format!(
+        "producer = \"mimikry-sim rays {}\"\nfps = {fps}\nframes = {frames}\nnoise_px = {}\ndropout = {}\n\
+         ghosts = {}\nseed = {}\n# spotter id n is camera n of the rig, in order\nspotters = [{}]\nrig = '''\n{}'''\n",
+        env!("CARGO_PKG_VERSION"),
+        options.noise_px,
+        options.dropout,
+        options.ghosts,
+        options.seed,
+        names.join(", "),
+        rig.to_toml(),
+    );
+    let mut writer = Writer::create(
+        out,
+        &FileHeader {
+            content: Content::Rays,
+            metadata,
+        },
+    )?;
+    let mut truth_out = TruthWriter::create(truth)?;
+    let encode_err = |e: mimikry_protocol::EncodeError| SimError::Output {
+        path: out.display().to_string(),
+        reason: e.to_string(),
+    };
+    for (i, cam) in rig.cameras().iter().enumerate() {
+        let id = (i + 1) as u16;
+        let hello = Envelope {
+            spotter_id: id,
+            frame: 0,
+            sender_epoch: sim_epoch(options.seed, id),
+            sent_unix_ns: SIM_EPOCH_UNIX_NS,
+            message: Message::Hello(Hello {
+                name: cam.name.clone(),
+                width_px: cam.intrinsics.width_px,
+                height_px: cam.intrinsics.height_px,
+                software_version: env!("CARGO_PKG_VERSION").to_string(),
+                calibrated: true,
+            }),
+        };
+        writer.append(SIM_EPOCH_UNIX_NS, &encode(&hello).map_err(encode_err)?)?;
+    }
+    let mut ray_count = 0;
+    for k in 0..frames {
+        let frame = k + 1;
+        let t = motion.time_of(k);
+        let trigger_ns = SIM_EPOCH_UNIX_NS + 1_000_000_000 + (t * 1e9).round() as u64;
+        let markers = motion.markers_at_frame(k);
+        truth_out.write(frame, t, &markers)?;
+        let body = Body::from_markers(&markers);
+        let trigger = Envelope {
+            spotter_id: 0,
+            frame,
+            sender_epoch: sim_epoch(options.seed, 0),
+            sent_unix_ns: trigger_ns,
+            message: Message::Trigger(Trigger {
+                trigger_unix_ns: trigger_ns,
+            }),
+        };
+        writer.append(trigger_ns, &encode(&trigger).map_err(encode_err)?)?;
+        for (i, cam) in rig.cameras().iter().enumerate() {
+            let id = (i + 1) as u16;
+            let mut rng = rng_for(options.seed, frame, i);
+            let detections = detect(cam, &markers, &body, options, &mut rng)?;
+            ray_count += detections.len() as u64;
+            let env = Envelope {
+                spotter_id: id,
+                frame,
+                sender_epoch: sim_epoch(options.seed, id),
+                sent_unix_ns: trigger_ns + 3_000_000,
+                message: Message::Rays(Rays {
+                    captured_unix_ns: trigger_ns + 500_000,
+                    rays: detections.iter().map(to_wire).collect(),
+                }),
+            };
+            writer.append(trigger_ns + 3_200_000, &encode(&env).map_err(encode_err)?)?;
+        }
+    }
+    truth_out.finish()?;
+    Ok(RaysSummary {
+        frames,
+        rays: ray_count,
+        records: writer.records(),
+    })
+}

@@ -1,0 +1,343 @@
+//! Payload types. Units: metres and unit vectors in the world frame (Z up),
+//! distorted pixels with the origin at the centre of the top-left pixel,
+//! nanoseconds since the Unix epoch for wall-clock times.
+
+use serde::{Deserialize, Serialize};
+
+#[cfg(test)]
+use proptest_derive::Arbitrary;
+
+use crate::MessageKind;
+
+/// Number of joints of the humanoid model.
+pub const JOINT_COUNT: usize = 13;
+
+/// The joint names, in the fixed order every message and file uses.
+pub const JOINT_NAMES: [&str; JOINT_COUNT] = [
+    "head",
+    "chest",
+    "hip",
+    "left_shoulder",
+    "left_elbow",
+    "left_hand",
+    "right_shoulder",
+    "right_elbow",
+    "right_hand",
+    "left_knee",
+    "left_foot",
+    "right_knee",
+    "right_foot",
+];
+
+/// A spotter registers (sent at start and whenever the beholder's epoch changes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Hello {
+    /// Human-readable camera name, e.g. `cam1`.
+    pub name: String,
+    /// Image width in pixels.
+    pub width_px: u32,
+    /// Image height in pixels.
+    pub height_px: u32,
+    /// The spotter's software version (semver text).
+    pub software_version: String,
+    /// Whether the spotter has a pose and therefore sends world rays.
+    pub calibrated: bool,
+}
+
+/// One ray from a detected blob.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Ray {
+    /// Camera centre in the world frame, metres.
+    pub origin_m: [f64; 3],
+    /// Unit direction in the world frame.
+    pub direction: [f64; 3],
+    /// Blob centre in the distorted image, pixels.
+    pub distorted_px: [f32; 2],
+    /// Blob area, pixels.
+    pub area_px: u32,
+    /// Mean brightness of the blob's pixels, 0..255.
+    pub mean_intensity: f32,
+}
+
+/// All rays one spotter found in one frame (the frame number is in the header).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Rays {
+    /// Capture time on the spotter's clock, nanoseconds since the Unix epoch.
+    pub captured_unix_ns: u64,
+    /// The rays, in no particular order.
+    pub rays: Vec<Ray>,
+}
+
+/// Beholder -> spotters: capture the frame in the header now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Trigger {
+    /// When the beholder issued the trigger, nanoseconds since the Unix epoch.
+    /// Carried through to the Joints message so latency can be measured.
+    pub trigger_unix_ns: u64,
+}
+
+/// What a camera preview stream shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub enum ImageMode {
+    /// No stream (the default; costs nothing).
+    Off,
+    /// The grey camera frame.
+    Grey,
+    /// The frame after binarisation at the current threshold.
+    Binarised,
+}
+
+/// What a recording holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub enum RecordingKind {
+    /// Ray messages (beholder).
+    Rays,
+    /// Raw camera frames (spotters).
+    Frames,
+}
+
+/// The actions a command can ask for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub enum CommandAction {
+    /// Estimate the camera pose from the floor target.
+    EstimatePose,
+    /// Start model matching (the actor stands in a T-pose).
+    MatchModel,
+    /// Set the binarisation threshold, 0..255.
+    SetThreshold {
+        /// Grey level; pixels at or above it are bright.
+        threshold: u8,
+    },
+    /// Configure the JPEG preview stream.
+    ImageStream {
+        /// What to stream.
+        mode: ImageMode,
+        /// JPEG quality, 1..100.
+        jpeg_quality: u8,
+        /// Most previews per second.
+        max_rate_hz: f32,
+        /// Downscale factor (1 = full size, 4 = a quarter of each side).
+        downscale: u8,
+    },
+    /// Switch the debug data on or off (nothing is sent for a layer that is off).
+    DebugData {
+        /// Send the frame's rays.
+        rays: bool,
+        /// Send threeway and twoway intersections.
+        intersections: bool,
+        /// Send camera poses.
+        cameras: bool,
+    },
+    /// Start recording into the receiver's configured directory.
+    StartRecording {
+        /// What to record.
+        what: RecordingKind,
+    },
+    /// Stop a recording.
+    StopRecording {
+        /// Which recording.
+        what: RecordingKind,
+    },
+    /// Shut the whole system down.
+    Shutdown,
+}
+
+/// A command, addressed by the header's spotter id (0 = all).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Command {
+    /// Chosen by the sender; the receiver acknowledges it in its Status.
+    pub command_id: u32,
+    /// What to do.
+    pub action: CommandAction,
+}
+
+/// Which daemon sent a Status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub enum DaemonKind {
+    /// A camera.
+    Spotter,
+    /// The server.
+    Beholder,
+    /// The visualiser.
+    Mimic,
+}
+
+/// A named counter in a Status.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Counter {
+    /// e.g. `dropped_frames`, `bad_messages`.
+    pub name: String,
+    /// Count since the sender started.
+    pub value: u64,
+}
+
+/// A daemon's state, sent about once a second.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Status {
+    /// Who sends it.
+    pub daemon: DaemonKind,
+    /// State-machine state, e.g. `Detecting`, `ModelTracking`.
+    pub state: String,
+    /// Frames processed per second over the last second.
+    pub frame_rate_hz: f32,
+    /// Whether the sender has a valid pose (spotters) or all spotters do (beholder).
+    pub calibrated: bool,
+    /// Reprojection RMS of the current pose, pixels (spotters).
+    pub reprojection_rms_px: Option<f32>,
+    /// Mean blobs per frame over the last second (spotters).
+    pub blobs_per_frame: f32,
+    /// The last command this daemon acknowledged.
+    pub acked_command_id: Option<u32>,
+    /// A human-readable problem, e.g. "floor target not found".
+    pub message: Option<String>,
+    /// Counters such as dropped frames and bad messages.
+    pub counters: Vec<Counter>,
+}
+
+/// A JPEG preview of one camera frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Image {
+    /// Width of the JPEG in pixels.
+    pub width_px: u32,
+    /// Height of the JPEG in pixels.
+    pub height_px: u32,
+    /// Grey or binarised.
+    pub mode: ImageMode,
+    /// The JPEG file bytes.
+    #[serde(with = "serde_bytes")]
+    pub jpeg: Vec<u8>,
+    /// The blobs found in this frame, distorted pixels of the full-size image.
+    pub blobs_px: Vec<[f32; 2]>,
+}
+
+/// The beholder's processing state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub enum TrackingState {
+    /// Waiting for every spotter to be calibrated.
+    Idle,
+    /// Looking for the T-pose.
+    Matching,
+    /// All 13 joints are assigned and tracked.
+    Tracking,
+    /// Tracking failed; re-acquiring.
+    Lost,
+}
+
+impl TrackingState {
+    /// The lower-case name used in CSV files.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackingState::Idle => "idle",
+            TrackingState::Matching => "matching",
+            TrackingState::Tracking => "tracking",
+            TrackingState::Lost => "lost",
+        }
+    }
+}
+
+/// One joint of one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct JointSample {
+    /// Position in the world frame, metres (meaningless while `known` is false).
+    pub position_m: [f64; 3],
+    /// Measured this frame (true) or the last known value (false).
+    pub measured: bool,
+    /// Whether the joint has ever been assigned.
+    pub known: bool,
+}
+
+/// The 13 labelled joints of one frame (frame number in the header).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Joints {
+    /// The frame's trigger time, nanoseconds since the Unix epoch.
+    pub trigger_unix_ns: u64,
+    /// Tracking state.
+    pub state: TrackingState,
+    /// The joints, in the order of [`JOINT_NAMES`].
+    pub joints: [JointSample; JOINT_COUNT],
+}
+
+/// A reconstructed point of a Debug message.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct DebugPoint {
+    /// Position in the world frame, metres.
+    pub position_m: [f64; 3],
+    /// How many rays made it.
+    pub ray_count: u16,
+}
+
+/// A ray as used by the beholder, with the spotter it came from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct DebugRay {
+    /// The spotter.
+    pub spotter_id: u16,
+    /// The ray.
+    pub ray: Ray,
+}
+
+/// A frame's intersections and rays (sent only while debug data is on).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Debug {
+    /// Points where three or more spotters agree.
+    pub threeway: Vec<DebugPoint>,
+    /// Points where exactly two spotters agree.
+    pub twoway: Vec<DebugPoint>,
+    /// The rays of the frame (empty unless the rays layer is on).
+    pub rays: Vec<DebugRay>,
+}
+
+/// Every message the system exchanges.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub enum Message {
+    /// See [`Hello`].
+    Hello(Hello),
+    /// See [`Rays`].
+    Rays(Rays),
+    /// See [`Trigger`].
+    Trigger(Trigger),
+    /// See [`Command`].
+    Command(Command),
+    /// See [`Status`].
+    Status(Status),
+    /// See [`Image`].
+    Image(Image),
+    /// See [`Joints`].
+    Joints(Joints),
+    /// See [`Debug`].
+    Debug(Debug),
+}
+
+impl Message {
+    /// The header kind of this message.
+    pub fn kind(&self) -> MessageKind {
+        match self {
+            Message::Hello(_) => MessageKind::Hello,
+            Message::Rays(_) => MessageKind::Rays,
+            Message::Trigger(_) => MessageKind::Trigger,
+            Message::Command(_) => MessageKind::Command,
+            Message::Status(_) => MessageKind::Status,
+            Message::Image(_) => MessageKind::Image,
+            Message::Joints(_) => MessageKind::Joints,
+            Message::Debug(_) => MessageKind::Debug,
+        }
+    }
+}
