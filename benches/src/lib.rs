@@ -1,0 +1,57 @@
+//! Scenes for the benches: many markers seen by rings of cameras.
+
+#![forbid(unsafe_code)]
+
+use mimikry_geometry::{DistortedPx, ring_rig};
+use mimikry_reconstruction::RayObs;
+use nalgebra::Point3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+/// `markers` random markers (at least 4 cm apart) in the 2 m x 2 m cylinder
+/// of the studio, 0.1..2.0 m high, seen without occlusion by a ring of
+/// `cameras` cameras with 0.2 px pixel noise. Returns the frame's rays.
+pub fn scene(markers: usize, cameras: u32, seed: u64) -> Vec<RayObs> {
+    let rig = ring_rig("bench", cameras).expect("a ring rig");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let c = mimikry_geometry::STUDIO_CENTRE_M;
+    let mut points: Vec<Point3<f64>> = Vec::with_capacity(markers);
+    while points.len() < markers {
+        let r = rng.random_range(0.0f64..1.0).sqrt();
+        let a = rng.random_range(0.0..std::f64::consts::TAU);
+        let p = Point3::new(
+            c[0] + r * a.cos(),
+            c[1] + r * a.sin(),
+            rng.random_range(0.1..2.0),
+        );
+        if points.iter().all(|q| (q - p).norm() > 0.04) {
+            points.push(p);
+        }
+    }
+    let noise = Normal::new(0.0, 0.2).expect("a valid sigma");
+    let mut rays = Vec::new();
+    for (i, cam) in rig.cameras().iter().enumerate() {
+        for px in cam
+            .project_world_to_distorted_px(&points)
+            .into_iter()
+            .flatten()
+        {
+            let noisy = DistortedPx {
+                x: px.x + noise.sample(&mut rng),
+                y: px.y + noise.sample(&mut rng),
+            };
+            if !cam.intrinsics.contains(noisy) {
+                continue;
+            }
+            if let Ok(ray) = cam.ray_in_world(noisy) {
+                rays.push(RayObs {
+                    spotter_id: (i + 1) as u16,
+                    origin_m: ray.origin_m,
+                    direction: ray.direction,
+                });
+            }
+        }
+    }
+    rays
+}

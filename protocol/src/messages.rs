@@ -306,6 +306,10 @@ pub struct Debug {
 
 /// Every message the system exchanges.
 #[derive(Debug, Clone, PartialEq)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "Joints (about 350 bytes) is the hot message; boxing it would allocate every frame"
+)]
 #[cfg_attr(test, derive(Arbitrary))]
 pub enum Message {
     /// See [`Hello`].

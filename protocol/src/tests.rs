@@ -107,10 +107,7 @@ proptest! {
 
 #[test]
 fn header_layout_is_as_documented() {
-    let bytes = encode(&envelope(Message::Trigger(Trigger {
-        trigger_unix_ns: 7,
-    })))
-    .unwrap();
+    let bytes = encode(&envelope(Message::Trigger(Trigger { trigger_unix_ns: 7 }))).unwrap();
     assert_eq!(&bytes[0..4], b"MMKY");
     assert_eq!(&bytes[4..6], &1u16.to_le_bytes());
     assert_eq!(&bytes[6..8], &3u16.to_le_bytes(), "Trigger is type 3");
@@ -120,7 +117,11 @@ fn header_layout_is_as_documented() {
     assert_eq!(&bytes[16..24], &42u64.to_le_bytes(), "frame");
     assert_eq!(&bytes[24..32], &0x0123_4567_89ab_cdefu64.to_le_bytes());
     assert_eq!(&bytes[32..40], &1_700_000_000_000_000_000u64.to_le_bytes());
-    assert_eq!(&bytes[40..48], &7u64.to_le_bytes(), "fixed-width u64 payload");
+    assert_eq!(
+        &bytes[40..48],
+        &7u64.to_le_bytes(),
+        "fixed-width u64 payload"
+    );
     assert_eq!(bytes.len(), 48);
 }
 
@@ -193,7 +194,12 @@ fn error_payload_too_large_is_checked_before_reading() {
     let mut bytes = Vec::new();
     header.write_to(&mut bytes);
     assert_eq!(
-        decode(&bytes, &DecodeLimits { max_payload_bytes: 1000 }),
+        decode(
+            &bytes,
+            &DecodeLimits {
+                max_payload_bytes: 1000
+            }
+        ),
         Err(DecodeError::PayloadTooLarge {
             kind: MessageKind::Image,
             claimed: u32::MAX,

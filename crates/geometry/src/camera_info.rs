@@ -41,8 +41,8 @@ fn file_err(path: &Path, reason: impl Into<String>) -> GeometryError {
 /// Parses camera_info YAML text; `path` names it in errors. Returns the
 /// camera name and its intrinsics.
 pub fn parse_camera_info(path: &Path, text: &str) -> Result<(String, Intrinsics), GeometryError> {
-    let f: CameraInfoFile =
-        serde_yaml::from_str(text).map_err(|e| file_err(path, format!("not camera_info YAML: {e}")))?;
+    let f: CameraInfoFile = serde_yaml::from_str(text)
+        .map_err(|e| file_err(path, format!("not camera_info YAML: {e}")))?;
     if f.distortion_model != "plumb_bob" {
         return Err(file_err(
             path,
@@ -54,11 +54,17 @@ pub fn parse_camera_info(path: &Path, text: &str) -> Result<(String, Intrinsics)
     }
     let k = &f.camera_matrix;
     if k.rows != 3 || k.cols != 3 || k.data.len() != 9 {
-        return Err(file_err(path, "key `camera_matrix`: must be 3x3 with 9 values"));
+        return Err(file_err(
+            path,
+            "key `camera_matrix`: must be 3x3 with 9 values",
+        ));
     }
     let d = &f.distortion_coefficients;
     if d.rows * d.cols != 5 || d.data.len() != 5 {
-        return Err(file_err(path, "key `distortion_coefficients`: must hold 5 values (k1 k2 p1 p2 k3)"));
+        return Err(file_err(
+            path,
+            "key `distortion_coefficients`: must hold 5 values (k1 k2 p1 p2 k3)",
+        ));
     }
     if k.data[1].abs() > 1e-9 {
         return Err(file_err(path, "key `camera_matrix`: skew is not supported"));
@@ -108,13 +114,20 @@ pub fn camera_info_yaml(name: &str, intrinsics: &Intrinsics) -> String {
         projection_matrix: Some(Matrix {
             rows: 3,
             cols: 4,
-            data: vec![i.fx, 0.0, i.cx, 0.0, 0.0, i.fy, i.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+            data: vec![
+                i.fx, 0.0, i.cx, 0.0, 0.0, i.fy, i.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+            ],
         }),
     };
     serde_yaml::to_string(&f).unwrap_or_default()
 }
 
 /// Writes a camera_info YAML file.
-pub fn write_camera_info(path: &Path, name: &str, intrinsics: &Intrinsics) -> Result<(), GeometryError> {
-    std::fs::write(path, camera_info_yaml(name, intrinsics)).map_err(|e| file_err(path, e.to_string()))
+pub fn write_camera_info(
+    path: &Path,
+    name: &str,
+    intrinsics: &Intrinsics,
+) -> Result<(), GeometryError> {
+    std::fs::write(path, camera_info_yaml(name, intrinsics))
+        .map_err(|e| file_err(path, e.to_string()))
 }

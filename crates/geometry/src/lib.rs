@@ -17,12 +17,14 @@ mod camera_info;
 mod pose_file;
 mod rig;
 
-use nalgebra::{Isometry3, Matrix2, OMatrix, Point3, Translation3, U3, Unit, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{
+    Isometry3, Matrix2, OMatrix, Point3, Translation3, U3, Unit, UnitQuaternion, Vector2, Vector3,
+};
 use opencv_ros_camera::{Distortion, RosOpenCvIntrinsics};
 
 pub use camera_info::{camera_info_yaml, parse_camera_info, read_camera_info, write_camera_info};
 pub use pose_file::PoseFile;
-pub use rig::{BUILTIN_RIGS, CameraSpec, Rig, STUDIO_CENTRE_M, builtin_rig};
+pub use rig::{BUILTIN_RIGS, CameraSpec, Rig, STUDIO_CENTRE_M, builtin_rig, ring_rig};
 
 /// Errors of the geometry crate.
 #[derive(Debug, thiserror::Error)]
@@ -146,13 +148,22 @@ impl Intrinsics {
             }
         }
         if !(self.cx.is_finite() && self.cx > 0.0 && self.cx < f64::from(self.width_px)) {
-            return bad("cx", format!("must lie inside the image width, got {}", self.cx));
+            return bad(
+                "cx",
+                format!("must lie inside the image width, got {}", self.cx),
+            );
         }
         if !(self.cy.is_finite() && self.cy > 0.0 && self.cy < f64::from(self.height_px)) {
-            return bad("cy", format!("must lie inside the image height, got {}", self.cy));
+            return bad(
+                "cy",
+                format!("must lie inside the image height, got {}", self.cy),
+            );
         }
         if let Some(v) = self.distortion.iter().find(|v| !v.is_finite()) {
-            return bad("distortion", format!("coefficients must be finite, got {v}"));
+            return bad(
+                "distortion",
+                format!("coefficients must be finite, got {v}"),
+            );
         }
         Ok(())
     }
@@ -255,7 +266,11 @@ pub struct Camera {
 impl Camera {
     /// A camera with the given pose (`world_from_camera` maps camera-frame
     /// metres to world metres).
-    pub fn new(name: impl Into<String>, intrinsics: Intrinsics, world_from_camera: Isometry3<f64>) -> Self {
+    pub fn new(
+        name: impl Into<String>,
+        intrinsics: Intrinsics,
+        world_from_camera: Isometry3<f64>,
+    ) -> Self {
         let camera_from_world = world_from_camera.inverse();
         let extrinsics = cam_geom::ExtrinsicParameters::from_pose(&camera_from_world);
         Camera {
@@ -298,7 +313,10 @@ impl Camera {
     /// Projects world points to distorted pixels; `None` for points on or
     /// behind the camera plane. Points outside the image are returned too
     /// (check with [`Intrinsics::contains`]).
-    pub fn project_world_to_distorted_px(&self, points_world: &[Point3<f64>]) -> Vec<Option<DistortedPx>> {
+    pub fn project_world_to_distorted_px(
+        &self,
+        points_world: &[Point3<f64>],
+    ) -> Vec<Option<DistortedPx>> {
         if points_world.is_empty() {
             return Vec::new();
         }
@@ -328,7 +346,10 @@ impl Camera {
     }
 
     /// The direction in the camera frame (unit) for a distorted pixel.
-    pub fn direction_in_camera(&self, px: DistortedPx) -> Result<Unit<Vector3<f64>>, GeometryError> {
+    pub fn direction_in_camera(
+        &self,
+        px: DistortedPx,
+    ) -> Result<Unit<Vector3<f64>>, GeometryError> {
         let n = self.intrinsics.undistort(px)?;
         Ok(Unit::new_normalize(Vector3::new(n.x, n.y, 1.0)))
     }
@@ -363,7 +384,11 @@ pub fn world_from_camera_rotation(
     let z = forward.normalize();
     // Image x points right: forward x up. Looking straight up or down, use
     // world +Y as "up" instead so the pose stays defined.
-    let up = if z.z.abs() > 0.999_999 { Vector3::y() } else { Vector3::z() };
+    let up = if z.z.abs() > 0.999_999 {
+        Vector3::y()
+    } else {
+        Vector3::z()
+    };
     let x = z.cross(&up).normalize();
     let y = z.cross(&x);
     let m = nalgebra::Matrix3::from_columns(&[x, y, z]);

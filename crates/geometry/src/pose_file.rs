@@ -35,7 +35,12 @@ fn file_err(path: &Path, reason: impl Into<String>) -> GeometryError {
 
 impl PoseFile {
     /// A pose file for `world_from_camera` (metres).
-    pub fn new(world_from_camera: &Isometry3<f64>, reprojection_rms_px: f64, board: &str, square_mm: f64) -> Self {
+    pub fn new(
+        world_from_camera: &Isometry3<f64>,
+        reprojection_rms_px: f64,
+        board: &str,
+        square_mm: f64,
+    ) -> Self {
         let r = world_from_camera.rotation.to_rotation_matrix();
         let m = r.matrix();
         let t = world_from_camera.translation.vector * 1000.0;
@@ -56,8 +61,11 @@ impl PoseFile {
     /// world_from_camera in metres. Fails if the rotation is not a rotation.
     pub fn world_from_camera(&self) -> Result<Isometry3<f64>, String> {
         let r = self.rotation_world_from_camera;
-        let m = Matrix3::new(r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2]);
-        let orthonormal = (m * m.transpose() - Matrix3::identity()).norm() < 1e-6 && m.determinant() > 0.0;
+        let m = Matrix3::new(
+            r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
+        );
+        let orthonormal =
+            (m * m.transpose() - Matrix3::identity()).norm() < 1e-6 && m.determinant() > 0.0;
         if !orthonormal {
             return Err("key `rotation_world_from_camera`: not a rotation matrix".into());
         }
@@ -72,9 +80,10 @@ impl PoseFile {
     /// Reads a pose file.
     pub fn read(path: &Path) -> Result<PoseFile, GeometryError> {
         let text = std::fs::read_to_string(path).map_err(|e| file_err(path, e.to_string()))?;
-        let pose: PoseFile =
-            toml::from_str(&text).map_err(|e| file_err(path, e.to_string().trim_end().replace('\n', " ")))?;
-        pose.world_from_camera().map_err(|reason| file_err(path, reason))?;
+        let pose: PoseFile = toml::from_str(&text)
+            .map_err(|e| file_err(path, e.to_string().trim_end().replace('\n', " ")))?;
+        pose.world_from_camera()
+            .map_err(|reason| file_err(path, reason))?;
         Ok(pose)
     }
 

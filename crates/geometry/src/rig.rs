@@ -200,6 +200,12 @@ pub fn builtin_rig(name: &str) -> Result<Rig, GeometryError> {
             });
         }
     };
+    ring_rig(&format!("builtin:{name}"), count)
+}
+
+/// A ring of `count` cameras like the built-in rigs (used for larger
+/// studios in benches and tests).
+pub fn ring_rig(source_name: &str, count: u32) -> Result<Rig, GeometryError> {
     let radius_mm = 3000.0;
     let centre = [STUDIO_CENTRE_M[0] * 1000.0, STUDIO_CENTRE_M[1] * 1000.0];
     let specs = (0..count)
@@ -225,5 +231,5 @@ pub fn builtin_rig(name: &str) -> Result<Rig, GeometryError> {
             }
         })
         .collect();
-    Rig::from_specs(&format!("builtin:{name}"), specs)
+    Rig::from_specs(source_name, specs)
 }

@@ -52,12 +52,11 @@ proptest! {
     fn point_lies_on_its_pixels_ray(x in -1.0f64..2.0, y in -1.0f64..2.0, z in 0.0f64..2.2) {
         let camera = cam();
         let p = Point3::new(x, y, z);
-        if let Some(px) = camera.project_point(&p) {
-            if camera.intrinsics.contains(px) {
+        if let Some(px) = camera.project_point(&p)
+            && camera.intrinsics.contains(px) {
                 let ray = camera.ray_in_world(px).unwrap();
                 prop_assert!(ray.distance_to(&p) < 1e-9);
             }
-        }
     }
 
     /// Our distortion (used by the Newton step) is opencv-ros-camera's.
@@ -67,7 +66,7 @@ proptest! {
         let ours = i.distort(UndistortedNormalized { x, y });
         let ros = i.to_ros();
         let und = opencv_ros_camera::UndistortedPixels {
-            data: nalgebra::OMatrix::<f64, nalgebra::U1, nalgebra::U2>::new(i.fx * x + i.cx, i.fy * y + i.cy),
+            data: OMatrix::<f64, nalgebra::U1, nalgebra::U2>::new(i.fx * x + i.cx, i.fy * y + i.cy),
         };
         let theirs = ros.distort(&und);
         prop_assert!((ours.x - theirs.data[(0, 0)]).abs() < 1e-9);
@@ -79,7 +78,10 @@ proptest! {
 fn undistortion_converges_over_the_whole_image() {
     for intrinsics in [cam().intrinsics, wide_intrinsics()] {
         let mut worst = 0.0f64;
-        let (w, h) = (f64::from(intrinsics.width_px), f64::from(intrinsics.height_px));
+        let (w, h) = (
+            f64::from(intrinsics.width_px),
+            f64::from(intrinsics.height_px),
+        );
         let steps = 200;
         for i in 0..=steps {
             for j in 0..=steps {
@@ -103,7 +105,9 @@ fn opencv_fixed_point_with_five_steps_is_not_enough() {
     let i = wide_intrinsics();
     let corner = DistortedPx { x: 0.0, y: 0.0 };
     let ros = i.to_ros();
-    let d = cam_geom::Pixels::new(nalgebra::OMatrix::<f64, nalgebra::U1, nalgebra::U2>::new(corner.x, corner.y));
+    let d = cam_geom::Pixels::new(OMatrix::<f64, nalgebra::U1, nalgebra::U2>::new(
+        corner.x, corner.y,
+    ));
     let und = ros.undistort(&d);
     let theirs = UndistortedNormalized {
         x: (und.data[(0, 0)] - i.cx) / i.fx,
@@ -117,7 +121,14 @@ fn opencv_fixed_point_with_five_steps_is_not_enough() {
 fn camera_axes_follow_opencv_convention() {
     // A camera on the -X side looking along +X: image right is world -Y,
     // image down is world -Z.
-    let c = Camera::looking_at("c", cam().intrinsics, Point3::new(-3.0, 0.0, 1.0), Point3::new(0.0, 0.0, 1.0), 0.0).unwrap();
+    let c = Camera::looking_at(
+        "c",
+        cam().intrinsics,
+        Point3::new(-3.0, 0.0, 1.0),
+        Point3::new(0.0, 0.0, 1.0),
+        0.0,
+    )
+    .unwrap();
     let r = c.world_from_camera().rotation;
     assert!((r * Vector3::x() - -Vector3::y()).norm() < 1e-12);
     assert!((r * Vector3::y() - -Vector3::z()).norm() < 1e-12);
@@ -147,7 +158,14 @@ fn roll_rotates_about_the_optical_axis() {
 
 #[test]
 fn looking_straight_down_is_defined() {
-    let c = Camera::looking_at("d", cam().intrinsics, Point3::new(0.0, 0.0, 3.0), Point3::origin(), 0.0).unwrap();
+    let c = Camera::looking_at(
+        "d",
+        cam().intrinsics,
+        Point3::new(0.0, 0.0, 3.0),
+        Point3::origin(),
+        0.0,
+    )
+    .unwrap();
     let px = c.project_point(&Point3::origin()).unwrap();
     assert!((px.x - c.intrinsics.cx).abs() < 1e-9 && (px.y - c.intrinsics.cy).abs() < 1e-9);
 }
@@ -187,12 +205,33 @@ fn rig_errors_name_the_key() {
     let cases = [
         (minimal_camera("colour = 1\n"), "colour"),
         (minimal_camera("").replace("fx = 500.0", "fx = 0.0"), "`fx`"),
-        (minimal_camera("").replace("width = 640", "width = 0"), "`width`"),
-        (minimal_camera("").replace("cx = 320.0", "cx = 900.0"), "`cx`"),
-        (minimal_camera("").replace("look_at = [0.0, 0.0, 1000.0]", "look_at = [0.0, -3000.0, 2000.0]"), "`look_at`"),
-        (minimal_camera("").replace("distortion = [0.0, 0.0, 0.0, 0.0, 0.0]", "distortion = [0.0, 0.0]"), "distortion"),
+        (
+            minimal_camera("").replace("width = 640", "width = 0"),
+            "`width`",
+        ),
+        (
+            minimal_camera("").replace("cx = 320.0", "cx = 900.0"),
+            "`cx`",
+        ),
+        (
+            minimal_camera("").replace(
+                "look_at = [0.0, 0.0, 1000.0]",
+                "look_at = [0.0, -3000.0, 2000.0]",
+            ),
+            "`look_at`",
+        ),
+        (
+            minimal_camera("").replace(
+                "distortion = [0.0, 0.0, 0.0, 0.0, 0.0]",
+                "distortion = [0.0, 0.0]",
+            ),
+            "distortion",
+        ),
         (minimal_camera("").replace("fy = 500.0\n", ""), "fy"),
-        (format!("{}{}", minimal_camera(""), minimal_camera("")), "same name"),
+        (
+            format!("{}{}", minimal_camera(""), minimal_camera("")),
+            "same name",
+        ),
         (String::new(), "camera"),
     ];
     for (text, needle) in cases {
@@ -219,9 +258,13 @@ fn camera_info_round_trip_and_errors() {
     assert_eq!(theirs.intrinsics.fx(), i.fx);
     assert_eq!(theirs.width, 1640);
     let bad = text.replace("plumb_bob", "equidistant");
-    let err = parse_camera_info(Path::new("c.yaml"), &bad).unwrap_err().to_string();
+    let err = parse_camera_info(Path::new("c.yaml"), &bad)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("distortion_model"), "{err}");
-    let err = parse_camera_info(Path::new("c.yaml"), "image_width: [").unwrap_err().to_string();
+    let err = parse_camera_info(Path::new("c.yaml"), "image_width: [")
+        .unwrap_err()
+        .to_string();
     assert!(err.starts_with("c.yaml: not camera_info YAML"), "{err}");
 }
 

@@ -90,7 +90,11 @@ impl Assembler {
 
     /// The spotters whose rays are used.
     pub fn expected(&self) -> BTreeSet<u16> {
-        self.spotters.iter().filter(|(_, c)| **c).map(|(id, _)| *id).collect()
+        self.spotters
+            .iter()
+            .filter(|(_, c)| **c)
+            .map(|(id, _)| *id)
+            .collect()
     }
 
     /// Whether every registered spotter is calibrated (and there is one).
@@ -116,7 +120,13 @@ impl Assembler {
     }
 
     /// Adds one spotter's rays for `frame`.
-    pub fn add(&mut self, spotter_id: u16, frame: u64, rays: &[mimikry_protocol::Ray], now: Duration) -> Added {
+    pub fn add(
+        &mut self,
+        spotter_id: u16,
+        frame: u64,
+        rays: &[mimikry_protocol::Ray],
+        now: Duration,
+    ) -> Added {
         if self.spotters.get(&spotter_id) != Some(&true) {
             self.counters.unregistered_rays += rays.len() as u64;
             return Added::Unregistered;
@@ -136,7 +146,10 @@ impl Assembler {
         for r in rays {
             let d = Vector3::from(r.direction);
             let o = Point3::from(r.origin_m);
-            if !(d.iter().all(|v| v.is_finite()) && o.iter().all(|v| v.is_finite()) && d.norm() > 1e-9) {
+            if !(d.iter().all(|v| v.is_finite())
+                && o.iter().all(|v| v.is_finite())
+                && d.norm() > 1e-9)
+            {
                 self.counters.invalid_rays += 1;
                 continue;
             }
@@ -251,7 +264,10 @@ mod tests {
         // Frame 2 is complete but waits for frame 1's deadline.
         assert!(a.poll(7 * MS, 10 * MS).is_empty());
         let f = a.poll(10 * MS, 10 * MS);
-        assert_eq!(f.iter().map(|f| (f.frame, f.complete)).collect::<Vec<_>>(), vec![(1, false), (2, true)]);
+        assert_eq!(
+            f.iter().map(|f| (f.frame, f.complete)).collect::<Vec<_>>(),
+            vec![(1, false), (2, true)]
+        );
         assert_eq!(a.counters().partial_frames, 1);
     }
 

@@ -60,19 +60,23 @@ pub struct IntersectConfig {
     pub volume_min_m: [f64; 3],
     /// Capture volume (world metres), upper corner.
     pub volume_max_m: [f64; 3],
+    /// Intersections nearer than this to a camera are ignored, metres.
+    pub min_range_m: f64,
 }
 
 impl Default for IntersectConfig {
-    /// Thesis thresholds, least-squares positions, a volume of 8 x 8 m
-    /// around the studio and from 10 cm below the floor to 2.6 m.
+    /// Thesis thresholds, least-squares positions, a volume of 4 x 4 m
+    /// around the built-in rigs' studio centre (0.605, 0.4235) from 10 cm
+    /// below the floor to 2.5 m, nothing nearer than 30 cm to a camera.
     fn default() -> Self {
         IntersectConfig {
             threeway_threshold_m: 0.01,
             merge_distance_m: 0.01,
             twoway_threshold_m: 0.007,
             estimate: PointEstimate::LeastSquares,
-            volume_min_m: [-3.4, -3.6, -0.1],
-            volume_max_m: [4.6, 4.4, 2.6],
+            volume_min_m: [-1.395, -1.5765, -0.1],
+            volume_max_m: [2.605, 2.4235, 2.5],
+            min_range_m: 0.3,
         }
     }
 }
@@ -148,13 +152,27 @@ fn inside(p: &Point3<f64>, cfg: &IntersectConfig) -> bool {
 }
 
 fn accept(rays: &[RayObs], i: usize, j: usize, cfg: &IntersectConfig) -> Option<Pair> {
+    let limit = cfg.threeway_threshold_m.max(cfg.twoway_threshold_m);
+    // Cheap rejection first: the distance of the two lines is |w . (d1 x d2)| / |d1 x d2|.
+    let c = rays[i].direction.cross(&rays[j].direction);
+    let c2 = c.norm_squared();
+    if c2 >= 1e-14 {
+        let w = rays[j].origin_m - rays[i].origin_m;
+        let line_distance = w.dot(&c).abs() / c2.sqrt();
+        if line_distance > limit * 1.001 {
+            return None;
+        }
+    }
     let ap = approach(&rays[i], &rays[j])?;
-    (ap.t1 > 0.0 && ap.t2 > 0.0 && ap.distance < cfg.threeway_threshold_m.max(cfg.twoway_threshold_m) && inside(&ap.midpoint, cfg))
-        .then_some(Pair {
-            a: i.min(j),
-            b: i.max(j),
-            approach: ap,
-        })
+    (ap.t1 > cfg.min_range_m
+        && ap.t2 > cfg.min_range_m
+        && ap.distance < limit
+        && inside(&ap.midpoint, cfg))
+    .then_some(Pair {
+        a: i.min(j),
+        b: i.max(j),
+        approach: ap,
+    })
 }
 
 /// The thesis's enumeration: every pair of rays from different spotters.
@@ -162,10 +180,10 @@ pub fn pairs_reference(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
     let mut out = Vec::new();
     for i in 0..rays.len() {
         for j in i + 1..rays.len() {
-            if rays[i].spotter_id != rays[j].spotter_id {
-                if let Some(p) = accept(rays, i, j, cfg) {
-                    out.push(p);
-                }
+            if rays[i].spotter_id != rays[j].spotter_id
+                && let Some(p) = accept(rays, i, j, cfg)
+            {
+                out.push(p);
             }
         }
     }
@@ -217,8 +235,12 @@ pub fn pairs_production(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
             let oa = rays[a_rays[0]].origin_m;
             let ob = rays[b_rays[0]].origin_m;
             let base = ob - oa;
-            let same_origins = a_rays.iter().all(|&i| (rays[i].origin_m - oa).norm() < 1e-9)
-                && b_rays.iter().all(|&i| (rays[i].origin_m - ob).norm() < 1e-9);
+            let same_origins = a_rays
+                .iter()
+                .all(|&i| (rays[i].origin_m - oa).norm() < 1e-9)
+                && b_rays
+                    .iter()
+                    .all(|&i| (rays[i].origin_m - ob).norm() < 1e-9);
             if base.norm() < 1e-6 || !same_origins {
                 // Degenerate geometry: test every pair, as the reference does.
                 for &i in a_rays {
@@ -231,7 +253,11 @@ pub fn pairs_production(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
                 continue;
             }
             let u = base.normalize();
-            let e1 = if u.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            let e1 = if u.x.abs() < 0.9 {
+                Vector3::x()
+            } else {
+                Vector3::y()
+            };
             let e1 = (e1 - u * e1.dot(&u)).normalize();
             let e2 = u.cross(&e1);
             let angle = |v: &Vector3<f64>| v.dot(&e2).atan2(v.dot(&e1));
@@ -240,12 +266,18 @@ pub fn pairs_production(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
             angles_b.sort_by(|x, y| x.0.total_cmp(&y.0));
             for &i in a_rays {
                 let da = rays[i].direction.into_inner();
-                let Some((t_in, _)) = box_span(&oa, &da, &lo, &hi) else { continue };
+                let Some((t_in, _)) = box_span(&oa, &da, &lo, &hi) else {
+                    continue;
+                };
                 // Distance of the ray's points from the baseline grows with t.
                 let sin_alpha = da.cross(&u).norm();
-                let rho_min = t_in * sin_alpha;
+                let rho_min = t_in.max(cfg.min_range_m - d) * sin_alpha;
                 let theta = angle(&da);
-                let window = if rho_min > d { (d / rho_min).asin() } else { std::f64::consts::PI };
+                let window = if rho_min > d {
+                    (d / rho_min).asin()
+                } else {
+                    std::f64::consts::PI
+                };
                 let mut test = |j: usize| {
                     if let Some(p) = accept(rays, i, j, cfg) {
                         out.push(p);
@@ -258,9 +290,18 @@ pub fn pairs_production(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
                 // The window [theta - w, theta + w], wrapped around +-pi.
                 let mut ranges = vec![(theta - window, theta + window)];
                 if theta - window < -std::f64::consts::PI {
-                    ranges = vec![(-std::f64::consts::PI, theta + window), (theta - window + std::f64::consts::TAU, std::f64::consts::PI)];
+                    ranges = vec![
+                        (-std::f64::consts::PI, theta + window),
+                        (theta - window + std::f64::consts::TAU, std::f64::consts::PI),
+                    ];
                 } else if theta + window > std::f64::consts::PI {
-                    ranges = vec![(theta - window, std::f64::consts::PI), (-std::f64::consts::PI, theta + window - std::f64::consts::TAU)];
+                    ranges = vec![
+                        (theta - window, std::f64::consts::PI),
+                        (
+                            -std::f64::consts::PI,
+                            theta + window - std::f64::consts::TAU,
+                        ),
+                    ];
                 }
                 for (lo_a, hi_a) in ranges {
                     let start = angles_b.partition_point(|x| x.0 < lo_a);
@@ -290,11 +331,11 @@ pub fn least_squares_point(rays: &[RayObs], indices: &[usize]) -> Option<Point3<
     m.try_inverse().map(|inv| Point3::from(inv * v))
 }
 
-/// Builds threeway and twoway points from the meeting pairs (shared by both methods).
-pub fn intersections_from_pairs(rays: &[RayObs], pairs: &[Pair], cfg: &IntersectConfig) -> Intersections {
-    let thr = cfg.threeway_threshold_m;
-    // Per ray: its intersections (t on this ray, point, other ray), sorted by t.
-    let mut lists: Vec<Vec<(f64, Point3<f64>, usize)>> = vec![Vec::new(); rays.len()];
+/// A ray's intersections: (t on this ray, midpoint, other ray), sorted by t.
+type RayLists = Vec<Vec<(f64, Point3<f64>, usize)>>;
+
+fn ray_lists(rays: &[RayObs], pairs: &[Pair], thr: f64) -> RayLists {
+    let mut lists: RayLists = vec![Vec::new(); rays.len()];
     for p in pairs.iter().filter(|p| p.approach.distance < thr) {
         lists[p.a].push((p.approach.t1, p.approach.midpoint, p.b));
         lists[p.b].push((p.approach.t2, p.approach.midpoint, p.a));
@@ -302,68 +343,88 @@ pub fn intersections_from_pairs(rays: &[RayObs], pairs: &[Pair], cfg: &Intersect
     for l in &mut lists {
         l.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.2.cmp(&y.2)));
     }
-    // Threeway triples: on ray r, two intersections with rays of two other
-    // spotters within the threshold, and those two rays meeting there too.
-    let mut triples: Vec<(Point3<f64>, [usize; 3])> = Vec::new();
-    for (r, list) in lists.iter().enumerate() {
-        for x in 0..list.len() {
-            for y in x + 1..list.len() {
-                let (t1, p1, s1) = list[x];
-                let (t2, p2, s2) = list[y];
-                // Midpoints lie within thr/2 of the ray, so their t values
-                // differ by at most their distance plus thr.
-                if t2 - t1 > 2.0 * thr {
-                    break;
-                }
-                let (sp_r, sp1, sp2) = (rays[r].spotter_id, rays[s1].spotter_id, rays[s2].spotter_id);
-                if sp1 == sp2 || sp1 == sp_r || sp2 == sp_r || (p1 - p2).norm() >= thr {
-                    continue;
-                }
-                // Each triple is found from its lowest ray only.
-                if r > s1 || r > s2 {
-                    continue;
-                }
-                let Some(ap) = approach(&rays[s1], &rays[s2]) else { continue };
-                if ap.distance >= thr || (ap.midpoint - p1).norm() >= thr || (ap.midpoint - p2).norm() >= thr {
-                    continue;
-                }
-                let c = Point3::from((p1.coords + p2.coords + ap.midpoint.coords) / 3.0);
-                let mut ids = [r, s1, s2];
-                ids.sort_unstable();
-                triples.push((c, ids));
+    lists
+}
+
+/// Candidate triples on ray `r`: two of its intersections, with rays of two
+/// other spotters, within the threshold of each other; `r` is the lowest
+/// index of the three, so each triple is seen once. Calls `f(p1, p2, s1, s2)`.
+fn candidate_triples(
+    rays: &[RayObs],
+    lists: &RayLists,
+    r: usize,
+    thr: f64,
+    mut f: impl FnMut(Point3<f64>, Point3<f64>, usize, usize),
+) {
+    let list = &lists[r];
+    for x in 0..list.len() {
+        let (t1, p1, s1) = list[x];
+        if s1 < r {
+            continue;
+        }
+        for &(t2, p2, s2) in &list[x + 1..] {
+            // Midpoints lie within thr/2 of the ray, so their t values
+            // differ by at most their distance plus thr.
+            if t2 - t1 > 2.0 * thr {
+                break;
             }
+            if s2 < r {
+                continue;
+            }
+            let (sp_r, sp1, sp2) = (rays[r].spotter_id, rays[s1].spotter_id, rays[s2].spotter_id);
+            if sp1 == sp2 || sp1 == sp_r || sp2 == sp_r || (p1 - p2).norm() >= thr {
+                continue;
+            }
+            f(p1, p2, s1, s2);
         }
     }
-    triples.sort_by(|a, b| a.1.cmp(&b.1));
-    triples.dedup_by(|a, b| a.1 == b.1);
-    // Merge threeway points closer than the merge distance.
-    struct Cluster {
-        sum: Vector3<f64>,
-        n: usize,
-        rays: Vec<usize>,
+}
+
+/// The third side of a triple: the two other rays meet there too. Returns
+/// the triple's point (centroid of the three midpoints).
+fn confirm_triple(
+    rays: &[RayObs],
+    p1: Point3<f64>,
+    p2: Point3<f64>,
+    s1: usize,
+    s2: usize,
+    thr: f64,
+) -> Option<Point3<f64>> {
+    let ap = approach(&rays[s1], &rays[s2])?;
+    if ap.distance >= thr || (ap.midpoint - p1).norm() >= thr || (ap.midpoint - p2).norm() >= thr {
+        return None;
     }
-    let mut clusters: Vec<Cluster> = Vec::new();
-    for (c, ids) in &triples {
-        let hit = clusters
-            .iter_mut()
-            .find(|k| (k.sum / k.n as f64 - c.coords).norm() < cfg.merge_distance_m);
-        match hit {
-            Some(k) => {
-                k.sum += c.coords;
-                k.n += 1;
-                k.rays.extend_from_slice(ids);
-            }
-            None => clusters.push(Cluster {
-                sum: c.coords,
-                n: 1,
-                rays: ids.to_vec(),
-            }),
-        }
+    Some(Point3::from(
+        (p1.coords + p2.coords + ap.midpoint.coords) / 3.0,
+    ))
+}
+
+/// A merged threeway point under construction.
+#[derive(Debug, Clone)]
+struct Cluster {
+    sum: Vector3<f64>,
+    n: usize,
+    rays: Vec<usize>,
+}
+
+impl Cluster {
+    fn centroid(&self) -> Vector3<f64> {
+        self.sum / self.n as f64
     }
+}
+
+/// Final points from the merged clusters, and the twoway points from the
+/// rays no threeway point used (shared by both methods).
+fn finish(
+    rays: &[RayObs],
+    pairs: &[Pair],
+    clusters: Vec<Cluster>,
+    cfg: &IntersectConfig,
+) -> Intersections {
     let mut used = vec![false; rays.len()];
     let mut threeway = Vec::with_capacity(clusters.len());
     for k in clusters {
-        let centroid = Point3::from(k.sum / k.n as f64);
+        let centroid = Point3::from(k.centroid());
         let mut ids = k.rays;
         ids.sort_unstable();
         ids.dedup();
@@ -372,7 +433,12 @@ pub fn intersections_from_pairs(rays: &[RayObs], pairs: &[Pair], cfg: &Intersect
             let v = centroid - rays[i].origin_m;
             (v - rays[i].direction.into_inner() * v.dot(&rays[i].direction)).norm()
         };
-        ids.sort_by(|&x, &y| rays[x].spotter_id.cmp(&rays[y].spotter_id).then(dist(x).total_cmp(&dist(y))));
+        ids.sort_by(|&x, &y| {
+            rays[x]
+                .spotter_id
+                .cmp(&rays[y].spotter_id)
+                .then(dist(x).total_cmp(&dist(y)))
+        });
         ids.dedup_by(|x, y| rays[*x].spotter_id == rays[*y].spotter_id);
         ids.sort_unstable();
         let position_m = match cfg.estimate {
@@ -382,7 +448,10 @@ pub fn intersections_from_pairs(rays: &[RayObs], pairs: &[Pair], cfg: &Intersect
         for &i in &ids {
             used[i] = true;
         }
-        threeway.push(Point { position_m, rays: ids });
+        threeway.push(Point {
+            position_m,
+            rays: ids,
+        });
     }
     let twoway = pairs
         .iter()
@@ -395,16 +464,149 @@ pub fn intersections_from_pairs(rays: &[RayObs], pairs: &[Pair], cfg: &Intersect
     Intersections { threeway, twoway }
 }
 
+/// The thesis's threeway step, straightforwardly: every triple, then each
+/// merged into the first point whose running centroid lies within the merge
+/// distance (a scan over all points so far).
+pub fn intersections_from_pairs(
+    rays: &[RayObs],
+    pairs: &[Pair],
+    cfg: &IntersectConfig,
+) -> Intersections {
+    let thr = cfg.threeway_threshold_m;
+    let lists = ray_lists(rays, pairs, thr);
+    let mut triples: Vec<(Point3<f64>, [usize; 3])> = Vec::new();
+    for r in 0..rays.len() {
+        candidate_triples(rays, &lists, r, thr, |p1, p2, s1, s2| {
+            if let Some(c) = confirm_triple(rays, p1, p2, s1, s2, thr) {
+                let mut ids = [r, s1, s2];
+                ids.sort_unstable();
+                triples.push((c, ids));
+            }
+        });
+    }
+    triples.sort_by_key(|a| a.1);
+    let mut clusters: Vec<Cluster> = Vec::new();
+    for (c, ids) in &triples {
+        match clusters
+            .iter_mut()
+            .find(|k| (k.centroid() - c.coords).norm() < cfg.merge_distance_m)
+        {
+            Some(k) => {
+                k.sum += c.coords;
+                k.n += 1;
+                k.rays.extend_from_slice(ids);
+            }
+            None => clusters.push(Cluster {
+                sum: c.coords,
+                n: 1,
+                rays: ids.to_vec(),
+            }),
+        }
+    }
+    finish(rays, pairs, clusters, cfg)
+}
+
+/// The production threeway step: the same triples and merging, but a triple
+/// whose three rays already belong to one point is not confirmed again (it
+/// adds no ray), and points are found through a grid of merge-distance
+/// cells instead of a scan. With least-squares positions the points equal
+/// the reference's; with centroids they differ by far less than the noise.
+pub fn intersections_from_pairs_fast(
+    rays: &[RayObs],
+    pairs: &[Pair],
+    cfg: &IntersectConfig,
+) -> Intersections {
+    use std::collections::HashMap;
+    let thr = cfg.threeway_threshold_m;
+    let d = cfg.merge_distance_m;
+    let lists = ray_lists(rays, pairs, thr);
+    let mut clusters: Vec<Cluster> = Vec::new();
+    // Clusters of each ray, and clusters by the cell of their first centroid.
+    let mut of_ray: Vec<Vec<usize>> = vec![Vec::new(); rays.len()];
+    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+    let cell = |p: &Vector3<f64>| {
+        [
+            (p.x / d).floor() as i64,
+            (p.y / d).floor() as i64,
+            (p.z / d).floor() as i64,
+        ]
+    };
+    // Triples in the reference's order (sorted by their ray indices).
+    let mut candidates: Vec<([usize; 3], Point3<f64>, Point3<f64>)> = Vec::new();
+    for r in 0..rays.len() {
+        candidate_triples(rays, &lists, r, thr, |p1, p2, s1, s2| {
+            let mut ids = [r, s1, s2];
+            ids.sort_unstable();
+            // Keep (p1, p2) in the orientation of the sorted ids.
+            let (pa, pb) = if s1 < s2 { (p1, p2) } else { (p2, p1) };
+            candidates.push((ids, pa, pb));
+        });
+    }
+    candidates.sort_by_key(|a| a.0);
+    candidates.dedup_by(|a, b| a.0 == b.0);
+    for (ids, pa, pb) in candidates {
+        let [r, s1, s2] = ids;
+        let known = of_ray[r]
+            .iter()
+            .any(|k| of_ray[s1].contains(k) && of_ray[s2].contains(k));
+        if known {
+            continue;
+        }
+        let Some(c) = confirm_triple(rays, pa, pb, s1, s2, thr) else {
+            continue;
+        };
+        let home = cell(&c.coords);
+        let mut found: Option<usize> = None;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(ks) = grid.get(&[home[0] + dx, home[1] + dy, home[2] + dz]) {
+                        for &k in ks {
+                            if (clusters[k].centroid() - c.coords).norm() < d
+                                && found.is_none_or(|f| k < f)
+                            {
+                                found = Some(k);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let k = match found {
+            Some(k) => {
+                clusters[k].sum += c.coords;
+                clusters[k].n += 1;
+                clusters[k].rays.extend_from_slice(&ids);
+                k
+            }
+            None => {
+                clusters.push(Cluster {
+                    sum: c.coords,
+                    n: 1,
+                    rays: ids.to_vec(),
+                });
+                grid.entry(home).or_default().push(clusters.len() - 1);
+                clusters.len() - 1
+            }
+        };
+        for i in ids {
+            if !of_ray[i].contains(&k) {
+                of_ray[i].push(k);
+            }
+        }
+    }
+    finish(rays, pairs, clusters, cfg)
+}
+
 /// Threeway and twoway points of one frame's rays.
 pub fn intersect(rays: &[RayObs], cfg: &IntersectConfig, method: Method) -> Intersections {
-    let pairs = match method {
-        Method::Reference => pairs_reference(rays, cfg),
+    match method {
+        Method::Reference => intersections_from_pairs(rays, &pairs_reference(rays, cfg), cfg),
         Method::Production => {
-            let mut p = pairs_production(rays, cfg);
-            // Same order as the reference, so the shared steps agree exactly.
-            p.sort_by_key(|p| (p.a, p.b));
-            p
+            let mut pairs = pairs_production(rays, cfg);
+            // The reference's order, so the twoway points come out alike.
+            pairs.sort_by_key(|p| (p.a, p.b));
+            intersections_from_pairs_fast(rays, &pairs, cfg)
         }
-    };
-    intersections_from_pairs(rays, &pairs, cfg)
+    }
 }

@@ -114,7 +114,11 @@ impl Processor {
     /// Processes one assembled frame.
     pub fn process(&mut self, frame: u64, rays: &[RayObs]) -> FrameOutput {
         let intersections = intersect::intersect(rays, &self.config.intersect, self.method);
-        let three: Vec<Point3<f64>> = intersections.threeway.iter().map(|p| p.position_m).collect();
+        let three: Vec<Point3<f64>> = intersections
+            .threeway
+            .iter()
+            .map(|p| p.position_m)
+            .collect();
         let two: Vec<Point3<f64>> = intersections.twoway.iter().map(|p| p.position_m).collect();
         let mut measured = [false; 13];
         let mut match_failure = None;
@@ -123,7 +127,11 @@ impl Processor {
             TrackingState::Matching => match matching::match_tpose(&three, &self.config.matching) {
                 Ok(ids) => {
                     let pose = ids.map(|i| three[i]);
-                    self.tracker = Some(Tracker::new(self.config.tracking, Skeleton::from_pose(&pose), pose));
+                    self.tracker = Some(Tracker::new(
+                        self.config.tracking,
+                        Skeleton::from_pose(&pose),
+                        pose,
+                    ));
                     self.last = pose.map(Some);
                     measured = [true; 13];
                     self.state = TrackingState::Tracking;
@@ -137,14 +145,15 @@ impl Processor {
                     // seen and the skeleton fits another assignment, it wins
                     // (labels gone wrong while the actor was half out of
                     // view are put right).
-                    if frame % 30 == 0 && three.len() >= 13 {
+                    if frame.is_multiple_of(30) && three.len() >= 13 {
                         let tolerance = self.config.tracking.segment_tolerance_m;
-                        if let Some(pose) = tracking::reacquire(&three, &t.skeleton, tolerance) {
-                            if pose.iter().all(|p| p.is_some()) && !t.agrees_with_pose(&pose) {
-                                t.resume(pose);
-                                step.positions = *t.positions();
-                                step.measured = [true; 13];
-                            }
+                        if let Some(pose) = tracking::reacquire(&three, &t.skeleton, tolerance)
+                            && pose.iter().all(|p| p.is_some())
+                            && !t.agrees_with_pose(&pose)
+                        {
+                            t.resume(pose);
+                            step.positions = *t.positions();
+                            step.measured = [true; 13];
                         }
                     }
                     measured = step.measured;
@@ -173,10 +182,15 @@ impl Processor {
                         }
                     }
                     self.state = TrackingState::Tracking;
-                } else if let (Ok(ids), Some(t)) = (matching::match_tpose(&three, &self.config.matching), &mut self.tracker) {
+                } else if let (Ok(ids), Some(t)) = (
+                    matching::match_tpose(&three, &self.config.matching),
+                    &mut self.tracker,
+                ) {
                     // A T-pose works as well, if it is the same actor.
                     let pose = ids.map(|i| three[i]);
-                    if t.skeleton.agrees_with(&pose, tolerance) && tracking::plausible(&pose.map(Some), &t.skeleton, tolerance) {
+                    if t.skeleton.agrees_with(&pose, tolerance)
+                        && tracking::plausible(&pose.map(Some), &t.skeleton, tolerance)
+                    {
                         t.resume(pose.map(Some));
                         self.last = pose.map(Some);
                         measured = [true; 13];

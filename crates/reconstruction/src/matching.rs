@@ -81,7 +81,10 @@ fn axis_angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     if na < 1e-9 || nb < 1e-9 {
         return 90.0;
     }
-    (a.dot(&b).abs() / (na * nb)).clamp(0.0, 1.0).acos().to_degrees()
+    (a.dot(&b).abs() / (na * nb))
+        .clamp(0.0, 1.0)
+        .acos()
+        .to_degrees()
 }
 
 /// Signed area of triangle (c, f, s) seen from above (Z up): positive when s
@@ -145,7 +148,9 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
     let knee_cands: Vec<usize> = by_height
         .iter()
         .copied()
-        .filter(|&i| in_cylinder(i) && !taken[i] && z(i) > feet_top && z(i) <= cfg.knee_max_height_m)
+        .filter(|&i| {
+            in_cylinder(i) && !taken[i] && z(i) > feet_top && z(i) <= cfg.knee_max_height_m
+        })
         .collect();
     let mut knees = None;
     'k: for (x, &i) in knee_cands.iter().enumerate() {
@@ -167,16 +172,21 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
         .copied()
         .filter(|&i| in_cylinder(i) && !taken[i] && z(i) > knee_top)
         .collect();
-    let arm_step = |from: usize, away: Vector3<f64>, taken: &[bool], exclude: &[usize]| -> Option<usize> {
-        (0..n)
-            .filter(|&j| !taken[j] && !exclude.contains(&j))
-            .filter(|&j| (z(j) - z(from)).abs() <= cfg.arm_height_tolerance_m)
-            .filter(|&j| {
-                let v = points[j] - points[from];
-                v.dot(&away) > 0.0 && axis_angle_deg(&v, &feet_axis) <= cfg.axis_tolerance_deg
-            })
-            .min_by(|&a, &b| (points[a] - points[from]).norm().total_cmp(&(points[b] - points[from]).norm()))
-    };
+    let arm_step =
+        |from: usize, away: Vector3<f64>, taken: &[bool], exclude: &[usize]| -> Option<usize> {
+            (0..n)
+                .filter(|&j| !taken[j] && !exclude.contains(&j))
+                .filter(|&j| (z(j) - z(from)).abs() <= cfg.arm_height_tolerance_m)
+                .filter(|&j| {
+                    let v = points[j] - points[from];
+                    v.dot(&away) > 0.0 && axis_angle_deg(&v, &feet_axis) <= cfg.axis_tolerance_deg
+                })
+                .min_by(|&a, &b| {
+                    (points[a] - points[from])
+                        .norm()
+                        .total_cmp(&(points[b] - points[from]).norm())
+                })
+        };
     let mut arms = None;
     'arms: for (x, &s1) in shoulder_cands.iter().enumerate() {
         for &s2 in &shoulder_cands[x + 1..] {
@@ -185,10 +195,19 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
             }
             let out1 = points[s1] - points[s2];
             let out2 = -out1;
-            let Some(e1) = arm_step(s1, out1, &taken, &[s1, s2]) else { continue };
-            let Some(e2) = arm_step(s2, out2, &taken, &[s1, s2, e1]) else { continue };
-            let Some(h1) = arm_step(e1, points[e1] - points[s1], &taken, &[s1, s2, e1, e2]) else { continue };
-            let Some(h2) = arm_step(e2, points[e2] - points[s2], &taken, &[s1, s2, e1, e2, h1]) else { continue };
+            let Some(e1) = arm_step(s1, out1, &taken, &[s1, s2]) else {
+                continue;
+            };
+            let Some(e2) = arm_step(s2, out2, &taken, &[s1, s2, e1]) else {
+                continue;
+            };
+            let Some(h1) = arm_step(e1, points[e1] - points[s1], &taken, &[s1, s2, e1, e2]) else {
+                continue;
+            };
+            let Some(h2) = arm_step(e2, points[e2] - points[s2], &taken, &[s1, s2, e1, e2, h1])
+            else {
+                continue;
+            };
             arms = Some([s1, e1, h1, s2, e2, h2]);
             break 'arms;
         }
@@ -229,7 +248,11 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
         }
     };
     let (ls, rs) = order(s1, s2)?;
-    let ((le, lh), (re, rh)) = if ls == s1 { ((e1, h1), (e2, h2)) } else { ((e2, h2), (e1, h1)) };
+    let ((le, lh), (re, rh)) = if ls == s1 {
+        ((e1, h1), (e2, h2))
+    } else {
+        ((e2, h2), (e1, h1))
+    };
     // Elbows and hands follow their shoulder, but must pass the test too.
     order(le, re)?;
     order(lh, rh)?;

@@ -81,10 +81,17 @@ impl Skeleton {
     /// Whether `pose` agrees with these lengths: every rigid segment within
     /// `tolerance_m`, the others within three times that.
     pub fn agrees_with(&self, pose: &[Point3<f64>; 13], tolerance_m: f64) -> bool {
-        SEGMENTS.iter().zip(self.lengths).all(|(&(a, b, rigid), len)| {
-            let t = if rigid { tolerance_m } else { 3.0 * tolerance_m };
-            ((pose[a] - pose[b]).norm() - len).abs() <= t
-        })
+        SEGMENTS
+            .iter()
+            .zip(self.lengths)
+            .all(|(&(a, b, rigid), len)| {
+                let t = if rigid {
+                    tolerance_m
+                } else {
+                    3.0 * tolerance_m
+                };
+                ((pose[a] - pose[b]).norm() - len).abs() <= t
+            })
     }
 
     /// Measures the segments of a matched pose.
@@ -161,8 +168,8 @@ impl Tracker {
 
     /// Continues after re-acquisition, keeping the learned skeleton.
     pub fn resume(&mut self, pose: [Option<Point3<f64>>; 13]) {
-        for j in 0..13 {
-            if let Some(p) = pose[j] {
+        for (j, known) in pose.iter().enumerate() {
+            if let Some(p) = *known {
                 self.positions[j] = p;
                 self.missing[j] = 0;
             } else {
@@ -202,27 +209,36 @@ impl Tracker {
     /// loosely) and to every other assigned joint it shares a learned
     /// segment with (rigid ones within the tolerance, the spine and hips
     /// within three times that).
-    fn fits_segments(&self, j: usize, c: &Point3<f64>, assigned: &[Option<Point3<f64>>; 13]) -> bool {
+    fn fits_segments(
+        &self,
+        j: usize,
+        c: &Point3<f64>,
+        assigned: &[Option<Point3<f64>>; 13],
+    ) -> bool {
         let tol = self.config.segment_tolerance_m;
-        if let Some(p) = parent(j) {
-            if let (None, Some((len, _))) = (assigned[p], self.skeleton.length(j, p)) {
-                if ((c - self.predicted(p)).norm() - len).abs() > tol + self.gate(p) {
-                    return false;
-                }
-            }
+        if let Some(p) = parent(j)
+            && let (None, Some((len, _))) = (assigned[p], self.skeleton.length(j, p))
+            && ((c - self.predicted(p)).norm() - len).abs() > tol + self.gate(p)
+        {
+            return false;
         }
-        SEGMENTS.iter().zip(self.skeleton.lengths).all(|(&(a, b, rigid), len)| {
-            let other = if a == j {
-                b
-            } else if b == j {
-                a
-            } else {
-                return true;
-            };
-            let Some(o) = assigned[other] else { return true };
-            let t = if rigid { tol } else { 3.0 * tol };
-            ((c - o).norm() - len).abs() <= t
-        })
+        SEGMENTS
+            .iter()
+            .zip(self.skeleton.lengths)
+            .all(|(&(a, b, rigid), len)| {
+                let other = if a == j {
+                    b
+                } else if b == j {
+                    a
+                } else {
+                    return true;
+                };
+                let Some(o) = assigned[other] else {
+                    return true;
+                };
+                let t = if rigid { tol } else { 3.0 * tol };
+                ((c - o).norm() - len).abs() <= t
+            })
     }
 
     /// Tracks one frame.
@@ -236,7 +252,12 @@ impl Tracker {
         self.assign(threeway, &mut taken3, &mut assigned, None);
         self.drop_broken_segments(&mut assigned, threeway, &mut taken3);
         // Twoway points only for what is still missing, close to the prediction.
-        self.assign(twoway, &mut taken2, &mut assigned, Some(self.config.twoway_gate_m));
+        self.assign(
+            twoway,
+            &mut taken2,
+            &mut assigned,
+            Some(self.config.twoway_gate_m),
+        );
         self.drop_broken_segments(&mut assigned, twoway, &mut taken2);
         self.check_shoulder_sides(&mut assigned);
         self.check_twins(&mut assigned);
@@ -246,7 +267,11 @@ impl Tracker {
                 Some(p) => {
                     let v = p - self.positions[j];
                     // Velocity per frame, only from consecutive sightings.
-                    self.velocity[j] = if self.missing[j] == 0 { v } else { Vector3::zeros() };
+                    self.velocity[j] = if self.missing[j] == 0 {
+                        v
+                    } else {
+                        Vector3::zeros()
+                    };
                     self.positions[j] = p;
                     self.missing[j] = 0;
                     measured[j] = true;
@@ -283,7 +308,8 @@ impl Tracker {
     }
 
     fn plausible_pose(&self, measured: &[bool; 13]) -> bool {
-        let pose: [Option<Point3<f64>>; 13] = std::array::from_fn(|j| measured[j].then_some(self.positions[j]));
+        let pose: [Option<Point3<f64>>; 13] =
+            std::array::from_fn(|j| measured[j].then_some(self.positions[j]));
         plausible(&pose, &self.skeleton, 2.0 * self.config.segment_tolerance_m)
     }
 
@@ -314,8 +340,8 @@ impl Tracker {
         gate_override: Option<f64>,
     ) {
         let mut options: Vec<(f64, usize, usize)> = Vec::new();
-        for j in 0..13 {
-            if assigned[j].is_some() {
+        for (j, done) in assigned.iter().enumerate() {
+            if done.is_some() {
                 continue;
             }
             let pred = self.predicted(j);
@@ -344,11 +370,27 @@ impl Tracker {
 
     /// Unassigns a limb joint whose segment to its (assigned) parent is off
     /// by more than the tolerance, from the hands and feet inwards.
-    fn drop_broken_segments(&self, assigned: &mut [Option<Point3<f64>>; 13], cands: &[Point3<f64>], taken: &mut [bool]) {
-        for j in [LEFT_HAND, RIGHT_HAND, LEFT_FOOT, RIGHT_FOOT, LEFT_ELBOW, RIGHT_ELBOW] {
-            let (Some(c), Some(p)) = (assigned[j], parent(j)) else { continue };
+    fn drop_broken_segments(
+        &self,
+        assigned: &mut [Option<Point3<f64>>; 13],
+        cands: &[Point3<f64>],
+        taken: &mut [bool],
+    ) {
+        for j in [
+            LEFT_HAND,
+            RIGHT_HAND,
+            LEFT_FOOT,
+            RIGHT_FOOT,
+            LEFT_ELBOW,
+            RIGHT_ELBOW,
+        ] {
+            let (Some(c), Some(p)) = (assigned[j], parent(j)) else {
+                continue;
+            };
             let Some(anchor) = assigned[p] else { continue };
-            let Some((len, _)) = self.skeleton.length(j, p) else { continue };
+            let Some((len, _)) = self.skeleton.length(j, p) else {
+                continue;
+            };
             if ((c - anchor).norm() - len).abs() > self.config.segment_tolerance_m {
                 assigned[j] = None;
                 if let Some(ci) = cands.iter().position(|x| *x == c) {
@@ -371,10 +413,10 @@ impl Tracker {
         ];
         for (l, r) in pairs {
             for (a, b) in [(l, r), (r, l)] {
-                if let (Some(c), None) = (assigned[a], assigned[b]) {
-                    if (c - self.predicted(b)).norm() < (c - self.predicted(a)).norm() {
-                        assigned[a] = None;
-                    }
+                if let (Some(c), None) = (assigned[a], assigned[b])
+                    && (c - self.predicted(b)).norm() < (c - self.predicted(a)).norm()
+                {
+                    assigned[a] = None;
                 }
             }
         }
@@ -397,7 +439,11 @@ impl Tracker {
     fn check_shoulder_sides(&self, assigned: &mut [Option<Point3<f64>>; 13]) {
         // Only with the chest seen this frame: a stale chest can lie behind
         // shoulders that moved on.
-        let (Some(chest), Some(l), Some(r)) = (assigned[CHEST], assigned[LEFT_SHOULDER], assigned[RIGHT_SHOULDER]) else {
+        let (Some(chest), Some(l), Some(r)) = (
+            assigned[CHEST],
+            assigned[LEFT_SHOULDER],
+            assigned[RIGHT_SHOULDER],
+        ) else {
             return;
         };
         let fwd = (chest - l) + (chest - r);
@@ -419,13 +465,20 @@ impl Tracker {
 /// shoulder left of the chest's forward direction, knees and feet on the
 /// side of their shoulder.
 pub fn plausible(pose: &[Option<Point3<f64>>; 13], skeleton: &Skeleton, tolerance_m: f64) -> bool {
-    let segments_ok = SEGMENTS.iter().zip(skeleton.lengths).all(|(&(a, b, rigid), len)| match (pose[a], pose[b]) {
-        (Some(pa), Some(pb)) => {
-            let t = if rigid { tolerance_m } else { 3.0 * tolerance_m };
-            ((pa - pb).norm() - len).abs() <= t
-        }
-        _ => true,
-    });
+    let segments_ok = SEGMENTS
+        .iter()
+        .zip(skeleton.lengths)
+        .all(|(&(a, b, rigid), len)| match (pose[a], pose[b]) {
+            (Some(pa), Some(pb)) => {
+                let t = if rigid {
+                    tolerance_m
+                } else {
+                    3.0 * tolerance_m
+                };
+                ((pa - pb).norm() - len).abs() <= t
+            }
+            _ => true,
+        });
     let above = |hi: usize, lo: usize, slack: f64| match (pose[hi], pose[lo]) {
         (Some(h), Some(l)) => h.z + slack > l.z,
         _ => true,
@@ -446,10 +499,12 @@ pub fn plausible(pose: &[Option<Point3<f64>>; 13], skeleton: &Skeleton, toleranc
         (Some(ls), Some(rs)) => {
             let left = ls - rs;
             let left = Vector3::new(left.x, left.y, 0.0);
-            [(LEFT_KNEE, RIGHT_KNEE), (LEFT_FOOT, RIGHT_FOOT)].iter().all(|&(l, r)| match (pose[l], pose[r]) {
-                (Some(pl), Some(pr)) => (pl - pr).dot(&left) > -0.05,
-                _ => true,
-            })
+            [(LEFT_KNEE, RIGHT_KNEE), (LEFT_FOOT, RIGHT_FOOT)]
+                .iter()
+                .all(|&(l, r)| match (pose[l], pose[r]) {
+                    (Some(pl), Some(pr)) => (pl - pr).dot(&left) > -0.05,
+                    _ => true,
+                })
         }
         _ => true,
     };
@@ -470,13 +525,21 @@ pub fn plausible(pose: &[Option<Point3<f64>>; 13], skeleton: &Skeleton, toleranc
 /// threeway points that best fits the learned skeleton, with left and right
 /// from the chest's forward point. Needs the whole torso (head, chest, hip,
 /// shoulders) and at least 11 joints, every segment as learned.
-pub fn reacquire(points: &[Point3<f64>], skeleton: &Skeleton, tolerance_m: f64) -> Option<[Option<Point3<f64>>; 13]> {
+pub fn reacquire(
+    points: &[Point3<f64>],
+    skeleton: &Skeleton,
+    tolerance_m: f64,
+) -> Option<[Option<Point3<f64>>; 13]> {
     let n = points.len();
     let len = |a: usize, b: usize| skeleton.length(a, b).map_or(0.0, |(l, _)| l);
     // Rigid segments within the tolerance, the others within three times it.
     let fits = |i: usize, j: usize, a: usize, b: usize, extra: f64| {
         let rigid = skeleton.length(a, b).is_none_or(|(_, r)| r);
-        let tol = if rigid { tolerance_m } else { 3.0 * tolerance_m };
+        let tol = if rigid {
+            tolerance_m
+        } else {
+            3.0 * tolerance_m
+        };
         ((points[i] - points[j]).norm() - len(a, b)).abs() <= tol + extra
     };
     let mut best: Option<(f64, [Option<usize>; 13])> = None;
@@ -486,7 +549,10 @@ pub fn reacquire(points: &[Point3<f64>], skeleton: &Skeleton, tolerance_m: f64) 
                 continue;
             }
             for s2 in s1 + 1..n {
-                if s2 == c || !fits(c, s2, CHEST, RIGHT_SHOULDER, 0.0) || !fits(s1, s2, LEFT_SHOULDER, RIGHT_SHOULDER, 0.0) {
+                if s2 == c
+                    || !fits(c, s2, CHEST, RIGHT_SHOULDER, 0.0)
+                    || !fits(s1, s2, LEFT_SHOULDER, RIGHT_SHOULDER, 0.0)
+                {
                     continue;
                 }
                 // Shoulders above the chest, chest in front of the shoulder line.
@@ -496,7 +562,10 @@ pub fn reacquire(points: &[Point3<f64>], skeleton: &Skeleton, tolerance_m: f64) 
                     continue;
                 }
                 let f = pc + fwd.normalize();
-                let (a1, a2) = (signed_area(&pc, &f, &points[s1]), signed_area(&pc, &f, &points[s2]));
+                let (a1, a2) = (
+                    signed_area(&pc, &f, &points[s1]),
+                    signed_area(&pc, &f, &points[s2]),
+                );
                 let (ls, rs) = if a1 > 0.0 && a2 < 0.0 {
                     (s1, s2)
                 } else if a2 > 0.0 && a1 < 0.0 {
@@ -531,7 +600,9 @@ pub fn reacquire(points: &[Point3<f64>], skeleton: &Skeleton, tolerance_m: f64) 
                         .filter(|&i| match j {
                             HEAD => points[i].z > pc.z,
                             HIP => points[i].z < pc.z,
-                            LEFT_KNEE | RIGHT_KNEE | LEFT_FOOT | RIGHT_FOOT => points[i].z < pc.z - 0.3,
+                            LEFT_KNEE | RIGHT_KNEE | LEFT_FOOT | RIGHT_FOOT => {
+                                points[i].z < pc.z - 0.3
+                            }
                             _ => true,
                         })
                         .filter(|&i| {
@@ -559,13 +630,21 @@ pub fn reacquire(points: &[Point3<f64>], skeleton: &Skeleton, tolerance_m: f64) 
                 if a[HIP].is_none() || a[HEAD].is_none() || found < 11 {
                     continue;
                 }
-                let consistent = SEGMENTS.iter().zip(skeleton.lengths).all(|(&(x, y, rigid), l)| match (a[x], a[y]) {
-                    (Some(i), Some(k)) => {
-                        let t = if rigid { tolerance_m } else { 3.0 * tolerance_m };
-                        ((points[i] - points[k]).norm() - l).abs() <= t
-                    }
-                    _ => true,
-                });
+                let consistent =
+                    SEGMENTS
+                        .iter()
+                        .zip(skeleton.lengths)
+                        .all(|(&(x, y, rigid), l)| match (a[x], a[y]) {
+                            (Some(i), Some(k)) => {
+                                let t = if rigid {
+                                    tolerance_m
+                                } else {
+                                    3.0 * tolerance_m
+                                };
+                                ((points[i] - points[k]).norm() - l).abs() <= t
+                            }
+                            _ => true,
+                        });
                 let pose = a.map(|i| i.map(|i| points[i]));
                 if !consistent || !plausible(&pose, skeleton, tolerance_m) {
                     continue;

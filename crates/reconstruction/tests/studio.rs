@@ -5,6 +5,8 @@
 //! right in a frame when every joint measured that frame lies within 30 mm
 //! of its own true joint (a swapped or mislabelled joint is far from it).
 
+#![expect(clippy::unwrap_used, reason = "test fixtures fail loudly")]
+
 use mimikry_geometry::Rig;
 use mimikry_protocol::TrackingState;
 use mimikry_reconstruction::intersect::{self, IntersectConfig, Method, PointEstimate};
@@ -31,11 +33,19 @@ impl Scenario {
         // 2 m cylinder.
         let c = mimikry_geometry::STUDIO_CENTRE_M;
         let place = if motion == "builtin:walk" {
-            Placement { x_m: c[0], y_m: c[1] - 0.6, yaw_deg: 0.0 }
+            Placement {
+                x_m: c[0],
+                y_m: c[1] - 0.6,
+                yaw_deg: 0.0,
+            }
         } else if motion == CMU_CLIP {
             // The clip jumps 3.5 m forward and back: start at the edge of
             // the cylinder so it crosses the studio, leaves it and returns.
-            Placement { x_m: c[0] - 0.9, y_m: c[1], yaw_deg: 0.0 }
+            Placement {
+                x_m: c[0] - 0.9,
+                y_m: c[1],
+                yaw_deg: 0.0,
+            }
         } else {
             Placement::default()
         };
@@ -53,6 +63,9 @@ impl Scenario {
     }
 }
 
+/// Per frame: index, state, measured flags, per-joint error (m), inside the cylinder.
+type FrameLog = (u64, TrackingState, [bool; 13], [f64; 13], bool);
+
 #[derive(Debug, Default)]
 struct Stats {
     errors_m: Vec<f64>,
@@ -63,7 +76,7 @@ struct Stats {
     matched_at: Option<u64>,
     measured_joints: u64,
     /// Per frame: (frame, state, measured flags, per-joint error).
-    log: Vec<(u64, TrackingState, [bool; 13], [f64; 13], bool)>,
+    log: Vec<FrameLog>,
 }
 
 impl Stats {
@@ -97,17 +110,23 @@ impl Stats {
     }
 }
 
-fn frame_rays(rig: &Rig, motion: &Motion, k: u64, s: &Scenario) -> (Vec<RayObs>, mimikry_sim::Markers) {
+fn frame_rays(
+    rig: &Rig,
+    motion: &Motion,
+    k: u64,
+    s: &Scenario,
+) -> (Vec<RayObs>, mimikry_sim::Markers) {
     let markers = motion.markers_at_frame(k);
     let body = Body::from_markers(&markers);
     let mut rays = Vec::new();
     for (i, cam) in rig.cameras().iter().enumerate() {
         let mut rng = rng_for(s.rays.seed, k + 1, i);
         for d in detect(cam, &markers, &body, &s.rays, &mut rng).unwrap() {
-            if let (Some(m), Some((hidden, from, to))) = (d.marker, &s.hide) {
-                if hidden.contains(&m) && (*from..*to).contains(&k) {
-                    continue;
-                }
+            if let (Some(m), Some((hidden, from, to))) = (d.marker, &s.hide)
+                && hidden.contains(&m)
+                && (*from..*to).contains(&k)
+            {
+                continue;
             }
             rays.push(RayObs {
                 spotter_id: (i + 1) as u16,
@@ -139,23 +158,23 @@ fn run(s: &Scenario) -> Stats {
         // Scored only while the whole actor is inside the 2 m x 2 m
         // cylinder (1 m around the studio centre, up to 2 m high).
         let c = mimikry_geometry::STUDIO_CENTRE_M;
-        let inside = truth.iter().all(|t| (t.x - c[0]).hypot(t.y - c[1]) <= 1.0 && t.z <= 2.0);
+        let inside = truth
+            .iter()
+            .all(|t| (t.x - c[0]).hypot(t.y - c[1]) <= 1.0 && t.z <= 2.0);
         if inside {
             st.frames += 1;
         }
         if out.state == TrackingState::Tracking {
             st.matched_at.get_or_insert(k);
         }
-        for j in 0..13 {
-            errs[j] = (nalgebra::Point3::from(out.joints[j].position_m) - truth[j]).norm();
-            measured[j] = out.joints[j].measured;
+        for (j, js) in out.joints.iter().enumerate() {
+            errs[j] = (nalgebra::Point3::from(js.position_m) - truth[j]).norm();
+            measured[j] = js.measured;
         }
         if out.state == TrackingState::Tracking && inside {
             st.tracked += 1;
             let mut right = true;
-            for j in 0..13 {
-                let js = out.joints[j];
-                let e = errs[j];
+            for (js, &e) in out.joints.iter().zip(&errs) {
                 if js.measured {
                     st.measured_joints += 1;
                     st.errors_m.push(e);
@@ -192,18 +211,40 @@ fn run(s: &Scenario) -> Stats {
 
 fn assert_accuracy(name: &str, st: &Stats) {
     println!("{name}: {}", st.summary());
-    assert!(st.matched_at.is_some_and(|k| k < 90), "{name}: matching did not succeed in the T-pose: {}", st.summary());
-    assert!(st.tracked as f64 >= 0.95 * (st.frames - st.matched_at.unwrap_or(0).min(st.frames)) as f64, "{name}: lost tracking: {}", st.summary());
+    assert!(
+        st.matched_at.is_some_and(|k| k < 90),
+        "{name}: matching did not succeed in the T-pose: {}",
+        st.summary()
+    );
+    assert!(
+        st.tracked as f64 >= 0.95 * (st.frames - st.matched_at.unwrap_or(0).min(st.frames)) as f64,
+        "{name}: lost tracking: {}",
+        st.summary()
+    );
     assert!(st.rms_mm() <= 0.8, "{name}: RMS {:.3} mm", st.rms_mm());
-    assert!(st.percentile_mm(0.99) <= 2.5, "{name}: p99 {:.3} mm", st.percentile_mm(0.99));
+    assert!(
+        st.percentile_mm(0.99) <= 2.5,
+        "{name}: p99 {:.3} mm",
+        st.percentile_mm(0.99)
+    );
     assert!(st.max_mm() <= 10.0, "{name}: max {:.3} mm", st.max_mm());
-    assert!(st.right_fraction() >= 0.999, "{name}: labels right in {:.4} of tracked frames", st.right_fraction());
+    assert!(
+        st.right_fraction() >= 0.999,
+        "{name}: labels right in {:.4} of tracked frames",
+        st.right_fraction()
+    );
     assert_eq!(st.swaps, 0, "{name}: left/right swaps");
 }
 
 #[test]
 fn builtin_motions_meet_the_accuracy_targets() {
-    for motion in ["builtin:tpose", "builtin:walk", "builtin:wave", "builtin:squat", "builtin:turn"] {
+    for motion in [
+        "builtin:tpose",
+        "builtin:walk",
+        "builtin:wave",
+        "builtin:squat",
+        "builtin:turn",
+    ] {
         assert_accuracy(motion, &run(&Scenario::new(motion)));
     }
 }
@@ -222,15 +263,30 @@ fn matching_works_for_any_facing_and_body_size() {
             s.scale = scale;
             s.frames = Some(20);
             let st = run(&s);
-            assert!(st.matched_at.is_some(), "yaw {yaw} scale {scale}: no match: {}", st.summary());
-            assert_eq!(st.all_right, st.tracked, "yaw {yaw} scale {scale}: {}", st.summary());
+            assert!(
+                st.matched_at.is_some(),
+                "yaw {yaw} scale {scale}: no match: {}",
+                st.summary()
+            );
+            assert_eq!(
+                st.all_right,
+                st.tracked,
+                "yaw {yaw} scale {scale}: {}",
+                st.summary()
+            );
         }
     }
 }
 
 #[test]
 fn robust_to_dropouts_and_ghosts() {
-    for motion in ["builtin:walk", "builtin:wave", "builtin:squat", "builtin:turn", CMU_CLIP] {
+    for motion in [
+        "builtin:walk",
+        "builtin:wave",
+        "builtin:squat",
+        "builtin:turn",
+        CMU_CLIP,
+    ] {
         let mut s = Scenario::new(motion);
         s.rays.dropout = 0.05;
         s.rays.ghosts = 2;
@@ -239,7 +295,11 @@ fn robust_to_dropouts_and_ghosts() {
         println!("{motion} with dropouts and ghosts: {}", st.summary());
         assert!(st.matched_at.is_some(), "{motion}: {}", st.summary());
         let right = st.all_right as f64 / (st.frames - st.matched_at.unwrap()) as f64;
-        assert!(right >= 0.99, "{motion}: labels right in {right:.4} of frames: {}", st.summary());
+        assert!(
+            right >= 0.99,
+            "{motion}: labels right in {right:.4} of frames: {}",
+            st.summary()
+        );
         assert_eq!(st.swaps, 0, "{motion}");
     }
 }
@@ -254,15 +314,27 @@ fn a_hidden_arm_is_tracked_again_within_five_frames() {
     println!("hidden arm: {}", st.summary());
     for (k, state, measured, _, _) in &st.log[from as usize..to as usize] {
         assert_eq!(*state, TrackingState::Tracking, "frame {k}");
-        assert!(!measured[joint::RIGHT_HAND], "frame {k}: hand measured while hidden");
+        assert!(
+            !measured[joint::RIGHT_HAND],
+            "frame {k}: hand measured while hidden"
+        );
     }
     // Measured again, and right, within 5 frames of reappearing.
     let back = st.log[to as usize..]
         .iter()
-        .position(|(_, _, m, e, _)| m[joint::RIGHT_HAND] && m[joint::RIGHT_ELBOW] && e[joint::RIGHT_HAND] < 0.03)
+        .position(|(_, _, m, e, _)| {
+            m[joint::RIGHT_HAND] && m[joint::RIGHT_ELBOW] && e[joint::RIGHT_HAND] < 0.03
+        })
         .expect("the arm is tracked again");
-    assert!(back <= 5, "arm tracked again {back} frames after reappearing");
-    assert!(st.right_fraction() >= 0.999 && st.swaps == 0, "{}", st.summary());
+    assert!(
+        back <= 5,
+        "arm tracked again {back} frames after reappearing"
+    );
+    assert!(
+        st.right_fraction() >= 0.999 && st.swaps == 0,
+        "{}",
+        st.summary()
+    );
 }
 
 #[test]
@@ -274,21 +346,48 @@ fn reacquires_after_losing_the_torso_without_a_t_pose() {
     s.frames = Some(500);
     let st = run(&s);
     println!("torso lost: {}", st.summary());
-    assert!(st.log[300..330].iter().any(|l| l.1 == TrackingState::Lost), "tracking should fail");
-    let back = st.log[320..].iter().position(|l| l.1 == TrackingState::Tracking).expect("re-acquired");
+    assert!(
+        st.log[300..330].iter().any(|l| l.1 == TrackingState::Lost),
+        "tracking should fail"
+    );
+    let back = st.log[320..]
+        .iter()
+        .position(|l| l.1 == TrackingState::Tracking)
+        .expect("re-acquired");
     assert!(back <= 5, "re-acquired {back} frames after reappearing");
-    assert!(st.log[320 + back..].iter().all(|l| l.1 == TrackingState::Tracking));
-    assert!(st.right_fraction() >= 0.999 && st.swaps == 0, "{}", st.summary());
+    assert!(
+        st.log[320 + back..]
+            .iter()
+            .all(|l| l.1 == TrackingState::Tracking)
+    );
+    assert!(
+        st.right_fraction() >= 0.999 && st.swaps == 0,
+        "{}",
+        st.summary()
+    );
 }
 
 #[test]
 fn production_finds_the_same_points_as_the_reference() {
     let rig = Rig::load("builtin:ring6").unwrap();
-    for (motion, ghosts) in [("builtin:walk", 0), ("builtin:squat", 2), ("builtin:wave", 5), (CMU_CLIP, 2)] {
+    for (motion, ghosts) in [
+        ("builtin:walk", 0),
+        ("builtin:squat", 2),
+        ("builtin:wave", 5),
+        (CMU_CLIP, 2),
+    ] {
         let mut s = Scenario::new(motion);
         s.rays.ghosts = ghosts;
         s.rays.dropout = 0.05;
-        let m = Motion::load(motion, None, MotionOptions { place: s.place, ..MotionOptions::default() }).unwrap();
+        let m = Motion::load(
+            motion,
+            None,
+            MotionOptions {
+                place: s.place,
+                ..MotionOptions::default()
+            },
+        )
+        .unwrap();
         for k in (0..400).step_by(7) {
             let (rays, _) = frame_rays(&rig, &m, k, &s);
             let cfg = IntersectConfig::default();
@@ -306,17 +405,34 @@ fn least_squares_beats_the_centroid() {
     // against the least-squares point of all rays.
     let rig = Rig::load("builtin:ring6").unwrap();
     let s = Scenario::new("builtin:walk");
-    let m = Motion::load(s.motion, None, MotionOptions { place: s.place, ..MotionOptions::default() }).unwrap();
+    let m = Motion::load(
+        s.motion,
+        None,
+        MotionOptions {
+            place: s.place,
+            ..MotionOptions::default()
+        },
+    )
+    .unwrap();
     let mut errs = [Vec::new(), Vec::new()];
     for k in (0..600).step_by(3) {
         let (rays, truth) = frame_rays(&rig, &m, k, &s);
-        for (slot, estimate) in [(0, PointEstimate::Centroid), (1, PointEstimate::LeastSquares)] {
-            let cfg = IntersectConfig { estimate, ..IntersectConfig::default() };
+        for (slot, estimate) in [
+            (0, PointEstimate::Centroid),
+            (1, PointEstimate::LeastSquares),
+        ] {
+            let cfg = IntersectConfig {
+                estimate,
+                ..IntersectConfig::default()
+            };
             // Errors of the points that belong to a marker (false
             // intersections far from every marker are not a matter of
             // position estimation).
             for p in intersect::intersect(&rays, &cfg, Method::Production).threeway {
-                let e = truth.iter().map(|t| (t - p.position_m).norm()).fold(f64::INFINITY, f64::min);
+                let e = truth
+                    .iter()
+                    .map(|t| (t - p.position_m).norm())
+                    .fold(f64::INFINITY, f64::min);
                 if e < 0.02 {
                     errs[slot].push(e);
                 }
@@ -324,7 +440,11 @@ fn least_squares_beats_the_centroid() {
         }
     }
     let rms = |v: &Vec<f64>| (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt() * 1e3;
-    println!("threeway point error: centroid rms {:.3} mm, least squares rms {:.3} mm", rms(&errs[0]), rms(&errs[1]));
+    println!(
+        "threeway point error: centroid rms {:.3} mm, least squares rms {:.3} mm",
+        rms(&errs[0]),
+        rms(&errs[1])
+    );
     assert!(rms(&errs[1]) < rms(&errs[0]));
     assert!(rms(&errs[1]) < 0.8);
 }

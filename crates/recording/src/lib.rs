@@ -174,7 +174,9 @@ pub enum RecordingError {
         found: Vec<u8>,
     },
     /// A format version this build cannot read.
-    #[error("{path}: recording format version {found} is not supported (this build reads {supported})")]
+    #[error(
+        "{path}: recording format version {found} is not supported (this build reads {supported})"
+    )]
     UnsupportedVersion {
         /// The file.
         path: PathBuf,
@@ -442,14 +444,16 @@ impl<R: Read + Seek> Reader<R> {
                 reason: format!("CRC mismatch (stored {stored:#010x}, computed {computed:#010x})"),
             });
         }
-        let content = Content::from_code(content_code).ok_or_else(|| RecordingError::BadHeader {
-            path: path.clone(),
-            reason: format!("unknown content code {content_code}"),
-        })?;
-        let metadata = String::from_utf8(metadata.to_vec()).map_err(|e| RecordingError::BadHeader {
-            path: path.clone(),
-            reason: format!("metadata is not UTF-8: {e}"),
-        })?;
+        let content =
+            Content::from_code(content_code).ok_or_else(|| RecordingError::BadHeader {
+                path: path.clone(),
+                reason: format!("unknown content code {content_code}"),
+            })?;
+        let metadata =
+            String::from_utf8(metadata.to_vec()).map_err(|e| RecordingError::BadHeader {
+                path: path.clone(),
+                reason: format!("metadata is not UTF-8: {e}"),
+            })?;
         Ok(Reader {
             offset: (FILE_HEAD_LEN + rest.len()) as u64,
             path,

@@ -88,7 +88,10 @@ fn truncated_at_every_byte_of_the_last_record() {
         assert_eq!(t.bytes_present, (cut - last) as u64);
         assert_eq!(
             t.to_string(),
-            format!("file ends inside record {n} at byte {last}; {} complete records read", n - 1)
+            format!(
+                "file ends inside record {n} at byte {last}; {} complete records read",
+                n - 1
+            )
         );
     }
 }
@@ -185,8 +188,14 @@ fn oversized_length_is_corruption() {
 #[test]
 fn not_a_recording() {
     let err = read(b"frame,time_s\n", ReadOptions::default()).unwrap_err();
-    assert!(matches!(err, RecordingError::NotARecording { .. }), "{err:?}");
-    assert!(err.to_string().starts_with("t.mrec: not a Mimikry recording"));
+    assert!(
+        matches!(err, RecordingError::NotARecording { .. }),
+        "{err:?}"
+    );
+    assert!(
+        err.to_string()
+            .starts_with("t.mrec: not a Mimikry recording")
+    );
 }
 
 #[test]

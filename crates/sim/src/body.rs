@@ -110,12 +110,21 @@ impl BodyPose {
             dyaw += TAU;
         }
         BodyPose {
-            root_m: [l(self.root_m[0], other.root_m[0]), l(self.root_m[1], other.root_m[1])],
+            root_m: [
+                l(self.root_m[0], other.root_m[0]),
+                l(self.root_m[1], other.root_m[1]),
+            ],
             yaw: self.yaw + dyaw * w,
             pelvis_drop: l(self.pelvis_drop, other.pelvis_drop),
             torso_pitch: l(self.torso_pitch, other.torso_pitch),
-            legs: [leg(&self.legs[0], &other.legs[0]), leg(&self.legs[1], &other.legs[1])],
-            arms: [arm(&self.arms[0], &other.arms[0]), arm(&self.arms[1], &other.arms[1])],
+            legs: [
+                leg(&self.legs[0], &other.legs[0]),
+                leg(&self.legs[1], &other.legs[1]),
+            ],
+            arms: [
+                arm(&self.arms[0], &other.arms[0]),
+                arm(&self.arms[1], &other.arms[1]),
+            ],
         }
     }
 

@@ -62,14 +62,21 @@ impl MarkerMap {
             )));
         }
         if map.up_axis != "y" && map.up_axis != "z" {
-            return Err(bad(format!("key `up_axis` must be \"y\" or \"z\", got {:?}", map.up_axis)));
+            return Err(bad(format!(
+                "key `up_axis` must be \"y\" or \"z\", got {:?}",
+                map.up_axis
+            )));
         }
         for joint in JOINT_NAMES {
             if !map.markers.contains_key(joint) {
                 return Err(bad(format!("[markers] has no entry for `{joint}`")));
             }
         }
-        if let Some(extra) = map.markers.keys().find(|k| !JOINT_NAMES.contains(&k.as_str())) {
+        if let Some(extra) = map
+            .markers
+            .keys()
+            .find(|k| !JOINT_NAMES.contains(&k.as_str()))
+        {
             return Err(bad(format!(
                 "[markers] names unknown joint `{extra}` (known: {})",
                 JOINT_NAMES.join(", ")
@@ -118,7 +125,8 @@ impl BvhClip {
             reason,
         };
         let file = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
-        let bvh = bvh_anim::from_reader(std::io::BufReader::new(file)).map_err(|e| bad(e.to_string()))?;
+        let bvh =
+            bvh_anim::from_reader(std::io::BufReader::new(file)).map_err(|e| bad(e.to_string()))?;
         let mut joints = Vec::new();
         for j in bvh.joints() {
             let d = j.data();
@@ -152,7 +160,13 @@ impl BvhClip {
         let num_channels = bvh.num_channels();
         let mut frames: Vec<Vec<f64>> = bvh
             .frames()
-            .map(|f| f.as_slice().iter().take(num_channels).map(|&v| f64::from(v)).collect())
+            .map(|f| {
+                f.as_slice()
+                    .iter()
+                    .take(num_channels)
+                    .map(|&v| f64::from(v))
+                    .collect()
+            })
             .collect();
         // Some converters (the CMU BVH set among them) write the rest pose as
         // frame 0, a jump away from the motion: drop leading rest frames.
@@ -167,19 +181,25 @@ impl BvhClip {
             return Err(bad("the clip has no frames".into()));
         }
         let frame_time_s = bvh.frame_time().as_secs_f64();
-        if !(frame_time_s > 0.0) {
+        if frame_time_s <= 0.0 {
             return Err(bad("`Frame Time` must be positive".into()));
         }
         let mut markers = [(0usize, Vector3::zeros()); 13];
         for (i, name) in JOINT_NAMES.iter().enumerate() {
             let placement = &map.markers[*name];
-            let index = joints.iter().position(|j| j.name == placement.joint).ok_or_else(|| {
-                bad(format!(
-                    "the marker map puts `{name}` on joint `{}`, which the clip does not have",
-                    placement.joint
-                ))
-            })?;
-            markers[i] = (index, Vector3::from(placement.offset_m) * map.units_per_metre);
+            let index = joints
+                .iter()
+                .position(|j| j.name == placement.joint)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "the marker map puts `{name}` on joint `{}`, which the clip does not have",
+                        placement.joint
+                    ))
+                })?;
+            markers[i] = (
+                index,
+                Vector3::from(placement.offset_m) * map.units_per_metre,
+            );
         }
         Ok(BvhClip {
             joints,
@@ -241,8 +261,16 @@ impl BvhClip {
             rotations: vec![UnitQuaternion::identity(); self.joints.len()],
         };
         // Yaw of the first frame's root about the clip's up axis.
-        let up = if self.y_up { Vector3::y_axis() } else { Vector3::z_axis() };
-        let yaw_axis_fwd = if self.y_up { Vector3::z() } else { Vector3::y() };
+        let up = if self.y_up {
+            Vector3::y_axis()
+        } else {
+            Vector3::z_axis()
+        };
+        let yaw_axis_fwd = if self.y_up {
+            Vector3::z()
+        } else {
+            Vector3::y()
+        };
         let fwd = first.rotations[0] * yaw_axis_fwd;
         let fwd_flat = fwd - up.into_inner() * fwd.dot(&up);
         if fwd_flat.norm() > 1e-6 {
@@ -257,7 +285,9 @@ impl BvhClip {
         for (knee_marker, foot_marker, sign) in [(9usize, 10usize, 1.0f64), (11, 12, -1.0)] {
             let knee = self.markers[knee_marker].0;
             let foot = self.markers[foot_marker].0;
-            let Some(thigh) = self.joints[knee].parent else { continue };
+            let Some(thigh) = self.joints[knee].parent else {
+                continue;
+            };
             let v = rest[foot] - rest[thigh];
             let h = rest[thigh].dot(&lateral) - rest[0].dot(&lateral);
             let down = -up.into_inner();
@@ -270,7 +300,11 @@ impl BvhClip {
             let phi = ((target_lateral - h) / len).clamp(-0.9, 0.9).asin();
             // The axis about which a positive turn swings "down" toward +X:
             // +Z for Y-up clips (forward +Z), -Y for Z-up clips (forward +Y).
-            let axis = if self.y_up { Vector3::z_axis() } else { -Vector3::y_axis() };
+            let axis = if self.y_up {
+                Vector3::z_axis()
+            } else {
+                -Vector3::y_axis()
+            };
             pose.rotations[thigh] = UnitQuaternion::from_axis_angle(&axis, phi - phi0);
         }
         // Stand the T-pose on the floor where the first frame's feet are.
@@ -291,7 +325,11 @@ impl BvhClip {
 
     fn lowest_foot(&self, pose: &SkeletonPose) -> f64 {
         let g = self.globals(pose);
-        let up = if self.y_up { Vector3::y() } else { Vector3::z() };
+        let up = if self.y_up {
+            Vector3::y()
+        } else {
+            Vector3::z()
+        };
         [10usize, 12]
             .iter()
             .map(|&m| {
@@ -304,7 +342,11 @@ impl BvhClip {
     fn globals(&self, pose: &SkeletonPose) -> Vec<Isometry3<f64>> {
         let mut out: Vec<Isometry3<f64>> = Vec::with_capacity(self.joints.len());
         for (i, j) in self.joints.iter().enumerate() {
-            let t = if i == 0 { j.offset + pose.root_translation } else { j.offset };
+            let t = if i == 0 {
+                j.offset + pose.root_translation
+            } else {
+                j.offset
+            };
             let local = Isometry3::from_parts(Translation3::from(t), pose.rotations[i]);
             let g = match j.parent {
                 Some(p) => out[p] * local,

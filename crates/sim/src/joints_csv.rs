@@ -129,7 +129,12 @@ pub fn read_joints_csv(path: &Path) -> Result<Vec<JointsRow>, SimError> {
                 .ok()
                 .filter(|v| v.is_finite())
                 .map(Some)
-                .ok_or_else(|| bad(format!("line {line}, column `{}`: not a number: {cell:?}", names[col])))
+                .ok_or_else(|| {
+                    bad(format!(
+                        "line {line}, column `{}`: not a number: {cell:?}",
+                        names[col]
+                    ))
+                })
         };
         let frame = record
             .get(0)
@@ -140,7 +145,9 @@ pub fn read_joints_csv(path: &Path) -> Result<Vec<JointsRow>, SimError> {
             let m = record.get(3).unwrap_or("");
             let flags: Vec<bool> = m.chars().map(|c| c == '1').collect();
             if flags.len() != 13 || !m.chars().all(|c| c == '0' || c == '1') {
-                return Err(bad(format!("line {line}, column `measured`: must be 13 characters of 0/1")));
+                return Err(bad(format!(
+                    "line {line}, column `measured`: must be 13 characters of 0/1"
+                )));
             }
             let mut arr = [false; 13];
             arr.copy_from_slice(&flags);

@@ -10,7 +10,9 @@ use clap::{Args, Parser, Subcommand};
 use mimikry_geometry::{PoseFile, Rig};
 use mimikry_sim::occlusion::Body;
 use mimikry_sim::rays::{RayOptions, rng_for, write_ray_recording};
-use mimikry_sim::render::{Board, BoardOptions, FrameOptions, random_board_view, render_board, render_frame};
+use mimikry_sim::render::{
+    Board, BoardOptions, FrameOptions, random_board_view, render_board, render_frame,
+};
 use mimikry_sim::{Motion, MotionOptions, Placement};
 
 const MOTION_HELP: &str = "Motion: builtin:tpose, builtin:walk, builtin:wave, builtin:squat, builtin:turn, \
@@ -194,10 +196,17 @@ fn rays(a: RaysArgs) -> Result<()> {
 
 fn frames(a: FramesArgs) -> Result<()> {
     let (rig, motion) = a.motion.load()?;
-    let camera = rig
-        .camera(&a.camera)
-        .with_context(|| format!("--camera: rig {} has no camera {:?}", rig.source_name, a.camera))?;
-    let index = rig.cameras().iter().position(|c| c.name == a.camera).unwrap_or(0);
+    let camera = rig.camera(&a.camera).with_context(|| {
+        format!(
+            "--camera: rig {} has no camera {:?}",
+            rig.source_name, a.camera
+        )
+    })?;
+    let index = rig
+        .cameras()
+        .iter()
+        .position(|c| c.name == a.camera)
+        .unwrap_or(0);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let options = FrameOptions {
         sensor_noise: a.sensor_noise,
@@ -207,7 +216,8 @@ fn frames(a: FramesArgs) -> Result<()> {
     let frames = a.motion.frames.unwrap_or_else(|| motion.natural_frames());
     let blobs_path = a.out.join("blobs.csv");
     let mut blobs = std::io::BufWriter::new(
-        std::fs::File::create(&blobs_path).with_context(|| format!("creating {}", blobs_path.display()))?,
+        std::fs::File::create(&blobs_path)
+            .with_context(|| format!("creating {}", blobs_path.display()))?,
     );
     writeln!(blobs, "file,x_px,y_px,area_px,mean_intensity")?;
     for k in 0..frames {
@@ -226,7 +236,11 @@ fn frames(a: FramesArgs) -> Result<()> {
         }
     }
     blobs.flush()?;
-    println!("wrote {frames} frames of {} to {}", a.camera, a.out.display());
+    println!(
+        "wrote {frames} frames of {} to {}",
+        a.camera,
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -246,12 +260,20 @@ fn write_board_view(
     pose.write(&out.with_extension("pose.toml"))?;
     let corners_path = out.with_extension("corners.csv");
     let mut f = std::io::BufWriter::new(
-        std::fs::File::create(&corners_path).with_context(|| format!("creating {}", corners_path.display()))?,
+        std::fs::File::create(&corners_path)
+            .with_context(|| format!("creating {}", corners_path.display()))?,
     );
     writeln!(f, "i,j,x_mm,y_mm,x_px,y_px")?;
     for (i, j, p) in board.corners() {
         if let Some(px) = view.project_point(&p) {
-            writeln!(f, "{i},{j},{:.1},{:.1},{:.6},{:.6}", p.x * 1000.0, p.y * 1000.0, px.x, px.y)?;
+            writeln!(
+                f,
+                "{i},{j},{:.1},{:.1},{:.6},{:.6}",
+                p.x * 1000.0,
+                p.y * 1000.0,
+                px.x,
+                px.y
+            )?;
         }
     }
     f.flush()?;
@@ -260,9 +282,12 @@ fn write_board_view(
 
 fn board(a: BoardArgs) -> Result<()> {
     let rig = Rig::load(&a.rig)?;
-    let camera = rig
-        .camera(&a.camera)
-        .with_context(|| format!("--camera: rig {} has no camera {:?}", rig.source_name, a.camera))?;
+    let camera = rig.camera(&a.camera).with_context(|| {
+        format!(
+            "--camera: rig {} has no camera {:?}",
+            rig.source_name, a.camera
+        )
+    })?;
     let board = Board::parse(&a.board, a.square_mm)?;
     let options = BoardOptions {
         sensor_noise: a.sensor_noise,
@@ -270,17 +295,39 @@ fn board(a: BoardArgs) -> Result<()> {
     };
     if a.pose == "floor" {
         write_board_view(camera, &board, &a.board, &options, a.seed, 0, &a.out)?;
-        println!("wrote {} ({} as {} sees it)", a.out.display(), a.board, a.camera);
+        println!(
+            "wrote {} ({} as {} sees it)",
+            a.out.display(),
+            a.board,
+            a.camera
+        );
         return Ok(());
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     for v in 0..a.views {
         let mut rng = rng_for(a.seed, u64::from(v) + 1, 1);
-        let view = random_board_view(camera, &board, &mut rng)
-            .with_context(|| format!("no view of a {} board fits the image of {}", a.board, a.camera))?;
+        let view = random_board_view(camera, &board, &mut rng).with_context(|| {
+            format!(
+                "no view of a {} board fits the image of {}",
+                a.board, a.camera
+            )
+        })?;
         let path = a.out.join(format!("view_{:03}.pgm", v + 1));
-        write_board_view(&view, &board, &a.board, &options, a.seed, u64::from(v) + 1, &path)?;
+        write_board_view(
+            &view,
+            &board,
+            &a.board,
+            &options,
+            a.seed,
+            u64::from(v) + 1,
+            &path,
+        )?;
     }
-    println!("wrote {} views of a {} board to {}", a.views, a.board, a.out.display());
+    println!(
+        "wrote {} views of a {} board to {}",
+        a.views,
+        a.board,
+        a.out.display()
+    );
     Ok(())
 }

@@ -43,7 +43,9 @@ impl std::str::FromStr for Placement {
             .collect::<Result<_, _>>()
             .map_err(|_| format!("expected x,y,yaw_deg (metres, degrees), got {s:?}"))?;
         match parts[..] {
-            [x_m, y_m, yaw_deg] if parts.iter().all(|v| v.is_finite()) => Ok(Placement { x_m, y_m, yaw_deg }),
+            [x_m, y_m, yaw_deg] if parts.iter().all(|v| v.is_finite()) => {
+                Ok(Placement { x_m, y_m, yaw_deg })
+            }
             _ => Err(format!("expected x,y,yaw_deg (metres, degrees), got {s:?}")),
         }
     }
@@ -111,21 +113,34 @@ pub fn facing_yaw(m: &Markers) -> f64 {
 impl Motion {
     /// Names of the built-in motions, as `builtin:NAME`.
     pub fn builtin_names() -> Vec<String> {
-        Procedural::ALL.iter().map(|(n, _)| format!("builtin:{n}")).collect()
+        Procedural::ALL
+            .iter()
+            .map(|(n, _)| format!("builtin:{n}"))
+            .collect()
     }
 
     /// Loads `builtin:NAME`, a `.bvh` clip (with `marker_map`, default
     /// `builtin:cmu`) or a joints `.csv` file.
-    pub fn load(spec: &str, marker_map: Option<&str>, options: MotionOptions) -> Result<Motion, SimError> {
+    pub fn load(
+        spec: &str,
+        marker_map: Option<&str>,
+        options: MotionOptions,
+    ) -> Result<Motion, SimError> {
         let bad = |what: &str, reason: String| SimError::Input {
             what: what.to_string(),
             reason,
         };
         if !(options.fps.is_finite() && options.fps > 0.0) {
-            return Err(bad("--fps", format!("must be positive, got {}", options.fps)));
+            return Err(bad(
+                "--fps",
+                format!("must be positive, got {}", options.fps),
+            ));
         }
         if !(options.scale.is_finite() && options.scale > 0.1 && options.scale < 10.0) {
-            return Err(bad("--scale", format!("must be between 0.1 and 10, got {}", options.scale)));
+            return Err(bad(
+                "--scale",
+                format!("must be between 0.1 and 10, got {}", options.scale),
+            ));
         }
         let source = if let Some(name) = spec.strip_prefix("builtin:") {
             let p = Procedural::ALL
@@ -135,7 +150,10 @@ impl Motion {
                 .ok_or_else(|| {
                     bad(
                         "--motion",
-                        format!("no built-in motion {spec:?} (known: {})", Motion::builtin_names().join(", ")),
+                        format!(
+                            "no built-in motion {spec:?} (known: {})",
+                            Motion::builtin_names().join(", ")
+                        ),
                     )
                 })?;
             Source::Procedural(p)
@@ -159,7 +177,10 @@ impl Motion {
                 let Some(first) = rows.iter().find_map(|r| r.joints[j]) else {
                     return Err(bad(
                         &format!("joints CSV {spec}"),
-                        format!("joint `{}` is never known", mimikry_protocol::JOINT_NAMES[j]),
+                        format!(
+                            "joint `{}` is never known",
+                            mimikry_protocol::JOINT_NAMES[j]
+                        ),
                     ));
                 };
                 for (row, f) in rows.iter().zip(filled.iter_mut()) {
@@ -170,7 +191,10 @@ impl Motion {
                 }
             }
             if filled.windows(2).any(|w| w[1].0 <= w[0].0) {
-                return Err(bad(&format!("joints CSV {spec}"), "time_s must increase row by row".into()));
+                return Err(bad(
+                    &format!("joints CSV {spec}"),
+                    "time_s must increase row by row".into(),
+                ));
             }
             Source::Csv(filled)
         } else {
@@ -207,7 +231,9 @@ impl Motion {
             Source::Bvh(clip) => BLEND_S + clip.frame_count() as f64 * clip.frame_time_s,
             Source::Csv(rows) => rows.last().map_or(0.0, |l| l.0) - rows[0].0,
         };
-        ((self.lead_in_s() + body_s) * self.options.fps).floor().max(1.0) as u64
+        ((self.lead_in_s() + body_s) * self.options.fps)
+            .floor()
+            .max(1.0) as u64
     }
 
     /// Time of 0-based output frame `index`, seconds.
@@ -219,7 +245,10 @@ impl Motion {
     pub fn markers_at_frame(&self, index: u64) -> Markers {
         let raw = self.raw_at(self.time_of(index));
         let o = &self.options;
-        let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), o.place.yaw_deg.to_radians() - self.reference_yaw);
+        let turn = Rotation3::from_axis_angle(
+            &Vector3::z_axis(),
+            o.place.yaw_deg.to_radians() - self.reference_yaw,
+        );
         let origin = Vector3::new(self.reference_root[0], self.reference_root[1], 0.0);
         let target = Vector3::new(o.place.x_m, o.place.y_m, 0.0);
         raw.map(|p| Point3::from(target + turn * ((p.coords - origin) * o.scale)))
@@ -248,7 +277,8 @@ impl Motion {
                 } else {
                     let f = (t - lead - BLEND_S) / clip.frame_time_s;
                     let i = f.floor() as usize;
-                    clip.frame_pose(i).blend(&clip.frame_pose(i + 1), f - f.floor())
+                    clip.frame_pose(i)
+                        .blend(&clip.frame_pose(i + 1), f - f.floor())
                 };
                 clip.markers(&pose)
             }

@@ -48,7 +48,11 @@ impl Body {
     pub fn from_markers(m: &Markers) -> Body {
         let left = m[LEFT_SHOULDER] - m[RIGHT_SHOULDER];
         let left_h = Vector3::new(left.x, left.y, 0.0);
-        let left_u = if left_h.norm() > 1e-6 { left_h.normalize() } else { Vector3::y() };
+        let left_u = if left_h.norm() > 1e-6 {
+            left_h.normalize()
+        } else {
+            Vector3::y()
+        };
         let forward = left_u.cross(&Vector3::z());
         let mid_shoulder = Point3::from((m[LEFT_SHOULDER].coords + m[RIGHT_SHOULDER].coords) / 2.0);
         // The hip and chest markers sit in front of the body's axis.
@@ -56,14 +60,22 @@ impl Body {
         let neck = mid_shoulder - Vector3::z() * 0.10;
         let mut capsules = vec![
             // Torso, and a second, wider one across the shoulders.
-            Capsule { a: pelvis + Vector3::z() * 0.05, b: neck - Vector3::z() * 0.05, radius_m: 0.10 },
+            Capsule {
+                a: pelvis + Vector3::z() * 0.05,
+                b: neck - Vector3::z() * 0.05,
+                radius_m: 0.10,
+            },
             Capsule {
                 a: neck - left_u * 0.08 - Vector3::z() * 0.10,
                 b: neck + left_u * 0.08 - Vector3::z() * 0.10,
                 radius_m: 0.09,
             },
             // Head.
-            Capsule { a: m[HEAD] - Vector3::z() * 0.18, b: m[HEAD] - Vector3::z() * 0.10, radius_m: 0.08 },
+            Capsule {
+                a: m[HEAD] - Vector3::z() * 0.18,
+                b: m[HEAD] - Vector3::z() * 0.10,
+                radius_m: 0.08,
+            },
         ];
         // Arms: the markers sit on the elbow and wrist, near the axis, so the
         // capsules stop short of them; a sight line within about 20 degrees
@@ -87,9 +99,17 @@ impl Body {
             let ankle = m[foot] - forward * 0.05;
             // The thigh narrows towards the knee: stop it 4 cm above the joint.
             let (a, b) = inset(hip_joint, knee_joint, 0.0, 0.04);
-            capsules.push(Capsule { a, b, radius_m: 0.06 });
+            capsules.push(Capsule {
+                a,
+                b,
+                radius_m: 0.06,
+            });
             let (a, b) = inset(knee_joint, ankle, 0.0, 0.03);
-            capsules.push(Capsule { a, b, radius_m: 0.045 });
+            capsules.push(Capsule {
+                a,
+                b,
+                radius_m: 0.045,
+            });
         }
         Body { capsules }
     }
@@ -109,7 +129,12 @@ impl Body {
 }
 
 /// Shortest distance between segments p0..p1 and q0..q1.
-pub fn segment_distance(p0: &Point3<f64>, p1: &Point3<f64>, q0: &Point3<f64>, q1: &Point3<f64>) -> f64 {
+pub fn segment_distance(
+    p0: &Point3<f64>,
+    p1: &Point3<f64>,
+    q0: &Point3<f64>,
+    q1: &Point3<f64>,
+) -> f64 {
     let u = p1 - p0;
     let v = q1 - q0;
     let w = p0 - q0;
@@ -122,10 +147,18 @@ pub fn segment_distance(p0: &Point3<f64>, p1: &Point3<f64>, q0: &Point3<f64>, q1
     let (mut s, mut t);
     if denom < 1e-12 * a.max(1e-12) * c.max(1e-12) {
         s = 0.0;
-        t = if c > 1e-12 { (e / c).clamp(0.0, 1.0) } else { 0.0 };
+        t = if c > 1e-12 {
+            (e / c).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
     } else {
         s = ((b * e - c * d) / denom).clamp(0.0, 1.0);
-        t = if c > 1e-12 { ((b * s + e) / c).clamp(0.0, 1.0) } else { 0.0 };
+        t = if c > 1e-12 {
+            ((b * s + e) / c).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
     }
     // Re-clamp s for the clamped t.
     if a > 1e-12 {
@@ -144,9 +177,19 @@ mod tests {
     #[test]
     fn segment_distances() {
         let o = Point3::origin();
-        let d = segment_distance(&o, &Point3::new(1.0, 0.0, 0.0), &Point3::new(0.5, 1.0, -1.0), &Point3::new(0.5, 1.0, 1.0));
+        let d = segment_distance(
+            &o,
+            &Point3::new(1.0, 0.0, 0.0),
+            &Point3::new(0.5, 1.0, -1.0),
+            &Point3::new(0.5, 1.0, 1.0),
+        );
         assert!((d - 1.0).abs() < 1e-12);
-        let d = segment_distance(&o, &Point3::new(1.0, 0.0, 0.0), &Point3::new(2.0, 0.0, 0.0), &Point3::new(3.0, 0.0, 0.0));
+        let d = segment_distance(
+            &o,
+            &Point3::new(1.0, 0.0, 0.0),
+            &Point3::new(2.0, 0.0, 0.0),
+            &Point3::new(3.0, 0.0, 0.0),
+        );
         assert!((d - 1.0).abs() < 1e-12);
     }
 
@@ -155,8 +198,14 @@ mod tests {
         let m = crate::body::BodyPose::tpose().markers(1.75);
         let body = Body::from_markers(&m);
         let chest = m[CHEST];
-        assert!(!body.hides(&chest, &Point3::new(3.0, 0.0, 2.2)), "seen from the front");
-        assert!(body.hides(&chest, &Point3::new(-3.0, 0.0, 2.2)), "hidden from behind");
+        assert!(
+            !body.hides(&chest, &Point3::new(3.0, 0.0, 2.2)),
+            "seen from the front"
+        );
+        assert!(
+            body.hides(&chest, &Point3::new(-3.0, 0.0, 2.2)),
+            "hidden from behind"
+        );
         let knee = m[LEFT_KNEE];
         assert!(!body.hides(&knee, &Point3::new(3.0, 0.5, 2.2)));
         assert!(body.hides(&knee, &Point3::new(-3.0, -0.5, 0.5)));

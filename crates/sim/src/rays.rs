@@ -75,7 +75,11 @@ pub fn rng_for(seed: u64, frame: u64, camera: usize) -> ChaCha8Rng {
 
 /// The markers `camera` sees: in front of it, inside the image, not hidden
 /// by the body. Returns (marker index, true distorted pixel, depth in metres).
-pub fn visible_markers(camera: &Camera, markers: &Markers, body: &Body) -> Vec<(usize, DistortedPx, f64)> {
+pub fn visible_markers(
+    camera: &Camera,
+    markers: &Markers,
+    body: &Body,
+) -> Vec<(usize, DistortedPx, f64)> {
     let eye = camera.centre_m();
     let projected = camera.project_world_to_distorted_px(markers);
     projected
@@ -122,7 +126,10 @@ pub fn detect(
             radius_px: apparent_radius_px(camera, depth),
         });
     }
-    let (w, h) = (f64::from(camera.intrinsics.width_px), f64::from(camera.intrinsics.height_px));
+    let (w, h) = (
+        f64::from(camera.intrinsics.width_px),
+        f64::from(camera.intrinsics.height_px),
+    );
     for _ in 0..options.ghosts {
         let px = DistortedPx {
             x: rng.random_range(0.0..w - 1.0),
@@ -147,7 +154,9 @@ pub fn to_wire(d: &Detection) -> Ray {
         origin_m: [o.x, o.y, o.z],
         direction: [v.x, v.y, v.z],
         distorted_px: [d.distorted_px.x as f32, d.distorted_px.y as f32],
-        area_px: (std::f64::consts::PI * d.radius_px * d.radius_px).round().max(1.0) as u32,
+        area_px: (std::f64::consts::PI * d.radius_px * d.radius_px)
+            .round()
+            .max(1.0) as u32,
         mean_intensity: 230.0,
     }
 }
@@ -180,7 +189,11 @@ pub fn write_ray_recording(
 ) -> Result<RaysSummary, SimError> {
     let frames = frames.unwrap_or_else(|| motion.natural_frames());
     let fps = motion.options().fps;
-    let names: Vec<String> = rig.cameras().iter().map(|c| format!("{:?}", c.name)).collect();
+    let names: Vec<String> = rig
+        .cameras()
+        .iter()
+        .map(|c| format!("{:?}", c.name))
+        .collect();
     let metadata = format!(
         "producer = \"mimikry-sim rays {}\"\nfps = {fps}\nframes = {frames}\nnoise_px = {}\ndropout = {}\n\
          ghosts = {}\nseed = {}\n# spotter id n is camera n of the rig, in order\nspotters = [{}]\nrig = '''\n{}'''\n",

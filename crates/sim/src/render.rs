@@ -74,7 +74,10 @@ impl GreyImage {
         if fields.len() < 4 || fields[0] != "P5" {
             return Err(bad("not a binary PGM (P5) file".into()));
         }
-        let num = |s: &str, what: &str| s.parse::<u32>().map_err(|_| bad(format!("bad {what} {s:?}")));
+        let num = |s: &str, what: &str| {
+            s.parse::<u32>()
+                .map_err(|_| bad(format!("bad {what} {s:?}")))
+        };
         let width = num(&fields[1], "width")?;
         let height = num(&fields[2], "height")?;
         if num(&fields[3], "maxval")? != 255 {
@@ -85,7 +88,11 @@ impl GreyImage {
             .get(i..i + n)
             .ok_or_else(|| bad(format!("{} pixel bytes expected, file is shorter", n)))?
             .to_vec();
-        Ok(GreyImage { width, height, data })
+        Ok(GreyImage {
+            width,
+            height,
+            data,
+        })
     }
 }
 
@@ -135,7 +142,8 @@ pub struct BlobTruth {
 fn erf(x: f64) -> f64 {
     let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
     let y = 1.0
-        - (((((1.061_405_429 * t - 1.453_152_027) * t) + 1.421_413_741) * t - 0.284_496_736) * t + 0.254_829_592)
+        - (((((1.061_405_429 * t - 1.453_152_027) * t) + 1.421_413_741) * t - 0.284_496_736) * t
+            + 0.254_829_592)
             * t
             * (-x * x).exp();
     if x >= 0.0 { y } else { -y }
@@ -150,7 +158,10 @@ pub fn render_frame(
     options: &FrameOptions,
     rng: &mut ChaCha8Rng,
 ) -> (GreyImage, Vec<BlobTruth>) {
-    let (w, h) = (camera.intrinsics.width_px as usize, camera.intrinsics.height_px as usize);
+    let (w, h) = (
+        camera.intrinsics.width_px as usize,
+        camera.intrinsics.height_px as usize,
+    );
     let mut light = vec![0f32; w * h];
     let mut truths = Vec::new();
     const SS: usize = 4;
@@ -193,18 +204,19 @@ pub fn render_frame(
             },
         });
     }
-    let noise = Normal::new(0.0, options.sensor_noise.max(0.0)).ok();
+    let noise = (options.sensor_noise > 0.0)
+        .then(|| Normal::new(0.0, options.sensor_noise).ok())
+        .flatten();
     let mut data = vec![0u8; w * h];
     for y in 0..h {
         for x in 0..w {
             let mut v = options.background + f64::from(light[y * w + x]);
             if options.ambient > 0.0 {
-                v += options.ambient * (0.5 + 0.5 * (x as f64 / 310.0).sin() * (y as f64 / 270.0).cos());
+                v += options.ambient
+                    * (0.5 + 0.5 * (x as f64 / 310.0).sin() * (y as f64 / 270.0).cos());
             }
             if let Some(n) = &noise {
-                if options.sensor_noise > 0.0 {
-                    v += n.sample(rng);
-                }
+                v += n.sample(rng);
             }
             data[y * w + x] = v.round().clamp(0.0, 255.0) as u8;
         }
@@ -249,9 +261,16 @@ impl Board {
         let (c, r) = spec
             .split_once(['x', 'X'])
             .ok_or_else(|| bad(format!("expected COLSxROWS inner corners, got {spec:?}")))?;
-        let parse = |s: &str| s.trim().parse::<u32>().ok().filter(|&n| (2..=100).contains(&n));
+        let parse = |s: &str| {
+            s.trim()
+                .parse::<u32>()
+                .ok()
+                .filter(|&n| (2..=100).contains(&n))
+        };
         let (Some(cols), Some(rows)) = (parse(c), parse(r)) else {
-            return Err(bad(format!("expected COLSxROWS with 2..100 corners each, got {spec:?}")));
+            return Err(bad(format!(
+                "expected COLSxROWS with 2..100 corners each, got {spec:?}"
+            )));
         };
         if !(square_mm.is_finite() && square_mm > 0.0) {
             return Err(SimError::Input {
@@ -271,7 +290,15 @@ impl Board {
         let mut v = Vec::new();
         for j in 0..self.rows {
             for i in 0..self.cols {
-                v.push((i, j, Point3::new(f64::from(i) * self.square_m, f64::from(j) * self.square_m, 0.0)));
+                v.push((
+                    i,
+                    j,
+                    Point3::new(
+                        f64::from(i) * self.square_m,
+                        f64::from(j) * self.square_m,
+                        0.0,
+                    ),
+                ));
             }
         }
         v
@@ -282,7 +309,11 @@ impl Board {
         let s = self.square_m;
         let margin = 0.5 * s;
         let (xmax, ymax) = (f64::from(self.cols) * s, f64::from(self.rows) * s);
-        if !(x.is_finite() && y.is_finite()) || x < -s - margin || y < -s - margin || x > xmax + margin || y > ymax + margin
+        if !(x.is_finite() && y.is_finite())
+            || x < -s - margin
+            || y < -s - margin
+            || x > xmax + margin
+            || y > ymax + margin
         {
             return 0;
         }
@@ -331,7 +362,10 @@ pub fn render_board(
     options: &BoardOptions,
     rng: &mut ChaCha8Rng,
 ) -> Result<GreyImage, GeometryError> {
-    let (w, h) = (camera.intrinsics.width_px as usize, camera.intrinsics.height_px as usize);
+    let (w, h) = (
+        camera.intrinsics.width_px as usize,
+        camera.intrinsics.height_px as usize,
+    );
     let (gw, gh) = (w + 1, h + 1);
     // Undistorted normalised coordinates at every pixel corner.
     let mut norm = vec![(0.0f64, 0.0f64); gw * gh];
@@ -369,7 +403,9 @@ pub fn render_board(
         _ => options.black,
     };
     let corner_region: Vec<i16> = norm.iter().map(|&(x, y)| region_at(x, y)).collect();
-    let noise = Normal::new(0.0, options.sensor_noise.max(0.0)).ok();
+    let noise = (options.sensor_noise > 0.0)
+        .then(|| Normal::new(0.0, options.sensor_noise).ok())
+        .flatten();
     let mut data = vec![0u8; w * h];
     const SS: usize = 8;
     for y in 0..h {
@@ -384,7 +420,12 @@ pub fn render_board(
             // black squares at a corner is not uniform.
             let square = |gx: usize, gy: usize| {
                 let (nx, ny) = norm[gy * gw + gx];
-                hit(nx, ny).map(|(bx, by)| ((bx / board.square_m).floor() as i64, (by / board.square_m).floor() as i64))
+                hit(nx, ny).map(|(bx, by)| {
+                    (
+                        (bx / board.square_m).floor() as i64,
+                        (by / board.square_m).floor() as i64,
+                    )
+                })
             };
             let uniform = c.iter().all(|&r| r == c[0])
                 && (c[0] < 1 || {
@@ -404,7 +445,10 @@ pub fn render_board(
                     for sx in 0..SS {
                         let fx = (sx as f64 + 0.5) / SS as f64;
                         let bil = |a: f64, b: f64, c: f64, d: f64| {
-                            a * (1.0 - fx) * (1.0 - fy) + b * fx * (1.0 - fy) + c * (1.0 - fx) * fy + d * fx * fy
+                            a * (1.0 - fx) * (1.0 - fy)
+                                + b * fx * (1.0 - fy)
+                                + c * (1.0 - fx) * fy
+                                + d * fx * fy
                         };
                         let nx = bil(n00.0, n10.0, n01.0, n11.0);
                         let ny = bil(n00.1, n10.1, n01.1, n11.1);
@@ -414,9 +458,7 @@ pub fn render_board(
                 acc / (SS * SS) as f64
             };
             if let Some(n) = &noise {
-                if options.sensor_noise > 0.0 {
-                    v += n.sample(rng);
-                }
+                v += n.sample(rng);
             }
             data[y * w + x] = v.round().clamp(0.0, 255.0) as u8;
         }
@@ -456,19 +498,27 @@ pub fn random_board_view(camera: &Camera, board: &Board, rng: &mut ChaCha8Rng) -
             * Rotation3::from_axis_angle(&Vector3::y_axis(), rng.random_range(-tilt..tilt))
             * Rotation3::from_axis_angle(&Vector3::z_axis(), rng.random_range(-0.6..0.6));
         let t_cb = p_c - r_cb * centre_b;
-        let camera_from_board =
-            Isometry3::from_parts(Translation3::from(t_cb), UnitQuaternion::from_rotation_matrix(&r_cb));
+        let camera_from_board = Isometry3::from_parts(
+            Translation3::from(t_cb),
+            UnitQuaternion::from_rotation_matrix(&r_cb),
+        );
         let board_from_camera = camera_from_board.inverse();
         if board_from_camera.translation.vector.z <= 0.0 {
             continue;
         }
         let view = Camera::new(camera.name.clone(), *i, board_from_camera);
         let corners: Vec<Point3<f64>> = board.corners().iter().map(|c| c.2).collect();
-        let all_in = view.project_world_to_distorted_px(&corners).iter().all(|px| {
-            px.is_some_and(|p| {
-                p.x > 20.0 && p.y > 20.0 && p.x < f64::from(i.width_px) - 21.0 && p.y < f64::from(i.height_px) - 21.0
-            })
-        });
+        let all_in = view
+            .project_world_to_distorted_px(&corners)
+            .iter()
+            .all(|px| {
+                px.is_some_and(|p| {
+                    p.x > 20.0
+                        && p.y > 20.0
+                        && p.x < f64::from(i.width_px) - 21.0
+                        && p.y < f64::from(i.height_px) - 21.0
+                })
+            });
         if all_in {
             return Some(view);
         }

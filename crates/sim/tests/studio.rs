@@ -1,6 +1,8 @@
 //! The virtual studio's promises, checked through the real `mimikry-sim`
 //! binary and the library.
 
+#![expect(clippy::unwrap_used, reason = "test fixtures fail loudly")]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -50,7 +52,19 @@ fn check_noise_free(rig: &str, motion: &str, frames: &str) {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("r.mrec");
     let csv = dir.path().join("t.csv");
-    sim_ok(&["rays", "--rig", rig, "--motion", motion, "--frames", frames, "--out", s(&rec), "--truth", s(&csv)]);
+    sim_ok(&[
+        "rays",
+        "--rig",
+        rig,
+        "--motion",
+        motion,
+        "--frames",
+        frames,
+        "--out",
+        s(&rec),
+        "--truth",
+        s(&csv),
+    ]);
     let truth = truth(&csv);
     let recording = read_all(&rec, ReadOptions::default()).unwrap();
     assert!(recording.truncation.is_none());
@@ -83,7 +97,11 @@ fn check_noise_free(rig: &str, motion: &str, frames: &str) {
     let cameras = Rig::load(rig).unwrap().cameras().len();
     assert_eq!(hellos, cameras);
     assert!(rays > 100, "only {rays} rays");
-    assert!(worst < 1e-5, "{motion}: a ray misses its marker by {:.6} mm", worst * 1e3);
+    assert!(
+        worst < 1e-5,
+        "{motion}: a ray misses its marker by {:.6} mm",
+        worst * 1e3
+    );
 }
 
 #[test]
@@ -98,7 +116,19 @@ fn cmu_clip_plays_as_an_adult() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("cmu.mrec");
     let csv = dir.path().join("cmu.csv");
-    sim_ok(&["rays", "--rig", "builtin:ring6", "--motion", CMU_CLIP, "--noise-px", "0.2", "--out", s(&rec), "--truth", s(&csv)]);
+    sim_ok(&[
+        "rays",
+        "--rig",
+        "builtin:ring6",
+        "--motion",
+        CMU_CLIP,
+        "--noise-px",
+        "0.2",
+        "--out",
+        s(&rec),
+        "--truth",
+        s(&csv),
+    ]);
     check_noise_free("builtin:ring6", CMU_CLIP, "400");
     let rows = read_joints_csv(&csv).unwrap();
     // 60 lead-in frames, a 1 s blend, then the 2751 motion frames of the
@@ -110,12 +140,17 @@ fn cmu_clip_plays_as_an_adult() {
     // reaches an adult's height while the feet touch the floor.
     let head0 = m(0, joint::HEAD).z;
     assert!((1.45..2.0).contains(&head0), "lead-in head at {head0:.3} m");
-    let top = (0..rows.len()).map(|r| m(r, joint::HEAD).z).fold(0.0, f64::max);
+    let top = (0..rows.len())
+        .map(|r| m(r, joint::HEAD).z)
+        .fold(0.0, f64::max);
     assert!((1.45..2.1).contains(&top), "highest head {top:.3} m");
     let lowest_foot = (0..rows.len())
         .map(|r| m(r, joint::LEFT_FOOT).z.min(m(r, joint::RIGHT_FOOT).z))
         .fold(f64::INFINITY, f64::min);
-    assert!((0.0..0.15).contains(&lowest_foot), "lowest foot {lowest_foot:.3} m");
+    assert!(
+        (0.0..0.15).contains(&lowest_foot),
+        "lowest foot {lowest_foot:.3} m"
+    );
     for r in [0, rows.len() / 3, rows.len() / 2, rows.len() - 1] {
         for (a, b, lo, hi) in [
             (joint::LEFT_SHOULDER, joint::LEFT_ELBOW, 0.22, 0.38),
@@ -134,10 +169,16 @@ fn cmu_clip_plays_as_an_adult() {
     // apart at the same height, arms out at shoulder height, chest in front
     // of the shoulder line.
     let feet = dist(0, joint::LEFT_FOOT, joint::RIGHT_FOOT);
-    assert!((0.25..0.50).contains(&feet), "lead-in feet {feet:.3} m apart");
+    assert!(
+        (0.25..0.50).contains(&feet),
+        "lead-in feet {feet:.3} m apart"
+    );
     assert!((m(0, joint::LEFT_HAND).z - m(0, joint::LEFT_SHOULDER).z).abs() < 0.10);
     let shoulders_x = (m(0, joint::LEFT_SHOULDER).x + m(0, joint::RIGHT_SHOULDER).x) / 2.0;
-    assert!(m(0, joint::CHEST).x > shoulders_x + 0.05, "chest in front of the shoulders");
+    assert!(
+        m(0, joint::CHEST).x > shoulders_x + 0.05,
+        "chest in front of the shoulders"
+    );
 }
 
 /// The T-pose of every built-in motion, facing any direction near the
@@ -159,7 +200,11 @@ fn every_builtin_motion_starts_in_a_t_pose_seen_by_three_cameras() {
     for name in Motion::builtin_names() {
         for &(rig, x, y, yaw) in &cases {
             let options = MotionOptions {
-                place: mimikry_sim::Placement { x_m: x, y_m: y, yaw_deg: yaw },
+                place: mimikry_sim::Placement {
+                    x_m: x,
+                    y_m: y,
+                    yaw_deg: yaw,
+                },
                 ..MotionOptions::default()
             };
             let motion = Motion::load(&name, None, options).unwrap();
@@ -168,7 +213,10 @@ fn every_builtin_motion_starts_in_a_t_pose_seen_by_three_cameras() {
             assert!((0.25..0.50).contains(&feet), "{name}: feet {feet}");
             let facing = mimikry_sim::motion::facing_yaw(&m).to_degrees();
             let diff = (facing - yaw).rem_euclid(360.0);
-            assert!(diff < 1e-6 || diff > 360.0 - 1e-6, "{name}: faces {facing}, asked {yaw}");
+            assert!(
+                !(1e-6..=360.0 - 1e-6).contains(&diff),
+                "{name}: faces {facing}, asked {yaw}"
+            );
             assert!((m[joint::HIP].x - x).abs() < 1e-9 && (m[joint::HIP].y - y).abs() < 1e-9);
             let body = Body::from_markers(&m);
             let mut seen = [0; 13];
@@ -195,18 +243,33 @@ fn the_torso_hides_markers_from_some_cameras() {
     let chest_seen = rig
         .cameras()
         .iter()
-        .filter(|c| visible_markers(c, &m, &body).iter().any(|v| v.0 == joint::CHEST))
+        .filter(|c| {
+            visible_markers(c, &m, &body)
+                .iter()
+                .any(|v| v.0 == joint::CHEST)
+        })
         .count();
-    assert!(chest_seen < 6 && chest_seen >= 2, "chest seen by {chest_seen} of 6");
+    assert!(
+        (2..6).contains(&chest_seen),
+        "chest seen by {chest_seen} of 6"
+    );
 }
 
 #[test]
 fn scale_changes_body_size() {
     for (scale, lo, hi) in [(1.5 / 1.75, 1.45, 1.55), (2.0 / 1.75, 1.95, 2.05)] {
-        let options = MotionOptions { scale, ..MotionOptions::default() };
-        let m = Motion::load("builtin:tpose", None, options).unwrap().markers_at_frame(0);
+        let options = MotionOptions {
+            scale,
+            ..MotionOptions::default()
+        };
+        let m = Motion::load("builtin:tpose", None, options)
+            .unwrap()
+            .markers_at_frame(0);
         let top = m[joint::HEAD].z + 0.01;
-        assert!((lo..hi).contains(&top), "scale {scale}: top of head at {top}");
+        assert!(
+            (lo..hi).contains(&top),
+            "scale {scale}: top of head at {top}"
+        );
     }
 }
 
@@ -217,8 +280,25 @@ fn recordings_are_deterministic_for_a_seed() {
         let rec = dir.path().join(format!("{name}.mrec"));
         let csv = dir.path().join(format!("{name}.csv"));
         sim_ok(&[
-            "rays", "--rig", "builtin:ring4", "--motion", "builtin:turn", "--frames", "50", "--noise-px", "0.3",
-            "--dropout", "0.05", "--ghosts", "2", "--seed", seed, "--out", s(&rec), "--truth", s(&csv),
+            "rays",
+            "--rig",
+            "builtin:ring4",
+            "--motion",
+            "builtin:turn",
+            "--frames",
+            "50",
+            "--noise-px",
+            "0.3",
+            "--dropout",
+            "0.05",
+            "--ghosts",
+            "2",
+            "--seed",
+            seed,
+            "--out",
+            s(&rec),
+            "--truth",
+            s(&csv),
         ]);
         std::fs::read(rec).unwrap()
     };
@@ -231,15 +311,29 @@ fn joints_csv_plays_as_a_motion() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("a.mrec");
     let csv = dir.path().join("a.csv");
-    sim_ok(&["rays", "--rig", "builtin:ring6", "--motion", "builtin:wave", "--frames", "150", "--out", s(&rec), "--truth", s(&csv)]);
-    let options = MotionOptions { tpose_frames: 0, ..MotionOptions::default() };
+    sim_ok(&[
+        "rays",
+        "--rig",
+        "builtin:ring6",
+        "--motion",
+        "builtin:wave",
+        "--frames",
+        "150",
+        "--out",
+        s(&rec),
+        "--truth",
+        s(&csv),
+    ]);
+    let options = MotionOptions {
+        tpose_frames: 0,
+        ..MotionOptions::default()
+    };
     let replay = Motion::load(s(&csv), None, options).unwrap();
     let rows = read_joints_csv(&csv).unwrap();
     for k in [0u64, 75, 149] {
         let m = replay.markers_at_frame(k);
-        for j in 0..13 {
-            let want = rows[k as usize].joints[j].unwrap();
-            assert!((m[j] - want).norm() < 1e-6, "frame {k} joint {j}");
+        for (j, (got, want)) in m.iter().zip(&rows[k as usize].joints).enumerate() {
+            assert!((got - want.unwrap()).norm() < 1e-6, "frame {k} joint {j}");
         }
     }
 }
@@ -260,15 +354,31 @@ fn centroid(img: &GreyImage, c: DistortedPx, radius: f64, background: f64) -> Di
             sw += w;
         }
     }
-    DistortedPx { x: sx / sw, y: sy / sw }
+    DistortedPx {
+        x: sx / sw,
+        y: sy / sw,
+    }
 }
 
 fn check_frames(noise: &str, background: f64, limit_px: f64, rms_limit_px: f64) {
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("frames");
     sim_ok(&[
-        "frames", "--rig", "builtin:ring6", "--camera", "cam2", "--motion", "builtin:walk", "--frames", "6",
-        "--tpose-frames", "3", "--sensor-noise", noise, "--out", s(&out),
+        "frames",
+        "--rig",
+        "builtin:ring6",
+        "--camera",
+        "cam2",
+        "--motion",
+        "builtin:walk",
+        "--frames",
+        "6",
+        "--tpose-frames",
+        "3",
+        "--sensor-noise",
+        noise,
+        "--out",
+        s(&out),
     ]);
     let blobs = std::fs::read_to_string(out.join("blobs.csv")).unwrap();
     let mut lines = blobs.lines();
@@ -276,7 +386,12 @@ fn check_frames(noise: &str, background: f64, limit_px: f64, rms_limit_px: f64) 
     let rows: Vec<(String, f64, f64, f64)> = lines
         .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
-            (f[0].to_string(), f[1].parse().unwrap(), f[2].parse().unwrap(), f[3].parse().unwrap())
+            (
+                f[0].to_string(),
+                f[1].parse().unwrap(),
+                f[2].parse().unwrap(),
+                f[3].parse().unwrap(),
+            )
         })
         .collect();
     assert!(rows.len() >= 6 * 6, "{} blobs", rows.len());
@@ -285,9 +400,11 @@ fn check_frames(noise: &str, background: f64, limit_px: f64, rms_limit_px: f64) 
         let r = (area / std::f64::consts::PI).sqrt();
         let window = r + 3.5;
         // Markers closer than two windows disturb each other's centroid.
-        let crowded = rows
-            .iter()
-            .any(|o| &o.0 == file && (o.1 != *x || o.2 != *y) && (o.1 - x).hypot(o.2 - y) < 2.0 * window + 2.0);
+        let crowded = rows.iter().any(|o| {
+            &o.0 == file
+                && (o.1 != *x || o.2 != *y)
+                && (o.1 - x).hypot(o.2 - y) < 2.0 * window + 2.0
+        });
         if crowded {
             continue;
         }
@@ -300,8 +417,14 @@ fn check_frames(noise: &str, background: f64, limit_px: f64, rms_limit_px: f64) 
     }
     assert!(n >= 30, "only {n} isolated blobs");
     let rms = (sq / f64::from(n)).sqrt();
-    assert!(worst < limit_px, "noise {noise}: worst centroid error {worst:.4} px (rms {rms:.4})");
-    assert!(rms < rms_limit_px, "noise {noise}: rms centroid error {rms:.4} px");
+    assert!(
+        worst < limit_px,
+        "noise {noise}: worst centroid error {worst:.4} px (rms {rms:.4})"
+    );
+    assert!(
+        rms < rms_limit_px,
+        "noise {noise}: rms centroid error {rms:.4} px"
+    );
 }
 
 #[test]
@@ -316,7 +439,19 @@ fn rendered_blobs_are_where_blobs_csv_says() {
 fn board_writes_image_pose_and_corners() {
     let dir = tempfile::tempdir().unwrap();
     let img = dir.path().join("floor.pgm");
-    sim_ok(&["board", "--rig", "builtin:ring6", "--camera", "cam1", "--board", "11x8", "--square-mm", "121", "--out", s(&img)]);
+    sim_ok(&[
+        "board",
+        "--rig",
+        "builtin:ring6",
+        "--camera",
+        "cam1",
+        "--board",
+        "11x8",
+        "--square-mm",
+        "121",
+        "--out",
+        s(&img),
+    ]);
     let image = GreyImage::read_pgm(&img).unwrap();
     assert_eq!((image.width, image.height), (1640, 1232));
     let pose = mimikry_geometry::PoseFile::read(&dir.path().join("floor.pose.toml")).unwrap();
@@ -329,16 +464,33 @@ fn board_writes_image_pose_and_corners() {
     // Black and white squares are both there.
     let dark = image.data.iter().filter(|&&v| v < 60).count();
     let bright = image.data.iter().filter(|&&v| v > 180).count();
-    assert!(dark > 10_000 && bright > 10_000, "dark {dark}, bright {bright}");
+    assert!(
+        dark > 10_000 && bright > 10_000,
+        "dark {dark}, bright {bright}"
+    );
 
     let views = dir.path().join("views");
     sim_ok(&[
-        "board", "--rig", "builtin:ring6", "--camera", "cam3", "--board", "8x5", "--square-mm", "30", "--pose",
-        "random", "--views", "3", "--out", s(&views),
+        "board",
+        "--rig",
+        "builtin:ring6",
+        "--camera",
+        "cam3",
+        "--board",
+        "8x5",
+        "--square-mm",
+        "30",
+        "--pose",
+        "random",
+        "--views",
+        "3",
+        "--out",
+        s(&views),
     ]);
     for v in 1..=3 {
         assert!(views.join(format!("view_{v:03}.pgm")).exists());
-        let corners = std::fs::read_to_string(views.join(format!("view_{v:03}.corners.csv"))).unwrap();
+        let corners =
+            std::fs::read_to_string(views.join(format!("view_{v:03}.corners.csv"))).unwrap();
         assert_eq!(corners.lines().count(), 1 + 40);
     }
 }
@@ -349,7 +501,10 @@ fn assert_one_line_error(args: &[&str], needle: &str) {
     assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
-    assert!(stderr.contains(needle), "{stderr:?} should mention {needle:?}");
+    assert!(
+        stderr.contains(needle),
+        "{stderr:?} should mention {needle:?}"
+    );
 }
 
 #[test]
@@ -359,26 +514,144 @@ fn bad_input_is_one_clear_line() {
     let truth = dir.path().join("o.csv");
     let o = s(&out);
     let t = s(&truth);
-    assert_one_line_error(&["rays", "--rig", "builtin:ring6", "--motion", "/nonexistent.bvh", "--out", o, "--truth", t], "/nonexistent.bvh");
+    assert_one_line_error(
+        &[
+            "rays",
+            "--rig",
+            "builtin:ring6",
+            "--motion",
+            "/nonexistent.bvh",
+            "--out",
+            o,
+            "--truth",
+            t,
+        ],
+        "/nonexistent.bvh",
+    );
     let junk = dir.path().join("junk.bvh");
     std::fs::write(&junk, "HIERARCHY\nROOT Hips\n{ OFFSET 0 0\n").unwrap();
-    assert_one_line_error(&["rays", "--rig", "builtin:ring6", "--motion", s(&junk), "--out", o, "--truth", t], "junk.bvh");
-    let map = dir.path().join("map.toml");
-    std::fs::write(&map, mimikry_sim::bvh::CMU_MARKER_MAP.replace("\"LeftForeArm\"", "\"LeftElbow\"")).unwrap();
     assert_one_line_error(
-        &["rays", "--rig", "builtin:ring6", "--motion", CMU_CLIP, "--marker-map", s(&map), "--out", o, "--truth", t],
+        &[
+            "rays",
+            "--rig",
+            "builtin:ring6",
+            "--motion",
+            s(&junk),
+            "--out",
+            o,
+            "--truth",
+            t,
+        ],
+        "junk.bvh",
+    );
+    let map = dir.path().join("map.toml");
+    std::fs::write(
+        &map,
+        mimikry_sim::bvh::CMU_MARKER_MAP.replace("\"LeftForeArm\"", "\"LeftElbow\""),
+    )
+    .unwrap();
+    assert_one_line_error(
+        &[
+            "rays",
+            "--rig",
+            "builtin:ring6",
+            "--motion",
+            CMU_CLIP,
+            "--marker-map",
+            s(&map),
+            "--out",
+            o,
+            "--truth",
+            t,
+        ],
         "LeftElbow",
     );
     let rig = dir.path().join("rig.toml");
     std::fs::write(&rig, "[[camera]]\nname = \"a\"\nwidth = 640\n").unwrap();
-    assert_one_line_error(&["rays", "--rig", s(&rig), "--motion", "builtin:walk", "--out", o, "--truth", t], "rig.toml");
-    assert_one_line_error(&["rays", "--rig", "builtin:ring6", "--motion", "builtin:dance", "--out", o, "--truth", t], "builtin:walk");
-    assert_one_line_error(&["rays", "--rig", "builtin:ring6", "--motion", "builtin:walk", "--out", "/nonexistent/dir/x.mrec", "--truth", t], "/nonexistent/dir/x.mrec");
-    assert_one_line_error(&["board", "--rig", "builtin:ring6", "--camera", "cam9", "--out", o], "cam9");
-    assert_one_line_error(&["board", "--rig", "builtin:ring6", "--camera", "cam1", "--board", "11", "--out", o], "--board");
+    assert_one_line_error(
+        &[
+            "rays",
+            "--rig",
+            s(&rig),
+            "--motion",
+            "builtin:walk",
+            "--out",
+            o,
+            "--truth",
+            t,
+        ],
+        "rig.toml",
+    );
+    assert_one_line_error(
+        &[
+            "rays",
+            "--rig",
+            "builtin:ring6",
+            "--motion",
+            "builtin:dance",
+            "--out",
+            o,
+            "--truth",
+            t,
+        ],
+        "builtin:walk",
+    );
+    assert_one_line_error(
+        &[
+            "rays",
+            "--rig",
+            "builtin:ring6",
+            "--motion",
+            "builtin:walk",
+            "--out",
+            "/nonexistent/dir/x.mrec",
+            "--truth",
+            t,
+        ],
+        "/nonexistent/dir/x.mrec",
+    );
+    assert_one_line_error(
+        &[
+            "board",
+            "--rig",
+            "builtin:ring6",
+            "--camera",
+            "cam9",
+            "--out",
+            o,
+        ],
+        "cam9",
+    );
+    assert_one_line_error(
+        &[
+            "board",
+            "--rig",
+            "builtin:ring6",
+            "--camera",
+            "cam1",
+            "--board",
+            "11",
+            "--out",
+            o,
+        ],
+        "--board",
+    );
     let csv = dir.path().join("bad.csv");
     std::fs::write(&csv, "frame,time\n1,0\n").unwrap();
-    assert_one_line_error(&["rays", "--rig", "builtin:ring6", "--motion", s(&csv), "--out", o, "--truth", t], "bad.csv");
+    assert_one_line_error(
+        &[
+            "rays",
+            "--rig",
+            "builtin:ring6",
+            "--motion",
+            s(&csv),
+            "--out",
+            o,
+            "--truth",
+            t,
+        ],
+        "bad.csv",
+    );
 }
 
 #[test]
@@ -387,6 +660,9 @@ fn help_documents_every_command() {
         let out = sim(&[cmd, "--help"]);
         assert!(out.status.success());
         let text = String::from_utf8_lossy(&out.stdout);
-        assert!(text.contains("--rig") && text.contains("--out"), "{cmd}: {text}");
+        assert!(
+            text.contains("--rig") && text.contains("--out"),
+            "{cmd}: {text}"
+        );
     }
 }

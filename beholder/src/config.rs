@@ -1,0 +1,248 @@
+//! The beholder's configuration (TOML). Every key has a default; unknown
+//! keys are errors.
+
+use std::path::{Path, PathBuf};
+
+use mimikry_reconstruction::ProcessorConfig;
+use serde::{Deserialize, Serialize};
+
+/// The beholder's sockets (ZeroMQ endpoints).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetworkConfig {
+    /// PULL: rays, Hello and Status from the spotters.
+    pub spotters_bind: String,
+    /// PUB: triggers and commands to the spotters (they subscribe).
+    pub commands_bind: String,
+    /// PULL: commands from the mimic and other tools.
+    pub control_bind: String,
+    /// PUB: joints, debug, status and images to the mimic and any other
+    /// consumer (a slow subscriber never stalls the beholder).
+    pub output_bind: String,
+    /// Largest accepted message payload, bytes.
+    pub max_payload_bytes: u32,
+    /// Messages a subscriber may lag behind before it loses messages.
+    pub output_high_water_mark: i32,
+}
+
+impl Default for NetworkConfig {
+    /// All interfaces, ports 7001..7004, 8 MiB payloads, 1000 messages of slack.
+    fn default() -> Self {
+        NetworkConfig {
+            spotters_bind: "tcp://*:7001".into(),
+            commands_bind: "tcp://*:7002".into(),
+            control_bind: "tcp://*:7003".into(),
+            output_bind: "tcp://*:7004".into(),
+            max_payload_bytes: 8 * 1024 * 1024,
+            output_high_water_mark: 1000,
+        }
+    }
+}
+
+/// Timing of the frame loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimingConfig {
+    /// Trigger rate, frames per second.
+    pub trigger_rate_hz: f64,
+    /// A frame is processed this long after its trigger with the rays that
+    /// arrived (later rays are counted as late), milliseconds.
+    pub frame_deadline_ms: f64,
+    /// A spotter silent for this long is marked offline, milliseconds.
+    pub spotter_timeout_ms: f64,
+    /// Status messages per second.
+    pub status_rate_hz: f64,
+}
+
+impl Default for TimingConfig {
+    /// 60 Hz triggers, 12 ms deadline, offline after 1 s silence, status once a second.
+    fn default() -> Self {
+        TimingConfig {
+            trigger_rate_hz: 60.0,
+            frame_deadline_ms: 12.0,
+            spotter_timeout_ms: 1000.0,
+            status_rate_hz: 1.0,
+        }
+    }
+}
+
+/// Where recordings go.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordingConfig {
+    /// Directory for ray recordings (never taken from the network).
+    pub directory: PathBuf,
+}
+
+impl Default for RecordingConfig {
+    /// `recordings` in the working directory.
+    fn default() -> Self {
+        RecordingConfig {
+            directory: PathBuf::from("recordings"),
+        }
+    }
+}
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct BeholderConfig {
+    /// Sockets.
+    pub network: NetworkConfig,
+    /// Frame loop.
+    pub timing: TimingConfig,
+    /// Recordings.
+    pub recording: RecordingConfig,
+    /// Reconstruction, matching and tracking thresholds.
+    pub processing: ProcessorConfig,
+}
+
+/// A configuration problem.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed or has unknown keys.
+    #[error("{path}: {reason}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message (names the key and line).
+        reason: String,
+    },
+    /// A value is out of range.
+    #[error("{path}: key `{key}`: {reason}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The key.
+        key: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl BeholderConfig {
+    /// The defaults as commented TOML (`beholder print-default-config`).
+    pub fn default_toml() -> String {
+        let body = toml::to_string(&BeholderConfig::default()).unwrap_or_default();
+        format!(
+            "# Mimikry beholder configuration. Every key is optional; these are the defaults.\n\
+             # Units: milliseconds (_ms), hertz (_hz), metres (_m), degrees (_deg), bytes.\n\
+             # [network]: ZeroMQ endpoints; spotters connect to spotters_bind (PUSH) and\n\
+             # commands_bind (SUB), the mimic to control_bind (PUSH) and output_bind (SUB).\n\
+             # [processing.intersect] estimate: \"least_squares\" or \"centroid\" (the thesis).\n\n{body}"
+        )
+    }
+
+    /// Loads a config file.
+    pub fn load(path: &Path) -> Result<BeholderConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let config: BeholderConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            reason: e.to_string().trim_end().replace('\n', " "),
+        })?;
+        config.validate(path)?;
+        Ok(config)
+    }
+
+    /// Checks the values.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let bad = |key, reason: String| {
+            Err(ConfigError::Invalid {
+                path: path.to_path_buf(),
+                key,
+                reason,
+            })
+        };
+        let t = &self.timing;
+        if !(t.trigger_rate_hz.is_finite()
+            && t.trigger_rate_hz > 0.0
+            && t.trigger_rate_hz <= 1000.0)
+        {
+            return bad(
+                "timing.trigger_rate_hz",
+                format!("must be in (0, 1000], got {}", t.trigger_rate_hz),
+            );
+        }
+        if !(t.frame_deadline_ms.is_finite() && t.frame_deadline_ms > 0.0) {
+            return bad(
+                "timing.frame_deadline_ms",
+                format!("must be positive, got {}", t.frame_deadline_ms),
+            );
+        }
+        if !(t.spotter_timeout_ms.is_finite() && t.spotter_timeout_ms > 0.0) {
+            return bad(
+                "timing.spotter_timeout_ms",
+                format!("must be positive, got {}", t.spotter_timeout_ms),
+            );
+        }
+        if !(t.status_rate_hz.is_finite() && t.status_rate_hz > 0.0) {
+            return bad(
+                "timing.status_rate_hz",
+                format!("must be positive, got {}", t.status_rate_hz),
+            );
+        }
+        if self.network.max_payload_bytes == 0
+            || self.network.max_payload_bytes > mimikry_protocol::HARD_MAX_PAYLOAD_BYTES
+        {
+            return bad(
+                "network.max_payload_bytes",
+                format!("must be 1..={}", mimikry_protocol::HARD_MAX_PAYLOAD_BYTES),
+            );
+        }
+        let i = &self.processing.intersect;
+        for (key, v) in [
+            (
+                "processing.intersect.threeway_threshold_m",
+                i.threeway_threshold_m,
+            ),
+            (
+                "processing.intersect.twoway_threshold_m",
+                i.twoway_threshold_m,
+            ),
+            ("processing.intersect.merge_distance_m", i.merge_distance_m),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v < 1.0) {
+                return bad(key, format!("must be between 0 and 1 m, got {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_config_round_trips() {
+        let text = BeholderConfig::default_toml();
+        let back: BeholderConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, BeholderConfig::default());
+    }
+
+    #[test]
+    fn unknown_and_bad_keys_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.toml");
+        std::fs::write(&path, "[timing]\ntrigger_hz = 60\n").unwrap();
+        let e = BeholderConfig::load(&path).unwrap_err().to_string();
+        assert!(e.contains("trigger_hz") && e.contains("b.toml"), "{e}");
+        std::fs::write(&path, "[timing]\ntrigger_rate_hz = -1\n").unwrap();
+        let e = BeholderConfig::load(&path).unwrap_err().to_string();
+        assert!(e.contains("timing.trigger_rate_hz"), "{e}");
+        std::fs::write(&path, "[processing.intersect]\nestimate = \"median\"\n").unwrap();
+        let e = BeholderConfig::load(&path).unwrap_err().to_string();
+        assert!(e.contains("estimate") || e.contains("median"), "{e}");
+    }
+}

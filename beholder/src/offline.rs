@@ -1,0 +1,334 @@
+//! Recordings in, frames and CSV files out: `beholder replay` and
+//! `beholder rays-csv`, and the frame source of `beholder run --replay`.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use mimikry_protocol::{DecodeLimits, JOINT_NAMES, Message, TrackingState};
+use mimikry_reconstruction::assembly::{AssembledFrame, Assembler};
+use mimikry_reconstruction::{FrameOutput, Method, Processor, ProcessorConfig};
+use mimikry_recording::{ReadOptions, Reader, RecordingError, Truncation};
+
+/// Errors of the offline commands.
+#[derive(Debug, thiserror::Error)]
+pub enum OfflineError {
+    /// The recording could not be read.
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    /// An output file could not be written.
+    #[error("{path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+}
+
+/// One assembled frame of a recording, with its trigger time.
+#[derive(Debug, Clone)]
+pub struct RecordedFrame {
+    /// The assembled rays.
+    pub frame: AssembledFrame,
+    /// The frame's trigger time, nanoseconds since the Unix epoch (the
+    /// receive time of its first message where the recording has no trigger).
+    pub trigger_unix_ns: u64,
+}
+
+/// Frames of a ray recording, assembled by frame number. Messages that do
+/// not decode are counted and skipped.
+#[derive(Debug)]
+pub struct RecordingFrames {
+    reader: Reader<std::io::BufReader<std::fs::File>>,
+    assembler: Assembler,
+    ready: VecDeque<AssembledFrame>,
+    trigger_times: BTreeMap<u64, u64>,
+    limits: DecodeLimits,
+    bad_messages: u64,
+    done: bool,
+}
+
+impl RecordingFrames {
+    /// Opens a recording.
+    pub fn open(path: &Path, options: ReadOptions) -> Result<Self, RecordingError> {
+        Ok(RecordingFrames {
+            reader: Reader::open(path, options)?,
+            assembler: Assembler::new(),
+            ready: VecDeque::new(),
+            trigger_times: BTreeMap::new(),
+            limits: DecodeLimits::default(),
+            bad_messages: 0,
+            done: false,
+        })
+    }
+
+    /// The recording's metadata (TOML text).
+    pub fn metadata(&self) -> &str {
+        &self.reader.header().metadata
+    }
+
+    /// Where the recording is cut off, once the end is reached.
+    pub fn truncation(&self) -> Option<Truncation> {
+        self.reader.truncation()
+    }
+
+    /// Messages that did not decode.
+    pub fn bad_messages(&self) -> u64 {
+        self.bad_messages
+    }
+
+    /// Rays ignored because their spotter had not registered calibrated.
+    pub fn unregistered_rays(&self) -> u64 {
+        self.assembler.counters().unregistered_rays
+    }
+
+    /// The next frame, in frame order.
+    pub fn next_frame(&mut self) -> Result<Option<RecordedFrame>, RecordingError> {
+        while self.ready.is_empty() && !self.done {
+            let Some(record) = self.reader.next_record()? else {
+                self.done = true;
+                self.ready.extend(self.assembler.flush_through(u64::MAX));
+                break;
+            };
+            let env = match record.decode(&self.limits) {
+                Ok(env) => env,
+                Err(e) => {
+                    self.bad_messages += 1;
+                    tracing::debug!(offset = record.offset, error = %e, "skipping a message that does not decode");
+                    continue;
+                }
+            };
+            let now = Duration::from_nanos(record.received_unix_ns);
+            match env.message {
+                Message::Hello(h) => self.assembler.register(env.spotter_id, h.calibrated),
+                Message::Trigger(t) => {
+                    // A new trigger closes the frames before it.
+                    self.ready
+                        .extend(self.assembler.flush_through(env.frame.saturating_sub(1)));
+                    self.trigger_times.insert(env.frame, t.trigger_unix_ns);
+                    self.assembler.open(env.frame, now);
+                }
+                Message::Rays(r) => {
+                    self.ready
+                        .extend(self.assembler.flush_through(env.frame.saturating_sub(1)));
+                    self.trigger_times
+                        .entry(env.frame)
+                        .or_insert(record.received_unix_ns);
+                    self.assembler.add(env.spotter_id, env.frame, &r.rays, now);
+                }
+                _ => {}
+            }
+        }
+        Ok(self.ready.pop_front().map(|frame| {
+            let trigger_unix_ns = self.trigger_times.remove(&frame.frame).unwrap_or(0);
+            RecordedFrame {
+                frame,
+                trigger_unix_ns,
+            }
+        }))
+    }
+}
+
+/// Writes the beholder's joints CSV (DESIGN.md's layout: millimetres,
+/// `state` and `measured` columns, empty cells for unknown joints).
+#[derive(Debug)]
+pub struct JointsCsvWriter {
+    path: PathBuf,
+    out: std::io::BufWriter<std::fs::File>,
+}
+
+impl JointsCsvWriter {
+    /// Creates the file and writes the header.
+    pub fn create(path: &Path) -> Result<Self, OfflineError> {
+        let err = |source| OfflineError::Write {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = std::fs::File::create(path).map_err(err)?;
+        let mut w = JointsCsvWriter {
+            path: path.to_path_buf(),
+            out: std::io::BufWriter::new(file),
+        };
+        let mut header = String::from("frame,time_s,state,measured");
+        for name in JOINT_NAMES {
+            header.push_str(&format!(",{name}_x,{name}_y,{name}_z"));
+        }
+        writeln!(w.out, "{header}").map_err(err)?;
+        Ok(w)
+    }
+
+    /// Appends one frame.
+    pub fn write(&mut self, out: &FrameOutput, time_s: f64) -> Result<(), OfflineError> {
+        let measured: String = out
+            .joints
+            .iter()
+            .map(|j| if j.measured { '1' } else { '0' })
+            .collect();
+        let mut line = format!("{},{time_s:.6},{},{measured}", out.frame, out.state.name());
+        for j in &out.joints {
+            if j.known {
+                let p = j.position_m;
+                line.push_str(&format!(
+                    ",{:.4},{:.4},{:.4}",
+                    p[0] * 1e3,
+                    p[1] * 1e3,
+                    p[2] * 1e3
+                ));
+            } else {
+                line.push_str(",,,");
+            }
+        }
+        writeln!(self.out, "{line}").map_err(|source| OfflineError::Write {
+            path: self.path.clone(),
+            source,
+        })
+    }
+
+    /// Flushes.
+    pub fn finish(mut self) -> Result<(), OfflineError> {
+        self.out.flush().map_err(|source| OfflineError::Write {
+            path: self.path.clone(),
+            source,
+        })
+    }
+}
+
+/// What a replay did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReplaySummary {
+    /// Frames processed.
+    pub frames: u64,
+    /// Frames in the Tracking state.
+    pub tracked_frames: u64,
+    /// First frame in the Tracking state.
+    pub first_tracked_frame: Option<u64>,
+    /// Messages that did not decode (skipped).
+    pub bad_messages: u64,
+    /// Where the recording was cut off, if it was.
+    pub truncation: Option<Truncation>,
+}
+
+fn write_err(path: &Path) -> impl Fn(std::io::Error) -> OfflineError + '_ {
+    move |source| OfflineError::Write {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// `beholder replay`: processes a recording as fast as possible, starting
+/// model matching at the first frame, and writes the joints CSV (and, with
+/// `debug_dir`, every frame's intersections).
+pub fn replay(
+    recording: &Path,
+    joints_csv: &Path,
+    debug_dir: Option<&Path>,
+    processing: &ProcessorConfig,
+    read: ReadOptions,
+) -> Result<ReplaySummary, OfflineError> {
+    let mut frames = RecordingFrames::open(recording, read)?;
+    let mut processor = Processor::new(*processing, Method::Production);
+    processor.start_matching();
+    let mut csv = JointsCsvWriter::create(joints_csv)?;
+    let mut debug = match debug_dir {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).map_err(write_err(dir))?;
+            let path = dir.join("intersections.csv");
+            let mut f =
+                std::io::BufWriter::new(std::fs::File::create(&path).map_err(write_err(&path))?);
+            writeln!(f, "frame,kind,x_mm,y_mm,z_mm,rays").map_err(write_err(&path))?;
+            Some((path, f))
+        }
+        None => None,
+    };
+    let mut summary = ReplaySummary {
+        frames: 0,
+        tracked_frames: 0,
+        first_tracked_frame: None,
+        bad_messages: 0,
+        truncation: None,
+    };
+    let mut first_trigger = None;
+    while let Some(rf) = frames.next_frame()? {
+        let out = processor.process(rf.frame.frame, &rf.frame.rays);
+        let t0 = *first_trigger.get_or_insert(rf.trigger_unix_ns);
+        let time_s = rf.trigger_unix_ns.saturating_sub(t0) as f64 * 1e-9;
+        csv.write(&out, time_s)?;
+        summary.frames += 1;
+        if out.state == TrackingState::Tracking {
+            summary.tracked_frames += 1;
+            summary.first_tracked_frame.get_or_insert(out.frame);
+        }
+        if let Some((path, f)) = &mut debug {
+            for (kind, points) in [
+                ("threeway", &out.intersections.threeway),
+                ("twoway", &out.intersections.twoway),
+            ] {
+                for p in points {
+                    let x = p.position_m * 1e3;
+                    writeln!(
+                        f,
+                        "{},{kind},{:.4},{:.4},{:.4},{}",
+                        out.frame,
+                        x.x,
+                        x.y,
+                        x.z,
+                        p.rays.len()
+                    )
+                    .map_err(write_err(path))?;
+                }
+            }
+        }
+    }
+    csv.finish()?;
+    if let Some((path, mut f)) = debug {
+        f.flush().map_err(write_err(&path))?;
+    }
+    summary.bad_messages = frames.bad_messages();
+    summary.truncation = frames.truncation();
+    Ok(summary)
+}
+
+/// `beholder rays-csv`: every ray of a recording as the rays CSV of
+/// DESIGN.md (`frame,spotter_id,ox_mm,oy_mm,oz_mm,dx,dy,dz`). Returns the
+/// number of rays written.
+pub fn rays_csv(
+    recording: &Path,
+    out_path: &Path,
+    read: ReadOptions,
+) -> Result<(u64, Option<Truncation>), OfflineError> {
+    let mut reader = Reader::open(recording, read)?;
+    let file = std::fs::File::create(out_path).map_err(write_err(out_path))?;
+    let mut out = std::io::BufWriter::new(file);
+    writeln!(out, "frame,spotter_id,ox_mm,oy_mm,oz_mm,dx,dy,dz").map_err(write_err(out_path))?;
+    let limits = DecodeLimits::default();
+    let mut n = 0;
+    while let Some(record) = reader.next_record()? {
+        let Ok(env) = record.decode(&limits) else {
+            continue;
+        };
+        if let Message::Rays(r) = env.message {
+            for ray in &r.rays {
+                let o = ray.origin_m;
+                let d = ray.direction;
+                writeln!(
+                    out,
+                    "{},{},{:.4},{:.4},{:.4},{:.9},{:.9},{:.9}",
+                    env.frame,
+                    env.spotter_id,
+                    o[0] * 1e3,
+                    o[1] * 1e3,
+                    o[2] * 1e3,
+                    d[0],
+                    d[1],
+                    d[2]
+                )
+                .map_err(write_err(out_path))?;
+                n += 1;
+            }
+        }
+    }
+    out.flush().map_err(write_err(out_path))?;
+    Ok((n, reader.truncation()))
+}
