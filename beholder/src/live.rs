@@ -83,6 +83,15 @@ struct Shared {
     shutdown: AtomicBool,
 }
 
+impl Shared {
+    /// A signal, a Shutdown command or the end of `--seconds`.
+    fn should_stop(&self, stop: &AtomicBool, deadline_at: Option<Instant>) -> bool {
+        stop.load(Ordering::SeqCst)
+            || self.shutdown.load(Ordering::SeqCst)
+            || deadline_at.is_some_and(|d| Instant::now() >= d)
+    }
+}
+
 fn bind(ctx: &zmq::Context, kind: zmq::SocketType, endpoint: &str) -> Result<zmq::Socket> {
     let s = ctx.socket(kind).context("creating a ZeroMQ socket")?;
     s.set_linger(0)?;
@@ -221,10 +230,7 @@ impl Net {
         let mut next_trigger = Instant::now() + period;
         let mut frame: u64 = 0;
         loop {
-            if stop.load(Ordering::SeqCst)
-                || self.shared.shutdown.load(Ordering::SeqCst)
-                || deadline_at.is_some_and(|d| Instant::now() >= d)
-            {
+            if self.shared.should_stop(stop, deadline_at) {
                 break;
             }
             let now = Instant::now();
@@ -485,10 +491,7 @@ impl Proc {
     ) -> Result<()> {
         let deadline = Duration::from_secs_f64(self.cfg.timing.frame_deadline_ms / 1000.0);
         loop {
-            if stop.load(Ordering::SeqCst)
-                || self.shared.shutdown.load(Ordering::SeqCst)
-                || deadline_at.is_some_and(|d| Instant::now() >= d)
-            {
+            if self.shared.should_stop(stop, deadline_at) {
                 break;
             }
             match rx.recv_timeout(Duration::from_millis(2)) {
@@ -524,10 +527,7 @@ impl Proc {
         // Recorded speed: frame k goes out (t_k - t_0) after the first one.
         let mut origin: Option<(Instant, u64)> = None;
         loop {
-            if stop.load(Ordering::SeqCst)
-                || self.shared.shutdown.load(Ordering::SeqCst)
-                || deadline_at.is_some_and(|d| Instant::now() >= d)
-            {
+            if self.shared.should_stop(stop, deadline_at) {
                 break;
             }
             while let Ok(msg) = rx.try_recv() {

@@ -152,14 +152,16 @@ fn inside(p: &Point3<f64>, cfg: &IntersectConfig) -> bool {
 }
 
 fn accept(rays: &[RayObs], i: usize, j: usize, cfg: &IntersectConfig) -> Option<Pair> {
+    // Always lower index first, so `t1` belongs to `Pair::a`.
+    let (i, j) = (i.min(j), i.max(j));
     let limit = cfg.threeway_threshold_m.max(cfg.twoway_threshold_m);
-    // Cheap rejection first: the distance of the two lines is |w . (d1 x d2)| / |d1 x d2|.
+    // Cheap rejection first: the lines' distance is |w . (d1 x d2)| / |d1 x d2|.
     let c = rays[i].direction.cross(&rays[j].direction);
     let c2 = c.norm_squared();
     if c2 >= 1e-14 {
-        let w = rays[j].origin_m - rays[i].origin_m;
-        let line_distance = w.dot(&c).abs() / c2.sqrt();
-        if line_distance > limit * 1.001 {
+        let wc = (rays[j].origin_m - rays[i].origin_m).dot(&c);
+        let slack = limit * 1.001;
+        if wc * wc > slack * slack * c2 {
             return None;
         }
     }
@@ -223,9 +225,13 @@ pub fn pairs_production(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
     }
     let d = cfg.threeway_threshold_m.max(cfg.twoway_threshold_m);
     // Midpoints inside the volume put each closest point within d/2 of it.
-    let grow = d;
-    let lo = cfg.volume_min_m.map(|v| v - grow);
-    let hi = cfg.volume_max_m.map(|v| v + grow);
+    let lo = cfg.volume_min_m.map(|v| v - d);
+    let hi = cfg.volume_max_m.map(|v| v + d);
+    // Where each ray enters the (grown) volume; rays that miss it meet nothing.
+    let t_in: Vec<Option<f64>> = rays
+        .iter()
+        .map(|r| box_span(&r.origin_m, &r.direction, &lo, &hi).map(|s| s.0))
+        .collect();
     let mut out = Vec::new();
     let mut angles_b: Vec<(f64, usize)> = Vec::new();
     for ia in 0..by_spotter.len() {
@@ -260,62 +266,65 @@ pub fn pairs_production(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
             };
             let e1 = (e1 - u * e1.dot(&u)).normalize();
             let e2 = u.cross(&e1);
-            let angle = |v: &Vector3<f64>| v.dot(&e2).atan2(v.dot(&e1));
+            let angle = |v: &Vector3<f64>| pseudo_angle(v.dot(&e1), v.dot(&e2));
             angles_b.clear();
-            angles_b.extend(b_rays.iter().map(|&j| (angle(&rays[j].direction), j)));
-            angles_b.sort_by(|x, y| x.0.total_cmp(&y.0));
+            angles_b.extend(
+                b_rays
+                    .iter()
+                    .filter(|&&j| t_in[j].is_some())
+                    .map(|&j| (angle(&rays[j].direction), j)),
+            );
+            angles_b.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
             for &i in a_rays {
+                let Some(t_enter) = t_in[i] else { continue };
                 let da = rays[i].direction.into_inner();
-                let Some((t_in, _)) = box_span(&oa, &da, &lo, &hi) else {
-                    continue;
-                };
                 // Distance of the ray's points from the baseline grows with t.
-                let sin_alpha = da.cross(&u).norm();
-                let rho_min = t_in.max(cfg.min_range_m - d) * sin_alpha;
-                let theta = angle(&da);
-                let window = if rho_min > d {
-                    (d / rho_min).asin()
-                } else {
-                    std::f64::consts::PI
-                };
-                let mut test = |j: usize| {
-                    if let Some(p) = accept(rays, i, j, cfg) {
-                        out.push(p);
-                    }
-                };
-                if window >= std::f64::consts::PI {
-                    angles_b.iter().for_each(|&(_, j)| test(j));
-                    continue;
-                }
-                // The window [theta - w, theta + w], wrapped around +-pi.
-                let mut ranges = vec![(theta - window, theta + window)];
-                if theta - window < -std::f64::consts::PI {
-                    ranges = vec![
-                        (-std::f64::consts::PI, theta + window),
-                        (theta - window + std::f64::consts::TAU, std::f64::consts::PI),
-                    ];
-                } else if theta + window > std::f64::consts::PI {
-                    ranges = vec![
-                        (theta - window, std::f64::consts::PI),
-                        (
-                            -std::f64::consts::PI,
-                            theta + window - std::f64::consts::TAU,
-                        ),
-                    ];
-                }
-                for (lo_a, hi_a) in ranges {
-                    let start = angles_b.partition_point(|x| x.0 < lo_a);
+                let rho_min = t_enter.max(cfg.min_range_m - d) * da.cross(&u).norm();
+                let mut scan = |from: f64, to: f64| {
+                    let start = angles_b.partition_point(|x| x.0 < from);
                     for &(ang, j) in &angles_b[start..] {
-                        if ang > hi_a {
+                        if ang > to {
                             break;
                         }
-                        test(j);
+                        if let Some(p) = accept(rays, i, j, cfg) {
+                            out.push(p);
+                        }
                     }
+                };
+                if rho_min <= d {
+                    scan(0.0, 4.0);
+                    continue;
+                }
+                // The window of angles within w of the ray's own, as
+                // pseudo-angles of its rotated ends (it may wrap past 0).
+                let sin_w = d / rho_min;
+                let cos_w = (1.0 - sin_w * sin_w).sqrt();
+                let (x, y) = (da.dot(&e1), da.dot(&e2));
+                let norm = x.hypot(y);
+                let (c, s) = (x / norm, y / norm);
+                let from = pseudo_angle(c * cos_w + s * sin_w, s * cos_w - c * sin_w);
+                let to = pseudo_angle(c * cos_w - s * sin_w, s * cos_w + c * sin_w);
+                if from <= to {
+                    scan(from, to);
+                } else {
+                    scan(from, 4.0);
+                    scan(0.0, to);
                 }
             }
         }
     }
     out
+}
+
+/// A stand-in for `atan2(y, x)` in [0, 4): the same order of angles
+/// (counter-clockwise from +x), without trigonometry.
+fn pseudo_angle(x: f64, y: f64) -> f64 {
+    let sum = x.abs() + y.abs();
+    if sum == 0.0 {
+        return 0.0;
+    }
+    let r = x / sum;
+    if y >= 0.0 { 1.0 - r } else { 3.0 + r }
 }
 
 /// The least-squares point of a set of rays.
@@ -349,26 +358,31 @@ fn ray_lists(rays: &[RayObs], pairs: &[Pair], thr: f64) -> RayLists {
 /// Candidate triples on ray `r`: two of its intersections, with rays of two
 /// other spotters, within the threshold of each other; `r` is the lowest
 /// index of the three, so each triple is seen once. Calls `f(p1, p2, s1, s2)`.
+///
+/// `known[x]` (empty: none) marks entries whose ray already shares `r`'s one
+/// point: a pair of two such entries adds no ray and is passed over.
 fn candidate_triples(
     rays: &[RayObs],
-    lists: &RayLists,
+    list: &[(f64, Point3<f64>, usize)],
+    known: &[bool],
     r: usize,
     thr: f64,
     mut f: impl FnMut(Point3<f64>, Point3<f64>, usize, usize),
 ) {
-    let list = &lists[r];
+    let known_at = |x: usize| known.get(x).copied().unwrap_or(false);
     for x in 0..list.len() {
         let (t1, p1, s1) = list[x];
         if s1 < r {
             continue;
         }
-        for &(t2, p2, s2) in &list[x + 1..] {
+        let x_known = known_at(x);
+        for (y, &(t2, p2, s2)) in list.iter().enumerate().skip(x + 1) {
             // Midpoints lie within thr/2 of the ray, so their t values
             // differ by at most their distance plus thr.
             if t2 - t1 > 2.0 * thr {
                 break;
             }
-            if s2 < r {
+            if s2 < r || (x_known && known_at(y)) {
                 continue;
             }
             let (sp_r, sp1, sp2) = (rays[r].spotter_id, rays[s1].spotter_id, rays[s2].spotter_id);
@@ -453,7 +467,7 @@ fn finish(
             rays: ids,
         });
     }
-    let twoway = pairs
+    let mut twoway: Vec<Point> = pairs
         .iter()
         .filter(|p| p.approach.distance < cfg.twoway_threshold_m && !used[p.a] && !used[p.b])
         .map(|p| Point {
@@ -461,6 +475,8 @@ fn finish(
             rays: vec![p.a, p.b],
         })
         .collect();
+    // In ray order, whatever order the pairs came in.
+    twoway.sort_unstable_by(|x, y| x.rays.cmp(&y.rays));
     Intersections { threeway, twoway }
 }
 
@@ -475,8 +491,8 @@ pub fn intersections_from_pairs(
     let thr = cfg.threeway_threshold_m;
     let lists = ray_lists(rays, pairs, thr);
     let mut triples: Vec<(Point3<f64>, [usize; 3])> = Vec::new();
-    for r in 0..rays.len() {
-        candidate_triples(rays, &lists, r, thr, |p1, p2, s1, s2| {
+    for (r, list) in lists.iter().enumerate() {
+        candidate_triples(rays, list, &[], r, thr, |p1, p2, s1, s2| {
             if let Some(c) = confirm_triple(rays, p1, p2, s1, s2, thr) {
                 let mut ids = [r, s1, s2];
                 ids.sort_unstable();
@@ -519,48 +535,95 @@ pub fn intersections_from_pairs_fast(
     use std::collections::HashMap;
     let thr = cfg.threeway_threshold_m;
     let d = cfg.merge_distance_m;
-    let lists = ray_lists(rays, pairs, thr);
+    let n = rays.len();
+    // Every ray's intersections in one buffer (offsets per ray), sorted by t.
+    let mut offsets = vec![0usize; n + 1];
+    for p in pairs.iter().filter(|p| p.approach.distance < thr) {
+        offsets[p.a + 1] += 1;
+        offsets[p.b + 1] += 1;
+    }
+    for i in 0..n {
+        offsets[i + 1] += offsets[i];
+    }
+    let mut fill = offsets.clone();
+    let mut entries = vec![(0.0, Point3::origin(), 0usize); offsets[n]];
+    for p in pairs.iter().filter(|p| p.approach.distance < thr) {
+        entries[fill[p.a]] = (p.approach.t1, p.approach.midpoint, p.b);
+        fill[p.a] += 1;
+        entries[fill[p.b]] = (p.approach.t2, p.approach.midpoint, p.a);
+        fill[p.b] += 1;
+    }
+    for r in 0..n {
+        entries[offsets[r]..offsets[r + 1]]
+            .sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.2.cmp(&y.2)));
+    }
     let mut clusters: Vec<Cluster> = Vec::new();
-    // Clusters of each ray, and clusters by the cell of their first centroid.
-    let mut of_ray: Vec<Vec<usize>> = vec![Vec::new(); rays.len()];
-    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+    // Up to three clusters of each ray (more only happens with ghosts; the
+    // skip test then just skips less), and clusters by the cell of their
+    // first centroid.
+    const NONE: u32 = u32::MAX;
+    let mut of_ray: Vec<[u32; 3]> = vec![[NONE; 3]; n];
+    let mut grid: HashMap<u64, Vec<usize>, std::hash::BuildHasherDefault<CellHasher>> =
+        HashMap::default();
+    // Cells of twice the merge distance, so a centroid that drifted up to one
+    // merge distance from where its cluster was filed is still found among
+    // the 27 neighbours. A cell is packed into one u64 key.
+    let cell_size = 2.0 * d;
     let cell = |p: &Vector3<f64>| {
         [
-            (p.x / d).floor() as i64,
-            (p.y / d).floor() as i64,
-            (p.z / d).floor() as i64,
+            (p.x / cell_size).floor() as i64,
+            (p.y / cell_size).floor() as i64,
+            (p.z / cell_size).floor() as i64,
         ]
     };
-    // Triples in the reference's order (sorted by their ray indices).
-    let mut candidates: Vec<([usize; 3], Point3<f64>, Point3<f64>)> = Vec::new();
-    for r in 0..rays.len() {
-        candidate_triples(rays, &lists, r, thr, |p1, p2, s1, s2| {
-            let mut ids = [r, s1, s2];
-            ids.sort_unstable();
-            // Keep (p1, p2) in the orientation of the sorted ids.
-            let (pa, pb) = if s1 < s2 { (p1, p2) } else { (p2, p1) };
-            candidates.push((ids, pa, pb));
-        });
-    }
-    candidates.sort_by_key(|a| a.0);
-    candidates.dedup_by(|a, b| a.0 == b.0);
-    for (ids, pa, pb) in candidates {
-        let [r, s1, s2] = ids;
-        let known = of_ray[r]
-            .iter()
-            .any(|k| of_ray[s1].contains(k) && of_ray[s2].contains(k));
-        if known {
-            continue;
+    let key = |c: [i64; 3]| {
+        let part = |v: i64| (v.wrapping_add(1 << 20) as u64) & 0x1f_ffff;
+        (part(c[0]) << 42) | (part(c[1]) << 21) | part(c[2])
+    };
+    // Triples in the reference's order: by lowest ray, then the other two.
+    let mut local: Vec<([usize; 3], Point3<f64>, Point3<f64>)> = Vec::new();
+    let mut known: Vec<bool> = Vec::new();
+    for r in 0..n {
+        local.clear();
+        let list = &entries[offsets[r]..offsets[r + 1]];
+        // With `r` in exactly one point, its entries whose rays are in that
+        // point too pair up to triples that would be skipped below.
+        known.clear();
+        if let [k0, NONE, NONE] = of_ray[r]
+            && k0 != NONE
+        {
+            known.extend(list.iter().map(|e| of_ray[e.2].contains(&k0)));
         }
-        let Some(c) = confirm_triple(rays, pa, pb, s1, s2, thr) else {
-            continue;
-        };
-        let home = cell(&c.coords);
-        let mut found: Option<usize> = None;
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    if let Some(ks) = grid.get(&[home[0] + dx, home[1] + dy, home[2] + dz]) {
+        candidate_triples(rays, list, &known, r, thr, |p1, p2, s1, s2| {
+            // Keep (p1, p2) in the orientation of the sorted ids.
+            if s1 < s2 {
+                local.push(([r, s1, s2], p1, p2));
+            } else {
+                local.push(([r, s2, s1], p2, p1));
+            }
+        });
+        local.sort_unstable_by_key(|c| c.0);
+        for &(ids, pa, pb) in &local {
+            let [_, s1, s2] = ids;
+            // A triple whose rays all belong to one point adds nothing.
+            if of_ray[r]
+                .iter()
+                .any(|&k| k != NONE && of_ray[s1].contains(&k) && of_ray[s2].contains(&k))
+            {
+                continue;
+            }
+            let Some(c) = confirm_triple(rays, pa, pb, s1, s2, thr) else {
+                continue;
+            };
+            let home = cell(&c.coords);
+            let mut found: Option<usize> = None;
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let Some(ks) = grid.get(&key([home[0] + dx, home[1] + dy, home[2] + dz]))
+                        else {
+                            continue;
+                        };
                         for &k in ks {
                             if (clusters[k].centroid() - c.coords).norm() < d
                                 && found.is_none_or(|f| k < f)
@@ -571,31 +634,57 @@ pub fn intersections_from_pairs_fast(
                     }
                 }
             }
-        }
-        let k = match found {
-            Some(k) => {
-                clusters[k].sum += c.coords;
-                clusters[k].n += 1;
-                clusters[k].rays.extend_from_slice(&ids);
-                k
-            }
-            None => {
-                clusters.push(Cluster {
-                    sum: c.coords,
-                    n: 1,
-                    rays: ids.to_vec(),
-                });
-                grid.entry(home).or_default().push(clusters.len() - 1);
-                clusters.len() - 1
-            }
-        };
-        for i in ids {
-            if !of_ray[i].contains(&k) {
-                of_ray[i].push(k);
+            let k = match found {
+                Some(k) => {
+                    clusters[k].sum += c.coords;
+                    clusters[k].n += 1;
+                    clusters[k].rays.extend_from_slice(&ids);
+                    k
+                }
+                None => {
+                    clusters.push(Cluster {
+                        sum: c.coords,
+                        n: 1,
+                        rays: ids.to_vec(),
+                    });
+                    grid.entry(key(home)).or_default().push(clusters.len() - 1);
+                    clusters.len() - 1
+                }
+            };
+            let k = k as u32;
+            for i in ids {
+                let slots = &mut of_ray[i];
+                if !slots.contains(&k)
+                    && let Some(free) = slots.iter_mut().find(|x| **x == NONE)
+                {
+                    *free = k;
+                }
             }
         }
     }
     finish(rays, pairs, clusters, cfg)
+}
+
+/// Fibonacci hashing of the packed cell key: grid lookups are the hot
+/// path, and the keys come from our own arithmetic, so no DoS-resistant
+/// hash is needed.
+#[derive(Debug, Default)]
+struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        }
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0 ^ v).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
 }
 
 /// Threeway and twoway points of one frame's rays.
@@ -603,10 +692,7 @@ pub fn intersect(rays: &[RayObs], cfg: &IntersectConfig, method: Method) -> Inte
     match method {
         Method::Reference => intersections_from_pairs(rays, &pairs_reference(rays, cfg), cfg),
         Method::Production => {
-            let mut pairs = pairs_production(rays, cfg);
-            // The reference's order, so the twoway points come out alike.
-            pairs.sort_by_key(|p| (p.a, p.b));
-            intersections_from_pairs_fast(rays, &pairs, cfg)
+            intersections_from_pairs_fast(rays, &pairs_production(rays, cfg), cfg)
         }
     }
 }

@@ -22,23 +22,8 @@ pub use intersect::{IntersectConfig, Intersections, Method, Point, PointEstimate
 pub use matching::{MatchConfig, MatchFailure};
 pub use tracking::{Skeleton, TrackConfig, Tracker};
 
-/// Joint indices, in the order of [`mimikry_protocol::JOINT_NAMES`].
-pub mod joint {
-    #![expect(missing_docs, reason = "the names are the documentation")]
-    pub const HEAD: usize = 0;
-    pub const CHEST: usize = 1;
-    pub const HIP: usize = 2;
-    pub const LEFT_SHOULDER: usize = 3;
-    pub const LEFT_ELBOW: usize = 4;
-    pub const LEFT_HAND: usize = 5;
-    pub const RIGHT_SHOULDER: usize = 6;
-    pub const RIGHT_ELBOW: usize = 7;
-    pub const RIGHT_HAND: usize = 8;
-    pub const LEFT_KNEE: usize = 9;
-    pub const LEFT_FOOT: usize = 10;
-    pub const RIGHT_KNEE: usize = 11;
-    pub const RIGHT_FOOT: usize = 12;
-}
+/// Joint indices by name (DESIGN.md's order).
+pub use mimikry_protocol::joint;
 
 /// Everything the processor can be told (the `[processing]` part of the
 /// beholder's config).
