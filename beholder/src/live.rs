@@ -831,6 +831,14 @@ impl Proc {
                 value: a.complete_frames,
             },
             Counter {
+                name: "late_or_duplicate_messages".into(),
+                value: self.late_or_lost,
+            },
+            Counter {
+                name: "commands_forwarded".into(),
+                value: self.shared.commands_forwarded.load(Ordering::Relaxed),
+            },
+            Counter {
                 name: "spotters_online".into(),
                 value: online,
             },

@@ -1,16 +1,18 @@
 //! Model tracking (thesis chapter 5.3.4) and re-acquisition from any pose.
 //!
-//! Nearest neighbour from a constant-velocity prediction, joint groups in
-//! order (torso, shoulders and knees; then elbows, hands and feet, each held
-//! to the learned length of its segment +- 5 cm), threeway candidates first
-//! and twoway as a fallback, the last known position when nothing fits.
-//! Beyond the thesis: the segment lengths are learned at matching time; a
-//! limb that reappears after being hidden is found again by its segment
-//! length from its parent joint; when the torso is lost, [`reacquire`]
-//! assigns all joints from the current points by the learned skeleton, so
-//! no new T-pose is needed; within a left/right pair the assignment is the
-//! cheaper of the two (no swap while both sides are seen), and the
-//! shoulders are checked against the chest.
+//! Nearest neighbour from a constant-velocity prediction, all joints at
+//! once (nearest pairs first, so a joint unseen for a while cannot take a
+//! point another joint explains better), each limb joint held to the
+//! learned length of its segment +- 5 cm, threeway candidates first and
+//! twoway as a fallback, the last known position when nothing fits.
+//! Beyond the thesis: the segment lengths are learned at matching time and
+//! follow slow changes; a limb that reappears after being hidden is found
+//! again by its segment length from its parent joint; a pose that stops
+//! making sense counts as lost; [`reacquire`] then assigns all joints from
+//! the current points by the learned skeleton, so no new T-pose is needed;
+//! a point one twin of a left/right pair took while the other went without,
+//! but nearer the other's prediction, is left unassigned rather than
+//! swapped, and the shoulders are checked against the chest.
 
 use nalgebra::{Point3, Vector3};
 
