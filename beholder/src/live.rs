@@ -62,6 +62,8 @@ enum ToProc {
         frame: u64,
         at: Duration,
         trigger_unix_ns: u64,
+        /// The Trigger message as sent (recorded as it is).
+        raw: Vec<u8>,
     },
     /// A decoded message from a spotter, with its raw bytes (for recording).
     Spotter {
@@ -287,6 +289,7 @@ impl Net {
             frame,
             at: self.start.elapsed(),
             trigger_unix_ns,
+            raw: bytes,
         });
         Ok(())
     }
@@ -572,23 +575,15 @@ impl Proc {
                 frame,
                 at,
                 trigger_unix_ns,
+                raw,
             } => {
                 self.assembler.open(frame, at);
                 self.trigger_times.insert(frame, trigger_unix_ns);
-                if let Some(r) = &mut self.recording {
-                    let env = Envelope {
-                        spotter_id: 0,
-                        frame,
-                        sender_epoch: self.epoch,
-                        sent_unix_ns: trigger_unix_ns,
-                        message: Message::Trigger(Trigger { trigger_unix_ns }),
-                    };
-                    if let Ok(bytes) = encode(&env)
-                        && let Err(e) = r.writer.append(trigger_unix_ns, &bytes)
-                    {
-                        tracing::error!(error = %e, "recording failed; stopping it");
-                        self.recording = None;
-                    }
+                if let Some(r) = &mut self.recording
+                    && let Err(e) = r.writer.append(trigger_unix_ns, &raw)
+                {
+                    tracing::error!(error = %e, "recording failed; stopping it");
+                    self.recording = None;
                 }
             }
             ToProc::Spotter { env, raw, at } => self.spotter_message(*env, raw, at),
