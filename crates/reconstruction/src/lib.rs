@@ -173,9 +173,7 @@ impl Processor {
                 ) {
                     // A T-pose works as well, if it is the same actor.
                     let pose = ids.map(|i| three[i]);
-                    if t.skeleton.agrees_with(&pose, tolerance)
-                        && tracking::plausible(&pose.map(Some), &t.skeleton, tolerance)
-                    {
+                    if tracking::plausible(&pose.map(Some), &t.skeleton, tolerance) {
                         t.resume(pose.map(Some));
                         self.last = pose.map(Some);
                         measured = [true; 13];

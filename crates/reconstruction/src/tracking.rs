@@ -80,22 +80,6 @@ pub struct Skeleton {
 }
 
 impl Skeleton {
-    /// Whether `pose` agrees with these lengths: every rigid segment within
-    /// `tolerance_m`, the others within three times that.
-    pub fn agrees_with(&self, pose: &[Point3<f64>; 13], tolerance_m: f64) -> bool {
-        SEGMENTS
-            .iter()
-            .zip(self.lengths)
-            .all(|(&(a, b, rigid), len)| {
-                let t = if rigid {
-                    tolerance_m
-                } else {
-                    3.0 * tolerance_m
-                };
-                ((pose[a] - pose[b]).norm() - len).abs() <= t
-            })
-    }
-
     /// Measures the segments of a matched pose.
     pub fn from_pose(p: &[Point3<f64>; 13]) -> Skeleton {
         Skeleton {
@@ -632,23 +616,8 @@ pub fn reacquire(
                 if a[HIP].is_none() || a[HEAD].is_none() || found < 11 {
                     continue;
                 }
-                let consistent =
-                    SEGMENTS
-                        .iter()
-                        .zip(skeleton.lengths)
-                        .all(|(&(x, y, rigid), l)| match (a[x], a[y]) {
-                            (Some(i), Some(k)) => {
-                                let t = if rigid {
-                                    tolerance_m
-                                } else {
-                                    3.0 * tolerance_m
-                                };
-                                ((points[i] - points[k]).norm() - l).abs() <= t
-                            }
-                            _ => true,
-                        });
                 let pose = a.map(|i| i.map(|i| points[i]));
-                if !consistent || !plausible(&pose, skeleton, tolerance_m) {
+                if !plausible(&pose, skeleton, tolerance_m) {
                     continue;
                 }
                 // More joints first, then the smaller length error.
