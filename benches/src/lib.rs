@@ -55,3 +55,42 @@ pub fn scene(markers: usize, cameras: u32, seed: u64) -> Vec<RayObs> {
     }
     rays
 }
+
+/// A 1640x1232 grey frame of ring6's first camera showing `markers` random
+/// markers (at least 10 cm apart) in the studio cylinder, with the default
+/// sensor noise or none.
+pub fn blob_frame(markers: usize, noisy: bool) -> mimikry_sim::render::GreyImage {
+    use mimikry_sim::render::{FrameOptions, render_points};
+    let rig = ring_rig("bench", 6).expect("a ring rig");
+    let cam = &rig.cameras()[0];
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let c = mimikry_geometry::STUDIO_CENTRE_M;
+    let mut points: Vec<Point3<f64>> = Vec::new();
+    while points.len() < markers {
+        let r = rng.random_range(0.0f64..1.0).sqrt();
+        let a = rng.random_range(0.0..std::f64::consts::TAU);
+        let p = Point3::new(
+            c[0] + r * a.cos(),
+            c[1] + r * a.sin(),
+            rng.random_range(0.1..2.0),
+        );
+        if points.iter().all(|q| (q - p).norm() > 0.1) {
+            points.push(p);
+        }
+    }
+    let options = FrameOptions {
+        sensor_noise: if noisy {
+            FrameOptions::default().sensor_noise
+        } else {
+            0.0
+        },
+        ..FrameOptions::default()
+    };
+    render_points(
+        cam,
+        &points,
+        &options,
+        &mut mimikry_sim::rays::rng_for(11, markers as u64, 0),
+    )
+    .0
+}

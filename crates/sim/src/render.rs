@@ -158,6 +158,43 @@ pub fn render_frame(
     options: &FrameOptions,
     rng: &mut ChaCha8Rng,
 ) -> (GreyImage, Vec<BlobTruth>) {
+    let spots: Vec<(usize, DistortedPx, f64)> = visible_markers(camera, markers, body)
+        .into_iter()
+        .map(|(i, c, depth)| (i, c, apparent_radius_px(camera, depth)))
+        .collect();
+    render_spots(camera, &spots, options, rng)
+}
+
+/// Renders any number of 2 cm markers at `points` (world metres) as
+/// `camera` sees them, without a body to hide them; a truth's `marker` is
+/// the point's index.
+pub fn render_points(
+    camera: &Camera,
+    points: &[Point3<f64>],
+    options: &FrameOptions,
+    rng: &mut ChaCha8Rng,
+) -> (GreyImage, Vec<BlobTruth>) {
+    let spots: Vec<(usize, DistortedPx, f64)> = camera
+        .project_world_to_distorted_px(points)
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, px)| {
+            let px = px?;
+            let depth = camera.camera_from_world_point(&points[i]).z;
+            (depth > 0.1 && camera.intrinsics.contains(px))
+                .then(|| (i, px, apparent_radius_px(camera, depth)))
+        })
+        .collect();
+    render_spots(camera, &spots, options, rng)
+}
+
+/// Renders discs `(index, centre, radius in px)` on the camera's sensor.
+fn render_spots(
+    camera: &Camera,
+    spots: &[(usize, DistortedPx, f64)],
+    options: &FrameOptions,
+    rng: &mut ChaCha8Rng,
+) -> (GreyImage, Vec<BlobTruth>) {
     let (w, h) = (
         camera.intrinsics.width_px as usize,
         camera.intrinsics.height_px as usize,
@@ -166,8 +203,7 @@ pub fn render_frame(
     let mut truths = Vec::new();
     const SS: usize = 4;
     let sigma = options.blur_px.max(0.05);
-    for (marker, c, depth) in visible_markers(camera, markers, body) {
-        let r = apparent_radius_px(camera, depth);
+    for &(marker, c, r) in spots {
         let reach = r + 4.0 * sigma + 1.0;
         let x0 = ((c.x - reach).floor().max(0.0)) as usize;
         let x1 = ((c.x + reach).ceil() as usize).min(w - 1);

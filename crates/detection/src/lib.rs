@@ -1,0 +1,463 @@
+//! Marker detection on 8-bit grey frames (thesis chapter 5.2.6), as a pure
+//! library: no IO, no clock.
+//!
+//! Binarise at the threshold, find connected components of bright pixels as
+//! runs per row (8-connected), keep those of 1..500 px, measure each centre
+//! as the brightness-weighted centroid above the local background (so the
+//! blurred edges below the threshold count too), group centres that lie
+//! closer than a couple of pixels, and turn the centres into world rays.
+//!
+//! Written for speed: the frame is 2 MB and almost all of it is dark, so a
+//! row is first tested with one wide maximum, a bright row is skimmed 32
+//! bytes at a time, and only chunks with a bright pixel are looked at
+//! closely. A [`Detector`] keeps its buffers between frames.
+
+#![forbid(unsafe_code)]
+
+use mimikry_geometry::{Camera, DistortedPx};
+
+/// Detection settings (the thesis's values are the defaults).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectConfig {
+    /// Pixels at or above this grey level are bright (thesis: about 160).
+    pub threshold: u8,
+    /// Smallest blob, bright pixels.
+    pub min_area_px: u32,
+    /// Largest blob, bright pixels.
+    pub max_area_px: u32,
+    /// Centres closer than this are one marker, pixels.
+    pub group_distance_px: f64,
+    /// Border around a blob searched for its faint edge and background, pixels.
+    pub margin_px: u32,
+}
+
+impl Default for DetectConfig {
+    /// Threshold 160, 1..500 px, group within 2 px, 3 px margin.
+    fn default() -> Self {
+        DetectConfig {
+            threshold: 160,
+            min_area_px: 1,
+            max_area_px: 500,
+            group_distance_px: 2.0,
+            margin_px: 3,
+        }
+    }
+}
+
+/// A grey frame, row-major, one byte a pixel.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a> {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// width * height bytes.
+    pub data: &'a [u8],
+}
+
+/// Why a frame cannot be searched.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DetectError {
+    /// The buffer does not hold width x height bytes.
+    #[error("frame of {width}x{height} needs {} bytes, got {len}", *width as u64 * *height as u64)]
+    FrameSize {
+        /// Claimed width.
+        width: u32,
+        /// Claimed height.
+        height: u32,
+        /// Bytes present.
+        len: usize,
+    },
+}
+
+/// One detected marker.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Blob {
+    /// Centre in the distorted image, pixels (origin at the centre of the
+    /// top-left pixel).
+    pub centre: DistortedPx,
+    /// Bright pixels.
+    pub area_px: u32,
+    /// Mean grey level of the bright pixels.
+    pub mean_intensity: f32,
+}
+
+/// A run of bright pixels in one row: columns `x0..x1`.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    y: u32,
+    x0: u32,
+    x1: u32,
+    label: u32,
+}
+
+/// Per-component sums.
+#[derive(Debug, Clone, Copy)]
+struct Component {
+    area: u32,
+    sum: u64,
+    x_min: u32,
+    x_max: u32,
+    y_min: u32,
+    y_max: u32,
+}
+
+/// A reusable detector (keeps its buffers between frames).
+#[derive(Debug, Default, Clone)]
+pub struct Detector {
+    runs: Vec<Run>,
+    parent: Vec<u32>,
+    components: Vec<Option<Component>>,
+    blobs: Vec<Blob>,
+}
+
+fn find(parent: &mut [u32], mut x: u32) -> u32 {
+    while parent[x as usize] != x {
+        let p = parent[x as usize];
+        parent[x as usize] = parent[p as usize];
+        x = p;
+    }
+    x
+}
+
+/// The largest grey level of a slice (vectorises to wide max operations).
+fn max_of(bytes: &[u8]) -> u8 {
+    bytes.iter().fold(0u8, |m, &b| m.max(b))
+}
+
+/// The floor of any detector: one pass that reads every pixel (returns the
+/// brightest grey level).
+pub fn read_floor(frame: &Frame<'_>) -> u8 {
+    frame.data.chunks(4096).map(max_of).max().unwrap_or(0)
+}
+
+impl Detector {
+    /// A detector with empty buffers.
+    pub fn new() -> Detector {
+        Detector::default()
+    }
+
+    /// Finds the markers of `frame`.
+    pub fn detect(
+        &mut self,
+        frame: &Frame<'_>,
+        cfg: &DetectConfig,
+    ) -> Result<&[Blob], DetectError> {
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        if frame.data.len() != w * h {
+            return Err(DetectError::FrameSize {
+                width: frame.width,
+                height: frame.height,
+                len: frame.data.len(),
+            });
+        }
+        self.runs.clear();
+        self.parent.clear();
+        self.blobs.clear();
+        let t = cfg.threshold.max(1);
+        let mut prev_start = 0usize; // runs of the previous row: prev_start..row_start
+        for y in 0..h {
+            let row = &frame.data[y * w..(y + 1) * w];
+            let row_start = self.runs.len();
+            // Most rows are dark: one wide max over the row decides.
+            if max_of(row) < t {
+                prev_start = row_start;
+                continue;
+            }
+            // Skim: only 32-byte chunks with a bright pixel are scanned.
+            let mut x = 0usize;
+            let mut open: Option<usize> = None;
+            for chunk in row.chunks(32) {
+                let n = chunk.len();
+                if open.is_none() && max_of(chunk) < t {
+                    x += n;
+                    continue;
+                }
+                for (i, &v) in chunk.iter().enumerate() {
+                    match (v >= t, open) {
+                        (true, None) => open = Some(x + i),
+                        (false, Some(x0)) => {
+                            self.push_run(y as u32, x0 as u32, (x + i) as u32);
+                            open = None;
+                        }
+                        _ => {}
+                    }
+                }
+                x += n;
+            }
+            if let Some(x0) = open {
+                self.push_run(y as u32, x0 as u32, w as u32);
+            }
+            // Join with the previous row's runs (8-connected: columns
+            // overlapping with one pixel of slack).
+            let mut p = prev_start;
+            for c in row_start..self.runs.len() {
+                let (cx0, cx1) = (self.runs[c].x0, self.runs[c].x1);
+                while p < row_start && self.runs[p].x1 < cx0 {
+                    p += 1;
+                }
+                let mut q = p;
+                while q < row_start && self.runs[q].x0 <= cx1 {
+                    let a = find(&mut self.parent, self.runs[c].label);
+                    let b = find(&mut self.parent, self.runs[q].label);
+                    if a != b {
+                        self.parent[a.max(b) as usize] = a.min(b);
+                    }
+                    q += 1;
+                }
+            }
+            prev_start = row_start;
+        }
+        // Sum each component over its runs.
+        self.components.clear();
+        self.components.resize(self.parent.len(), None);
+        for i in 0..self.runs.len() {
+            let r = self.runs[i];
+            let root = find(&mut self.parent, r.label) as usize;
+            let row = &frame.data[r.y as usize * w..];
+            let sum: u64 = row[r.x0 as usize..r.x1 as usize]
+                .iter()
+                .map(|&v| u64::from(v))
+                .sum();
+            let c = self.components[root].get_or_insert(Component {
+                area: 0,
+                sum: 0,
+                x_min: r.x0,
+                x_max: r.x1 - 1,
+                y_min: r.y,
+                y_max: r.y,
+            });
+            c.area += r.x1 - r.x0;
+            c.sum += sum;
+            c.x_min = c.x_min.min(r.x0);
+            c.x_max = c.x_max.max(r.x1 - 1);
+            c.y_min = c.y_min.min(r.y);
+            c.y_max = c.y_max.max(r.y);
+        }
+        let mut found: Vec<(f64, f64, f64, u32, f32)> = Vec::new();
+        for c in self.components.iter().flatten() {
+            if c.area < cfg.min_area_px || c.area > cfg.max_area_px {
+                continue;
+            }
+            if let Some((x, y, weight)) = centroid(frame, c, cfg.margin_px) {
+                found.push((x, y, weight, c.area, c.sum as f32 / c.area as f32));
+            }
+        }
+        // Group centres closer than the group distance (weighted means).
+        let g2 = cfg.group_distance_px * cfg.group_distance_px;
+        let mut used = vec![false; found.len()];
+        for i in 0..found.len() {
+            if used[i] {
+                continue;
+            }
+            let (mut sx, mut sy, mut sw) =
+                (found[i].0 * found[i].2, found[i].1 * found[i].2, found[i].2);
+            let (mut area, mut isum) = (found[i].3, found[i].4 * found[i].3 as f32);
+            for j in i + 1..found.len() {
+                let (dx, dy) = (found[j].0 - found[i].0, found[j].1 - found[i].1);
+                if !used[j] && dx * dx + dy * dy < g2 {
+                    used[j] = true;
+                    sx += found[j].0 * found[j].2;
+                    sy += found[j].1 * found[j].2;
+                    sw += found[j].2;
+                    area += found[j].3;
+                    isum += found[j].4 * found[j].3 as f32;
+                }
+            }
+            self.blobs.push(Blob {
+                centre: DistortedPx {
+                    x: sx / sw,
+                    y: sy / sw,
+                },
+                area_px: area,
+                mean_intensity: isum / area as f32,
+            });
+        }
+        Ok(&self.blobs)
+    }
+
+    fn push_run(&mut self, y: u32, x0: u32, x1: u32) {
+        let label = self.parent.len() as u32;
+        self.parent.push(label);
+        self.runs.push(Run { y, x0, x1, label });
+    }
+}
+
+/// Brightness-weighted centroid above the local background: the component's
+/// box grown by `margin` px; the background and its noise from the box's
+/// border; weights = grey level above background + 2 noise sigmas. Returns
+/// (x, y, total weight).
+fn centroid(frame: &Frame<'_>, c: &Component, margin: u32) -> Option<(f64, f64, f64)> {
+    let (w, h) = (frame.width, frame.height);
+    let x0 = c.x_min.saturating_sub(margin);
+    let y0 = c.y_min.saturating_sub(margin);
+    let x1 = (c.x_max + margin).min(w - 1);
+    let y1 = (c.y_max + margin).min(h - 1);
+    let at = |x: u32, y: u32| f64::from(frame.data[(y * w + x) as usize]);
+    // Border ring statistics.
+    let (mut n, mut s, mut s2) = (0.0, 0.0, 0.0);
+    let mut ring = |v: f64| {
+        n += 1.0;
+        s += v;
+        s2 += v * v;
+    };
+    for x in x0..=x1 {
+        ring(at(x, y0));
+        ring(at(x, y1));
+    }
+    for y in y0 + 1..y1 {
+        ring(at(x0, y));
+        ring(at(x1, y));
+    }
+    let bg = s / n;
+    let sigma = (s2 / n - bg * bg).max(0.0).sqrt();
+    let floor = bg + 2.0 * sigma;
+    let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let v = at(x, y) - floor;
+            if v > 0.0 {
+                sx += v * f64::from(x);
+                sy += v * f64::from(y);
+                sw += v;
+            }
+        }
+    }
+    (sw > 0.0).then(|| (sx / sw, sy / sw, sw))
+}
+
+/// World rays through the blobs' centres (for the Rays message). Blobs whose
+/// pixel cannot be undistorted (outside any sane lens) are left out.
+pub fn rays(camera: &Camera, blobs: &[Blob]) -> Vec<mimikry_protocol::Ray> {
+    blobs
+        .iter()
+        .filter_map(|b| {
+            let ray = camera.ray_in_world(b.centre).ok()?;
+            Some(mimikry_protocol::Ray {
+                origin_m: [ray.origin_m.x, ray.origin_m.y, ray.origin_m.z],
+                direction: [ray.direction.x, ray.direction.y, ray.direction.z],
+                distorted_px: [b.centre.x as f32, b.centre.y as f32],
+                area_px: b.area_px,
+                mean_intensity: b.mean_intensity,
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(w: u32, h: u32, bright: &[(u32, u32, u8)]) -> Vec<u8> {
+        let mut d = vec![10u8; (w * h) as usize];
+        for &(x, y, v) in bright {
+            d[(y * w + x) as usize] = v;
+        }
+        d
+    }
+
+    #[test]
+    fn components_are_eight_connected_and_filtered_by_area() {
+        // A diagonal pair (one blob), a lone pixel, and a 3x3 square.
+        let data = frame(
+            64,
+            16,
+            &[
+                (2, 2, 200),
+                (3, 3, 200),
+                (40, 10, 250),
+                (20, 5, 200),
+                (21, 5, 200),
+                (22, 5, 200),
+                (20, 6, 200),
+                (21, 6, 200),
+                (22, 6, 200),
+                (20, 7, 200),
+                (21, 7, 200),
+                (22, 7, 200),
+            ],
+        );
+        let f = Frame {
+            width: 64,
+            height: 16,
+            data: &data,
+        };
+        let mut d = Detector::new();
+        let blobs = d
+            .detect(
+                &f,
+                &DetectConfig {
+                    group_distance_px: 0.5,
+                    ..DetectConfig::default()
+                },
+            )
+            .unwrap()
+            .to_vec();
+        assert_eq!(blobs.len(), 3, "{blobs:?}");
+        let square = blobs.iter().find(|b| b.area_px == 9).unwrap();
+        assert!((square.centre.x - 21.0).abs() < 1e-9 && (square.centre.y - 6.0).abs() < 1e-9);
+        let blobs = d
+            .detect(
+                &f,
+                &DetectConfig {
+                    min_area_px: 2,
+                    max_area_px: 5,
+                    ..DetectConfig::default()
+                },
+            )
+            .unwrap();
+        assert_eq!(blobs.len(), 1);
+        assert_eq!(blobs[0].area_px, 2);
+    }
+
+    #[test]
+    fn runs_across_chunk_boundaries_and_row_ends() {
+        let mut bright = Vec::new();
+        for x in 28..70 {
+            bright.push((x, 1, 220));
+        }
+        bright.push((99, 3, 220));
+        let data = frame(100, 5, &bright);
+        let f = Frame {
+            width: 100,
+            height: 5,
+            data: &data,
+        };
+        let blobs = Detector::new()
+            .detect(&f, &DetectConfig::default())
+            .unwrap()
+            .to_vec();
+        assert_eq!(blobs.len(), 2);
+        assert!(blobs.iter().any(|b| b.area_px == 42));
+    }
+
+    #[test]
+    fn wrong_frame_size_is_an_error() {
+        let data = vec![0u8; 10];
+        let err = Detector::new()
+            .detect(
+                &Frame {
+                    width: 4,
+                    height: 4,
+                    data: &data,
+                },
+                &DetectConfig::default(),
+            )
+            .unwrap_err();
+        assert_eq!(err.to_string(), "frame of 4x4 needs 16 bytes, got 10");
+    }
+
+    #[test]
+    fn floor_reads_every_pixel() {
+        let data = frame(64, 64, &[(63, 63, 201)]);
+        assert_eq!(
+            read_floor(&Frame {
+                width: 64,
+                height: 64,
+                data: &data
+            }),
+            201
+        );
+    }
+}
