@@ -9,15 +9,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-/// `markers` random markers (at least 4 cm apart) in the 2 m x 2 m cylinder
-/// of the studio, 0.1..2.0 m high, seen without occlusion by a ring of
-/// `cameras` cameras with 0.2 px pixel noise. Returns the frame's rays.
-pub fn scene(markers: usize, cameras: u32, seed: u64) -> Vec<RayObs> {
-    let rig = ring_rig("bench", cameras).expect("a ring rig");
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+/// `count` random points at least `min_separation_m` apart, uniform in the
+/// studio's 2 m x 2 m cylinder, 0.1..2.0 m high.
+fn cylinder_points(rng: &mut ChaCha8Rng, count: usize, min_separation_m: f64) -> Vec<Point3<f64>> {
     let c = mimikry_geometry::STUDIO_CENTRE_M;
-    let mut points: Vec<Point3<f64>> = Vec::with_capacity(markers);
-    while points.len() < markers {
+    let mut points: Vec<Point3<f64>> = Vec::with_capacity(count);
+    while points.len() < count {
         let r = rng.random_range(0.0f64..1.0).sqrt();
         let a = rng.random_range(0.0..std::f64::consts::TAU);
         let p = Point3::new(
@@ -25,10 +22,20 @@ pub fn scene(markers: usize, cameras: u32, seed: u64) -> Vec<RayObs> {
             c[1] + r * a.sin(),
             rng.random_range(0.1..2.0),
         );
-        if points.iter().all(|q| (q - p).norm() > 0.04) {
+        if points.iter().all(|q| (q - p).norm() > min_separation_m) {
             points.push(p);
         }
     }
+    points
+}
+
+/// `markers` random markers (at least 4 cm apart) in the 2 m x 2 m cylinder
+/// of the studio, 0.1..2.0 m high, seen without occlusion by a ring of
+/// `cameras` cameras with 0.2 px pixel noise. Returns the frame's rays.
+pub fn scene(markers: usize, cameras: u32, seed: u64) -> Vec<RayObs> {
+    let rig = ring_rig("bench", cameras).expect("a ring rig");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let points = cylinder_points(&mut rng, markers, 0.04);
     let noise = Normal::new(0.0, 0.2).expect("a valid sigma");
     let mut rays = Vec::new();
     for (i, cam) in rig.cameras().iter().enumerate() {
@@ -64,20 +71,7 @@ pub fn blob_frame(markers: usize, noisy: bool) -> mimikry_sim::render::GreyImage
     let rig = ring_rig("bench", 6).expect("a ring rig");
     let cam = &rig.cameras()[0];
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let c = mimikry_geometry::STUDIO_CENTRE_M;
-    let mut points: Vec<Point3<f64>> = Vec::new();
-    while points.len() < markers {
-        let r = rng.random_range(0.0f64..1.0).sqrt();
-        let a = rng.random_range(0.0..std::f64::consts::TAU);
-        let p = Point3::new(
-            c[0] + r * a.cos(),
-            c[1] + r * a.sin(),
-            rng.random_range(0.1..2.0),
-        );
-        if points.iter().all(|q| (q - p).norm() > 0.1) {
-            points.push(p);
-        }
-    }
+    let points = cylinder_points(&mut rng, markers, 0.1);
     let options = FrameOptions {
         sensor_noise: if noisy {
             FrameOptions::default().sensor_noise

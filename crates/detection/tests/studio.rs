@@ -30,18 +30,22 @@ fn grid_scene() -> (mimikry_geometry::Camera, Vec<Point3<f64>>) {
     (cam, points)
 }
 
-/// Detects and matches to the truth; returns (rms px, worst px, missed, false).
-fn score(image: &GreyImage, truth: &[BlobTruth]) -> (f64, f64, usize, usize) {
+/// The blobs of a rendered frame, default settings.
+fn detect(image: &GreyImage) -> Vec<mimikry_detection::Blob> {
     let frame = Frame {
         width: image.width,
         height: image.height,
         data: &image.data,
     };
-    let mut detector = Detector::new();
-    let blobs = detector
+    Detector::new()
         .detect(&frame, &DetectConfig::default())
         .expect("a frame")
-        .to_vec();
+        .to_vec()
+}
+
+/// Detects and matches to the truth; returns (rms px, worst px, missed, false).
+fn score(image: &GreyImage, truth: &[BlobTruth]) -> (f64, f64, usize, usize) {
+    let blobs = detect(image);
     let (mut sq, mut worst, mut missed) = (0.0, 0.0f64, 0);
     let mut matched = vec![false; blobs.len()];
     for t in truth {
@@ -142,16 +146,7 @@ fn rays_pass_through_the_markers() {
         ..FrameOptions::default()
     };
     let (image, _) = render_points(&cam, &points, &options, &mut rng_for(3, 1, 0));
-    let frame = Frame {
-        width: image.width,
-        height: image.height,
-        data: &image.data,
-    };
-    let mut detector = Detector::new();
-    let blobs = detector
-        .detect(&frame, &DetectConfig::default())
-        .expect("a frame")
-        .to_vec();
+    let blobs = detect(&image);
     let rays = mimikry_detection::rays(&cam, &blobs);
     assert_eq!(rays.len(), 48);
     for r in &rays {
