@@ -772,8 +772,12 @@ impl Proc {
 
     fn housekeeping(&mut self, now: Duration) {
         let timeout = Duration::from_secs_f64(self.cfg.timing.spotter_timeout_ms / 1000.0);
+        // A spotter without a pose sends no rays, only its Status once a
+        // second: give it three of those before calling it offline.
+        let idle_timeout = timeout.max(Duration::from_secs(3));
         for (id, s) in &mut self.spotters {
-            if s.online && now.saturating_sub(s.last_seen) > timeout {
+            let limit = if s.calibrated { timeout } else { idle_timeout };
+            if s.online && now.saturating_sub(s.last_seen) > limit {
                 s.online = false;
                 self.assembler.unregister(*id);
                 tracing::warn!(spotter = id, name = %s.name, "spotter offline");
@@ -926,46 +930,13 @@ fn debug_message(
     }
 }
 
-/// Subscription prefixes a spotter with `spotter_id` uses on the commands
-/// socket: triggers, commands to all, commands to it.
-pub fn spotter_subscriptions(spotter_id: u16) -> Vec<Vec<u8>> {
-    let prefix = |kind: MessageKind, id: u16| {
-        let mut v = mimikry_protocol::MAGIC.to_vec();
-        v.extend_from_slice(&mimikry_protocol::PROTOCOL_VERSION.to_le_bytes());
-        v.extend_from_slice(&kind.code().to_le_bytes());
-        v.extend_from_slice(&id.to_le_bytes());
-        v
-    };
-    vec![
-        prefix(MessageKind::Trigger, 0),
-        prefix(MessageKind::Command, 0),
-        prefix(MessageKind::Command, spotter_id),
-    ]
-}
+/// Subscription prefixes of a spotter (moved to the protocol crate, which
+/// the spotter shares).
+pub use mimikry_protocol::spotter_subscriptions;
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mimikry_protocol::peek_header;
-
-    #[test]
-    fn subscriptions_match_the_header_layout() {
-        let env = Envelope {
-            spotter_id: 5,
-            frame: 1,
-            sender_epoch: 1,
-            sent_unix_ns: 1,
-            message: Message::Command(Command {
-                command_id: 1,
-                action: CommandAction::EstimatePose,
-            }),
-        };
-        let bytes = encode(&env).unwrap();
-        let subs = spotter_subscriptions(5);
-        assert!(bytes.starts_with(&subs[2]));
-        assert!(!subs.iter().take(2).any(|s| bytes.starts_with(s)));
-        assert!(peek_header(&bytes, &DecodeLimits::default()).is_ok());
-    }
 
     #[test]
     fn recording_names_do_not_collide() {

@@ -12,6 +12,7 @@ use beholder::BeholderConfig;
 use beholder::live::{RunOptions, run};
 use beholder::offline::{rays_csv, replay};
 use clap::{Parser, Subcommand};
+use mimikry_protocol::{CommandAction, ImageMode, RecordingKind};
 use mimikry_recording::ReadOptions;
 
 /// The Mimikry server: triggers the spotters, triangulates their rays,
@@ -70,8 +71,135 @@ enum Command {
         #[arg(long)]
         skip_corrupt: bool,
     },
+    /// Send one command to a running beholder (and through it to the
+    /// spotters); prints who acknowledged it.
+    Send {
+        /// What to do.
+        #[command(subcommand)]
+        action: Action,
+        /// Address only this spotter (0 = all).
+        #[arg(long, global = true, default_value_t = 0)]
+        spotter: u16,
+        /// The beholder's control socket.
+        #[arg(long, global = true, default_value = "tcp://127.0.0.1:7003")]
+        control: String,
+        /// The beholder's output socket (where the acknowledgements come).
+        #[arg(long, global = true, default_value = "tcp://127.0.0.1:7004")]
+        output: String,
+        /// Seconds to collect acknowledgements.
+        #[arg(long, global = true, default_value_t = 2.0)]
+        wait: f64,
+    },
     /// Print the default configuration (every key, documented).
     PrintDefaultConfig,
+}
+
+/// A command for `beholder send`.
+#[derive(Debug, Subcommand)]
+enum Action {
+    /// Spotters estimate their pose from the floor target.
+    EstimatePose,
+    /// Start model matching (the actor stands in a T-pose).
+    MatchModel,
+    /// Set the spotters' binarisation threshold.
+    SetThreshold {
+        /// Grey level 1..=255.
+        threshold: u8,
+    },
+    /// Start recording rays (beholder) or frames (spotters).
+    StartRecording {
+        /// `rays` or `frames`.
+        what: Kind,
+    },
+    /// Stop recording rays or frames.
+    StopRecording {
+        /// `rays` or `frames`.
+        what: Kind,
+    },
+    /// The spotters' JPEG preview stream.
+    ImageStream {
+        /// `off`, `grey` or `binarised`.
+        mode: Mode,
+        /// JPEG quality 1..=100.
+        #[arg(long, default_value_t = 30)]
+        quality: u8,
+        /// Previews per second at most.
+        #[arg(long, default_value_t = 5.0)]
+        rate_hz: f32,
+        /// Each side divided by this.
+        #[arg(long, default_value_t = 4)]
+        downscale: u8,
+    },
+    /// Switch the beholder's debug data.
+    DebugData {
+        /// Send the rays.
+        #[arg(long)]
+        rays: bool,
+        /// Send the intersections.
+        #[arg(long)]
+        intersections: bool,
+        /// Send the camera poses.
+        #[arg(long)]
+        cameras: bool,
+    },
+    /// Shut the whole system down.
+    Shutdown,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Kind {
+    Rays,
+    Frames,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Mode {
+    Off,
+    Grey,
+    Binarised,
+}
+
+impl Action {
+    fn to_wire(&self) -> CommandAction {
+        let kind = |k: &Kind| match k {
+            Kind::Rays => RecordingKind::Rays,
+            Kind::Frames => RecordingKind::Frames,
+        };
+        match self {
+            Action::EstimatePose => CommandAction::EstimatePose,
+            Action::MatchModel => CommandAction::MatchModel,
+            Action::SetThreshold { threshold } => CommandAction::SetThreshold {
+                threshold: *threshold,
+            },
+            Action::StartRecording { what } => CommandAction::StartRecording { what: kind(what) },
+            Action::StopRecording { what } => CommandAction::StopRecording { what: kind(what) },
+            Action::ImageStream {
+                mode,
+                quality,
+                rate_hz,
+                downscale,
+            } => CommandAction::ImageStream {
+                mode: match mode {
+                    Mode::Off => ImageMode::Off,
+                    Mode::Grey => ImageMode::Grey,
+                    Mode::Binarised => ImageMode::Binarised,
+                },
+                jpeg_quality: *quality,
+                max_rate_hz: *rate_hz,
+                downscale: *downscale,
+            },
+            Action::DebugData {
+                rays,
+                intersections,
+                cameras,
+            } => CommandAction::DebugData {
+                rays: *rays,
+                intersections: *intersections,
+                cameras: *cameras,
+            },
+            Action::Shutdown => CommandAction::Shutdown,
+        }
+    }
 }
 
 fn load_config(path: Option<&PathBuf>) -> Result<BeholderConfig> {
@@ -106,6 +234,38 @@ fn real_main(cli: Cli) -> Result<()> {
     match cli.command {
         Command::PrintDefaultConfig => {
             print!("{}", BeholderConfig::default_toml());
+            Ok(())
+        }
+        Command::Send {
+            action,
+            spotter,
+            control,
+            output,
+            wait,
+        } => {
+            if !(wait.is_finite() && wait > 0.0) {
+                anyhow::bail!("--wait must be positive, got {wait}");
+            }
+            let acks = beholder::send::send_command(
+                &control,
+                &output,
+                spotter,
+                action.to_wire(),
+                Duration::from_secs_f64(wait),
+            )?;
+            if acks.is_empty() {
+                println!("sent");
+            }
+            for a in acks {
+                let who = match a.daemon {
+                    mimikry_protocol::DaemonKind::Spotter => format!("spotter {}", a.spotter_id),
+                    other => format!("{other:?}").to_lowercase(),
+                };
+                match a.message {
+                    Some(m) => println!("acknowledged by {who}: {m}"),
+                    None => println!("acknowledged by {who}"),
+                }
+            }
             Ok(())
         }
         Command::Replay {

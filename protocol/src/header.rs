@@ -29,11 +29,13 @@ pub enum MessageKind {
     Joints = 7,
     /// A frame's intersections and rays, on request.
     Debug = 8,
+    /// One raw grey camera frame (frame recordings).
+    Frame = 9,
 }
 
 impl MessageKind {
     /// Every kind, in code order.
-    pub const ALL: [MessageKind; 8] = [
+    pub const ALL: [MessageKind; 9] = [
         MessageKind::Hello,
         MessageKind::Rays,
         MessageKind::Trigger,
@@ -42,6 +44,7 @@ impl MessageKind {
         MessageKind::Image,
         MessageKind::Joints,
         MessageKind::Debug,
+        MessageKind::Frame,
     ];
 
     /// The wire code.
@@ -65,6 +68,7 @@ impl MessageKind {
             MessageKind::Image => "image",
             MessageKind::Joints => "joints",
             MessageKind::Debug => "debug",
+            MessageKind::Frame => "frame",
         }
     }
 }

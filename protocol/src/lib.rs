@@ -20,6 +20,26 @@ pub use header::{HEADER_LEN, Header, MAGIC, MessageKind, PROTOCOL_VERSION};
 pub use messages::*;
 pub use receive::{BadMessageLog, LogLine};
 
+/// The ZeroMQ subscription prefix that selects messages of `kind` addressed
+/// to `spotter_id` (the header's first 10 bytes).
+pub fn subscription_prefix(kind: MessageKind, spotter_id: u16) -> Vec<u8> {
+    let mut v = MAGIC.to_vec();
+    v.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
+    v.extend_from_slice(&kind.code().to_le_bytes());
+    v.extend_from_slice(&spotter_id.to_le_bytes());
+    v
+}
+
+/// Subscription prefixes a spotter with `spotter_id` uses on the beholder's
+/// commands socket: triggers, commands to all, commands to it.
+pub fn spotter_subscriptions(spotter_id: u16) -> Vec<Vec<u8>> {
+    vec![
+        subscription_prefix(MessageKind::Trigger, 0),
+        subscription_prefix(MessageKind::Command, 0),
+        subscription_prefix(MessageKind::Command, spotter_id),
+    ]
+}
+
 /// Hard ceiling for any payload, whatever a receiver configures (64 MiB).
 pub const HARD_MAX_PAYLOAD_BYTES: u32 = 64 * 1024 * 1024;
 
@@ -204,6 +224,7 @@ pub fn encode(envelope: &Envelope) -> Result<Vec<u8>, EncodeError> {
         Message::Command(m) => encode_payload(kind, m, &mut out)?,
         Message::Status(m) => encode_payload(kind, m, &mut out)?,
         Message::Image(m) => encode_payload(kind, m, &mut out)?,
+        Message::Frame(m) => encode_payload(kind, m, &mut out)?,
         Message::Joints(m) => encode_payload(kind, m, &mut out)?,
         Message::Debug(m) => encode_payload(kind, m, &mut out)?,
     }
@@ -286,6 +307,7 @@ pub fn decode(bytes: &[u8], limits: &DecodeLimits) -> Result<Envelope, DecodeErr
         MessageKind::Command => Message::Command(decode_payload(kind, payload)?),
         MessageKind::Status => Message::Status(decode_payload(kind, payload)?),
         MessageKind::Image => Message::Image(decode_payload(kind, payload)?),
+        MessageKind::Frame => Message::Frame(decode_payload(kind, payload)?),
         MessageKind::Joints => Message::Joints(decode_payload(kind, payload)?),
         MessageKind::Debug => Message::Debug(decode_payload(kind, payload)?),
     };

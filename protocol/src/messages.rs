@@ -252,6 +252,23 @@ pub struct Image {
     pub blobs_px: Vec<[f32; 2]>,
 }
 
+/// One raw grey camera frame, as captured (frame recordings of a spotter;
+/// `spotter --source file:FRAMES.mrec` replays them). The header's frame
+/// number is the trigger's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Frame {
+    /// Width, pixels.
+    pub width_px: u32,
+    /// Height, pixels.
+    pub height_px: u32,
+    /// Capture time, nanoseconds since the Unix epoch.
+    pub captured_unix_ns: u64,
+    /// Grey levels, row-major, width x height bytes (8 bits a pixel).
+    #[serde(with = "serde_bytes")]
+    pub pixels: Vec<u8>,
+}
+
 /// The beholder's processing state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(test, derive(Arbitrary))]
@@ -358,6 +375,8 @@ pub enum Message {
     Joints(Joints),
     /// See [`Debug`].
     Debug(Debug),
+    /// See [`Frame`].
+    Frame(Frame),
 }
 
 impl Message {
@@ -372,6 +391,7 @@ impl Message {
             Message::Image(_) => MessageKind::Image,
             Message::Joints(_) => MessageKind::Joints,
             Message::Debug(_) => MessageKind::Debug,
+            Message::Frame(_) => MessageKind::Frame,
         }
     }
 }

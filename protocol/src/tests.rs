@@ -305,3 +305,26 @@ fn joint_names_are_the_design_order() {
     assert_eq!(JOINT_NAMES[0], "head");
     assert_eq!(JOINT_NAMES[12], "right_foot");
 }
+
+#[test]
+fn subscriptions_match_the_header_layout() {
+    let env = Envelope {
+        spotter_id: 5,
+        frame: 1,
+        sender_epoch: 1,
+        sent_unix_ns: 1,
+        message: Message::Command(Command {
+            command_id: 1,
+            action: CommandAction::EstimatePose,
+        }),
+    };
+    let bytes = encode(&env).unwrap();
+    let subs = spotter_subscriptions(5);
+    assert!(bytes.starts_with(&subs[2]));
+    assert!(!subs.iter().take(2).any(|s| bytes.starts_with(s)));
+    let trigger = Envelope {
+        spotter_id: 0,
+        ..envelope(Message::Trigger(Trigger { trigger_unix_ns: 1 }))
+    };
+    assert!(encode(&trigger).unwrap().starts_with(&subs[0]));
+}

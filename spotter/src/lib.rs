@@ -1,11 +1,24 @@
-//! The spotter: the camera daemon that runs on every Raspberry Pi.
+//! The spotter: the camera daemon that runs on every Raspberry Pi camera
+//! (thesis chapter 5.2). It captures a frame when the beholder triggers,
+//! finds the markers, turns them into world rays and pushes them to the
+//! beholder; it estimates its own pose from the floor target and keeps the
+//! IR LEDs on while it detects.
 //!
-//! Not built yet: capture, blob detection, LEDs, calibration and pose
-//! estimation arrive with the spotter issue. Until then the virtual studio
-//! (`mimikry-sim rays`) stands in for a rig of spotters.
+//! - [`source`]: the frame sources behind one trait (`v4l2:`, `sim:`, `file:`).
+//! - [`leds`]: the Bright Pi driver over `embedded-hal`.
+//! - [`calib`]: intrinsic calibration and pose estimation (OpenCV).
+//! - [`state`]: the pure state machine.
+//! - [`daemon`]: `spotter run` (sockets, threads).
+//! - [`offline`]: `spotter detect`, `calibrate-intrinsics`, `estimate-pose`.
 
 #![forbid(unsafe_code)]
 
-/// What the binary says while the spotter is not built.
-pub const NOT_YET: &str = "the spotter daemon is not built yet (capture, blob detection and pose \
-estimation come with the spotter issue); `mimikry-sim rays` simulates a rig of spotters meanwhile";
+pub mod calib;
+pub mod config;
+pub mod daemon;
+pub mod leds;
+pub mod offline;
+pub mod preview;
+pub mod source;
+pub mod state;
+pub mod v4l2;

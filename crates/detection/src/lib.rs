@@ -7,10 +7,12 @@
 //! blurred edges below the threshold count too), group centres that lie
 //! closer than a couple of pixels, and turn the centres into world rays.
 //!
-//! Written for speed: the frame is 2 MB and almost all of it is dark, so a
-//! row is first tested with one wide maximum, a bright row is skimmed 32
-//! bytes at a time, and only chunks with a bright pixel are looked at
-//! closely. A [`Detector`] keeps its buffers between frames.
+//! Written for speed: the frame is 2 MB and almost all of it is dark. Bands
+//! of 8 rows are folded into one column-wise maximum (every pixel read once,
+//! vectorised, no per-chunk reductions); a dark band is done. In a bright
+//! band only the 32-pixel chunks with a bright pixel are looked at, each row
+//! as a bit mask of bright pixels whose runs are read off with
+//! `trailing_zeros`. A [`Detector`] keeps its buffers between frames.
 
 #![forbid(unsafe_code)]
 
@@ -103,9 +105,62 @@ struct Component {
     y_max: u32,
 }
 
+/// Rows whose column-wise maximum is taken together.
+const BAND_ROWS: usize = 8;
+/// Columns looked at together inside a bright band.
+const CHUNK: usize = 32;
+
+/// `out[x]` = the largest of column x over the rows of `rows` (`w` bytes
+/// each). Eight rows at a time in registers, so the frame is read once and
+/// only the result is stored.
+fn column_max(rows: &[u8], w: usize, out: &mut [u8]) {
+    let out = &mut out[..w];
+    let mut lines = rows.chunks_exact(w);
+    if rows.len() == BAND_ROWS * w {
+        let r: [&[u8]; BAND_ROWS] = std::array::from_fn(|_| lines.next().unwrap_or(&[]));
+        let [r0, r1, r2, r3, r4, r5, r6, r7] = r.map(|l| &l[..w]);
+        for x in 0..w {
+            out[x] = r0[x]
+                .max(r1[x])
+                .max(r2[x])
+                .max(r3[x])
+                .max(r4[x])
+                .max(r5[x])
+                .max(r6[x])
+                .max(r7[x]);
+        }
+        return;
+    }
+    out.fill(0);
+    for line in lines {
+        for (m, &v) in out.iter_mut().zip(line) {
+            *m = (*m).max(v);
+        }
+    }
+}
+
+/// Bit i set where `chunk[i] >= t` (up to 32 pixels; compiles to a vector
+/// compare and a move-mask).
+fn bright_mask(chunk: &[u8], t: u8) -> u32 {
+    if let Ok(full) = <&[u8; 32]>::try_from(chunk) {
+        let mut m = 0u32;
+        for (i, &v) in full.iter().enumerate() {
+            m |= u32::from(v >= t) << i;
+        }
+        m
+    } else {
+        chunk
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (i, &v)| m | (u32::from(v >= t) << i))
+    }
+}
+
 /// A reusable detector (keeps its buffers between frames).
 #[derive(Debug, Default, Clone)]
 pub struct Detector {
+    band_max: Vec<u8>,
+    bright_chunks: Vec<u32>,
     runs: Vec<Run>,
     parent: Vec<u32>,
     components: Vec<Option<Component>>,
@@ -157,57 +212,87 @@ impl Detector {
         self.blobs.clear();
         let t = cfg.threshold.max(1);
         let mut prev_start = 0usize; // runs of the previous row: prev_start..row_start
-        for y in 0..h {
-            let row = &frame.data[y * w..(y + 1) * w];
-            let row_start = self.runs.len();
-            // Most rows are dark: one wide max over the row decides.
-            if max_of(row) < t {
-                prev_start = row_start;
+        self.band_max.resize(w, 0);
+        for y0 in (0..h).step_by(BAND_ROWS) {
+            let y1 = (y0 + BAND_ROWS).min(h);
+            // The band's column-wise maximum, each pixel read once; most
+            // bands are dark and are done with one look at it.
+            let band = &mut self.band_max[..w];
+            column_max(&frame.data[y0 * w..y1 * w], w, band);
+            if max_of(band) < t {
+                prev_start = self.runs.len();
                 continue;
             }
-            // Skim: only 32-byte chunks with a bright pixel are scanned.
-            let mut x = 0usize;
-            let mut open: Option<usize> = None;
-            for chunk in row.chunks(32) {
-                let n = chunk.len();
-                if open.is_none() && max_of(chunk) < t {
-                    x += n;
-                    continue;
+            // Chunks with a bright pixel somewhere in the band; the rows are
+            // looked at only there.
+            self.bright_chunks.clear();
+            for (k, c) in band.chunks(CHUNK).enumerate() {
+                if max_of(c) >= t {
+                    self.bright_chunks.push(k as u32);
                 }
-                for (i, &v) in chunk.iter().enumerate() {
-                    match (v >= t, open) {
-                        (true, None) => open = Some(x + i),
-                        (false, Some(x0)) => {
-                            self.push_run(y as u32, x0 as u32, (x + i) as u32);
-                            open = None;
+            }
+            for y in y0..y1 {
+                let row = &frame.data[y * w..(y + 1) * w];
+                let row_start = self.runs.len();
+                let mut open: Option<usize> = None;
+                let mut last_end = 0usize;
+                for i in 0..self.bright_chunks.len() {
+                    let x = self.bright_chunks[i] as usize * CHUNK;
+                    let chunk = &row[x..(x + CHUNK).min(w)];
+                    if let Some(x0) = open
+                        && last_end != x
+                    {
+                        // The next chunk is dark in the whole band.
+                        self.push_run(y as u32, x0 as u32, last_end as u32);
+                        open = None;
+                    }
+                    let n = chunk.len();
+                    let mask = bright_mask(chunk, t);
+                    let valid = if n == 32 { u32::MAX } else { (1u32 << n) - 1 };
+                    let mut from = 0u32;
+                    loop {
+                        let candidates = match open {
+                            Some(_) => !mask & valid,
+                            None => mask,
+                        } & (u32::MAX << from);
+                        if candidates == 0 {
+                            break;
                         }
-                        _ => {}
+                        let j = candidates.trailing_zeros();
+                        match open {
+                            Some(x0) => {
+                                self.push_run(y as u32, x0 as u32, (x + j as usize) as u32);
+                                open = None;
+                            }
+                            None => open = Some(x + j as usize),
+                        }
+                        from = j;
+                    }
+                    last_end = x + n;
+                }
+                if let Some(x0) = open {
+                    self.push_run(y as u32, x0 as u32, last_end as u32);
+                }
+                // Join with the previous row's runs (8-connected: columns
+                // overlapping with one pixel of slack).
+                let mut p = prev_start;
+                for c in row_start..self.runs.len() {
+                    let (cx0, cx1) = (self.runs[c].x0, self.runs[c].x1);
+                    while p < row_start && self.runs[p].x1 < cx0 {
+                        p += 1;
+                    }
+                    let mut q = p;
+                    while q < row_start && self.runs[q].x0 <= cx1 {
+                        let a = find(&mut self.parent, self.runs[c].label);
+                        let b = find(&mut self.parent, self.runs[q].label);
+                        if a != b {
+                            self.parent[a.max(b) as usize] = a.min(b);
+                        }
+                        q += 1;
                     }
                 }
-                x += n;
+                prev_start = row_start;
             }
-            if let Some(x0) = open {
-                self.push_run(y as u32, x0 as u32, w as u32);
-            }
-            // Join with the previous row's runs (8-connected: columns
-            // overlapping with one pixel of slack).
-            let mut p = prev_start;
-            for c in row_start..self.runs.len() {
-                let (cx0, cx1) = (self.runs[c].x0, self.runs[c].x1);
-                while p < row_start && self.runs[p].x1 < cx0 {
-                    p += 1;
-                }
-                let mut q = p;
-                while q < row_start && self.runs[q].x0 <= cx1 {
-                    let a = find(&mut self.parent, self.runs[c].label);
-                    let b = find(&mut self.parent, self.runs[q].label);
-                    if a != b {
-                        self.parent[a.max(b) as usize] = a.min(b);
-                    }
-                    q += 1;
-                }
-            }
-            prev_start = row_start;
         }
         // Sum each component over its runs.
         self.components.clear();
@@ -313,17 +398,33 @@ fn centroid(frame: &Frame<'_>, c: &Component, margin: u32) -> Option<(f64, f64, 
     let bg = s / n;
     let sigma = (s2 / n - bg * bg).max(0.0).sqrt();
     let floor = bg + 2.0 * sigma;
-    let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
+    // Weights v - floor for v > floor, summed exactly in integers:
+    // sum (v - floor) x = sum v x - floor sum x, and so on.
+    let above = floor.floor().clamp(-1.0, 255.0) as i32; // v > floor <=> v > above
+    let (mut n_px, mut sv, mut sxv, mut syv, mut sxs, mut sys) =
+        (0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
     for y in y0..=y1 {
-        for x in x0..=x1 {
-            let v = at(x, y) - floor;
-            if v > 0.0 {
-                sx += v * f64::from(x);
-                sy += v * f64::from(y);
-                sw += v;
-            }
+        let row = &frame.data[(y * w) as usize..(y * w + w) as usize];
+        // Branch-free, so the row vectorises.
+        let (mut rn, mut rv, mut rxv, mut rxs) = (0u32, 0u32, 0u32, 0u32);
+        for (x, &v) in (x0..=x1).zip(&row[x0 as usize..=x1 as usize]) {
+            let keep = u32::from(i32::from(v) > above);
+            let v = u32::from(v) * keep;
+            rn += keep;
+            rv += v;
+            rxv += v * x;
+            rxs += x * keep;
         }
+        n_px += u64::from(rn);
+        sv += u64::from(rv);
+        sxv += u64::from(rxv);
+        syv += u64::from(rv) * u64::from(y);
+        sxs += u64::from(rxs);
+        sys += u64::from(rn) * u64::from(y);
     }
+    let sw = sv as f64 - floor * n_px as f64;
+    let sx = sxv as f64 - floor * sxs as f64;
+    let sy = syv as f64 - floor * sys as f64;
     (sw > 0.0).then(|| (sx / sw, sy / sw, sw))
 }
 

@@ -199,7 +199,46 @@ fn render_spots(
         camera.intrinsics.width_px as usize,
         camera.intrinsics.height_px as usize,
     );
-    let mut light = vec![0f32; w * h];
+    // Sensor noise from a table of Gaussian samples read at a random offset
+    // each frame: the same statistics as a fresh sample per pixel at the
+    // cost of a copy (a fresh sample for each of 2 M pixels took most of a
+    // frame's rendering time).
+    let noise: Vec<f32> = match Normal::new(0.0, options.sensor_noise) {
+        Ok(n) if options.sensor_noise > 0.0 => {
+            (0..NOISE_TABLE_LEN).map(|_| n.sample(rng) as f32).collect()
+        }
+        _ => vec![0.0; NOISE_TABLE_LEN],
+    };
+    let offset = rng.random_range(0..NOISE_TABLE_LEN);
+    let noise_at = |i: usize| f64::from(noise[(offset + i) % NOISE_TABLE_LEN]);
+    let ambient = |x: usize, y: usize| {
+        if options.ambient > 0.0 {
+            options.ambient * (0.5 + 0.5 * (x as f64 / 310.0).sin() * (y as f64 / 270.0).cos())
+        } else {
+            0.0
+        }
+    };
+    let grey = |v: f64| v.round().clamp(0.0, 255.0) as u8;
+    let mut data = vec![0u8; w * h];
+    if options.ambient > 0.0 {
+        for (i, d) in data.iter_mut().enumerate() {
+            *d = grey(options.background + ambient(i % w, i / w) + noise_at(i));
+        }
+    } else {
+        // Background plus noise, quantised once, copied table-length at a time.
+        let table: Vec<u8> = (0..NOISE_TABLE_LEN)
+            .map(|k| grey(options.background + f64::from(noise[k])))
+            .collect();
+        let mut i = 0;
+        while i < data.len() {
+            let k = (offset + i) % NOISE_TABLE_LEN;
+            let n = (NOISE_TABLE_LEN - k).min(data.len() - i);
+            data[i..i + n].copy_from_slice(&table[k..k + n]);
+            i += n;
+        }
+    }
+    // The markers' light, added where it falls (overlapping discs add up).
+    let mut light: std::collections::HashMap<usize, f64> = std::collections::HashMap::new();
     let mut truths = Vec::new();
     const SS: usize = 4;
     let sigma = options.blur_px.max(0.05);
@@ -222,7 +261,7 @@ fn render_spots(
                     }
                 }
                 let v = options.peak * acc / (SS * SS) as f64;
-                light[y * w + x] += v as f32;
+                *light.entry(y * w + x).or_insert(0.0) += v;
                 if (x as f64 - c.x).hypot(y as f64 - c.y) <= r {
                     inside_sum += (options.background + v).min(255.0);
                     inside_n += 1;
@@ -240,22 +279,8 @@ fn render_spots(
             },
         });
     }
-    let noise = (options.sensor_noise > 0.0)
-        .then(|| Normal::new(0.0, options.sensor_noise).ok())
-        .flatten();
-    let mut data = vec![0u8; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut v = options.background + f64::from(light[y * w + x]);
-            if options.ambient > 0.0 {
-                v += options.ambient
-                    * (0.5 + 0.5 * (x as f64 / 310.0).sin() * (y as f64 / 270.0).cos());
-            }
-            if let Some(n) = &noise {
-                v += n.sample(rng);
-            }
-            data[y * w + x] = v.round().clamp(0.0, 255.0) as u8;
-        }
+    for (&i, &v) in &light {
+        data[i] = grey(options.background + ambient(i % w, i / w) + v + noise_at(i));
     }
     (
         GreyImage {
@@ -266,6 +291,10 @@ fn render_spots(
         truths,
     )
 }
+
+/// Length of the sensor-noise table (a prime, so its repeats do not line
+/// up with image rows).
+const NOISE_TABLE_LEN: usize = 65_521;
 
 /// A chessboard: `cols` x `rows` inner corners, squares of `square_m`.
 /// Inner corner (i, j) is at (i, j) * square in the board frame; the square

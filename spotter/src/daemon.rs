@@ -1,0 +1,753 @@
+//! `spotter run`: the camera daemon. One named main thread owns the sockets,
+//! the camera and the state machine; pose estimation and frame recording run
+//! on their own named threads behind bounded channels, so neither stalls
+//! the trigger loop.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use mimikry_detection::{DetectConfig, Detector, Frame};
+use mimikry_geometry::{Camera, Intrinsics, PoseFile};
+use mimikry_protocol::{
+    BadMessageLog, Counter, DaemonKind, DecodeLimits, Envelope, Hello, Image, Message, Rays,
+    Status, decode, encode, spotter_subscriptions,
+};
+use nalgebra::Isometry3;
+
+use crate::calib::{BoardSpec, GreyView, PoseEstimate, estimate_pose};
+use crate::config::SpotterConfig;
+use crate::leds::{Leds, LightsOffOnDrop};
+use crate::preview::encode_preview;
+use crate::source::{CaptureRequest, FrameSource};
+use crate::state::{Effect, Machine, OnTrigger, State};
+
+/// Wall clock, nanoseconds since the Unix epoch.
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// Everything `run` needs besides the config.
+pub struct RunParts {
+    /// The camera.
+    pub source: Box<dyn FrameSource>,
+    /// The lights.
+    pub leds: Box<dyn Leds>,
+    /// Lens model.
+    pub intrinsics: Intrinsics,
+    /// A pose loaded at start-up (then the spotter starts in Detecting).
+    pub pose: Option<PoseFile>,
+}
+
+impl std::fmt::Debug for RunParts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunParts")
+            .field("source", &self.source.describe())
+            .field("pose", &self.pose.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+struct PoseJob {
+    width: u32,
+    height: u32,
+    data: Vec<u8>,
+}
+
+/// What the pose thread answers.
+type PoseResult = Result<PoseEstimate, String>;
+
+fn spawn_pose_worker(
+    intrinsics: Intrinsics,
+    board: BoardSpec,
+) -> Result<(SyncSender<PoseJob>, Receiver<PoseResult>)> {
+    let (job_tx, job_rx) = sync_channel::<PoseJob>(1);
+    let (res_tx, res_rx) = sync_channel(1);
+    std::thread::Builder::new()
+        .name("spotter-pose".into())
+        .spawn(move || {
+            for job in job_rx {
+                let _span = tracing::info_span!("estimate_pose").entered();
+                let view = GreyView {
+                    width: job.width,
+                    height: job.height,
+                    data: &job.data,
+                };
+                let result = estimate_pose(&view, &intrinsics, &board).map_err(|e| e.to_string());
+                if res_tx.send(result).is_err() {
+                    break;
+                }
+            }
+        })
+        .context("starting the pose thread")?;
+    Ok((job_tx, res_rx))
+}
+
+/// A frame recording in progress: frames go to the writer thread.
+struct FrameRecording {
+    path: PathBuf,
+    tx: SyncSender<(u64, u64, Vec<u8>)>,
+    frames: u64,
+    dropped: u64,
+    bytes: Arc<std::sync::atomic::AtomicU64>,
+    started: Instant,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl FrameRecording {
+    fn start(
+        dir: &Path,
+        name: &str,
+        spotter_id: u16,
+        epoch: u64,
+        size: (u32, u32),
+    ) -> Result<FrameRecording> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let stamp = unix_ns() / 1_000_000_000;
+        let mut path = dir.join(format!("frames-{name}-{stamp}.mrec"));
+        let mut n = 1;
+        while path.exists() {
+            path = dir.join(format!("frames-{name}-{stamp}-{n}.mrec"));
+            n += 1;
+        }
+        let metadata = format!(
+            "# Frame recording of a spotter.\nspotter_id = {spotter_id}\nname = {name:?}\nwidth_px = {}\nheight_px = {}\n",
+            size.0, size.1
+        );
+        let mut writer = mimikry_recording::Writer::create(
+            &path,
+            &mimikry_recording::FileHeader {
+                content: mimikry_recording::Content::Frames,
+                metadata,
+            },
+        )
+        .with_context(|| format!("creating {}", path.display()))?;
+        let (tx, rx) = sync_channel::<(u64, u64, Vec<u8>)>(8);
+        let bytes = Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let bytes_w = bytes.clone();
+        let (w, h) = size;
+        let thread = std::thread::Builder::new()
+            .name("spotter-rec".into())
+            .spawn(move || {
+                for (frame, captured_unix_ns, pixels) in rx {
+                    let env = Envelope {
+                        spotter_id,
+                        frame,
+                        sender_epoch: epoch,
+                        sent_unix_ns: captured_unix_ns,
+                        message: Message::Frame(mimikry_protocol::Frame {
+                            width_px: w,
+                            height_px: h,
+                            captured_unix_ns,
+                            pixels,
+                        }),
+                    };
+                    let result = encode(&env)
+                        .map_err(|e| e.to_string())
+                        .and_then(|b| writer.append(unix_ns(), &b).map_err(|e| e.to_string()));
+                    if let Err(e) = result {
+                        tracing::error!(error = %e, "frame recording failed; stopping it");
+                        break;
+                    }
+                    bytes_w.store(writer.bytes(), Ordering::Relaxed);
+                }
+                if let Err(e) = writer.sync() {
+                    tracing::error!(error = %e, "finishing the frame recording");
+                }
+            })
+            .context("starting the recording thread")?;
+        tracing::info!(path = %path.display(), "frame recording started");
+        Ok(FrameRecording {
+            path,
+            tx,
+            frames: 0,
+            dropped: 0,
+            bytes,
+            started: Instant::now(),
+            thread: Some(thread),
+        })
+    }
+
+    fn push(&mut self, frame: u64, data: &[u8]) {
+        match self.tx.try_send((frame, unix_ns(), data.to_vec())) {
+            Ok(()) => self.frames += 1,
+            Err(TrySendError::Full(_)) => self.dropped += 1,
+            Err(TrySendError::Disconnected(_)) => self.dropped += 1,
+        }
+    }
+
+    fn summary(&self) -> String {
+        format!(
+            "recording {} ({} frames, {:.0} s, {:.1} MB, {} dropped)",
+            self.path.display(),
+            self.frames,
+            self.started.elapsed().as_secs_f64(),
+            self.bytes.load(Ordering::Relaxed) as f64 / 1e6,
+            self.dropped
+        )
+    }
+
+    fn finish(mut self) -> String {
+        let summary = self.summary();
+        let (tx, _) = sync_channel(1);
+        drop(std::mem::replace(&mut self.tx, tx));
+        if let Some(t) = self.thread.take() {
+            t.join().ok();
+        }
+        tracing::info!(%summary, "frame recording finished");
+        summary
+    }
+}
+
+/// Counters reported in Status.
+#[derive(Debug, Default)]
+struct Counters {
+    triggers: u64,
+    frames: u64,
+    dropped_frames: u64,
+    capture_errors: u64,
+    rays_sent: u64,
+    send_dropped: u64,
+    previews: u64,
+    blobs_since_status: u64,
+    frames_since_status: u64,
+}
+
+struct Daemon {
+    cfg: SpotterConfig,
+    source: Box<dyn FrameSource>,
+    leds: LightsOffOnDrop<Box<dyn Leds>>,
+    intrinsics: Intrinsics,
+    camera: Option<Camera>,
+    pose_rms_px: Option<f64>,
+    machine: Machine,
+    detector: Detector,
+    push: zmq::Socket,
+    sub: zmq::Socket,
+    epoch: u64,
+    beholder_epoch: Option<u64>,
+    limits: DecodeLimits,
+    bad_log: BadMessageLog,
+    start: Instant,
+    last_frame: Option<u64>,
+    pose_tx: SyncSender<PoseJob>,
+    pose_rx: Receiver<PoseResult>,
+    recording: Option<FrameRecording>,
+    last_preview: Option<Instant>,
+    last_status: Instant,
+    counters: Counters,
+}
+
+/// Runs the daemon until `stop` is set or a Shutdown command arrives.
+pub fn run(cfg: SpotterConfig, parts: RunParts, stop: Arc<AtomicBool>) -> Result<()> {
+    let ctx = zmq::Context::new();
+    let push = ctx.socket(zmq::PUSH).context("creating the rays socket")?;
+    // Unsent messages are dropped at exit rather than holding it up.
+    push.set_linger(200)?;
+    push.set_sndhwm(1000)?;
+    push.connect(&cfg.network.rays_connect)
+        .with_context(|| format!("network.rays_connect {:?}", cfg.network.rays_connect))?;
+    let sub = ctx
+        .socket(zmq::SUB)
+        .context("creating the commands socket")?;
+    sub.set_rcvhwm(1000)?;
+    for prefix in spotter_subscriptions(cfg.id) {
+        sub.set_subscribe(&prefix)?;
+    }
+    sub.connect(&cfg.network.commands_connect)
+        .with_context(|| {
+            format!(
+                "network.commands_connect {:?}",
+                cfg.network.commands_connect
+            )
+        })?;
+    let board = BoardSpec::parse(&cfg.pose.board, cfg.pose.square_mm)?;
+    let (pose_tx, pose_rx) = spawn_pose_worker(parts.intrinsics, board)?;
+    let (camera, pose_rms_px) = match &parts.pose {
+        Some(p) => {
+            let iso = p.world_from_camera().map_err(anyhow::Error::msg)?;
+            (
+                Some(Camera::new(cfg.name.clone(), parts.intrinsics, iso)),
+                Some(p.reprojection_rms_px),
+            )
+        }
+        None => (None, None),
+    };
+    let machine = Machine::new(camera.is_some(), cfg.detect.threshold);
+    let limits = DecodeLimits {
+        max_payload_bytes: cfg.network.max_payload_bytes,
+    };
+    let mut d = Daemon {
+        leds: LightsOffOnDrop::new(parts.leds),
+        source: parts.source,
+        intrinsics: parts.intrinsics,
+        camera,
+        pose_rms_px,
+        machine,
+        detector: Detector::new(),
+        push,
+        sub,
+        epoch: rand::random::<u64>() | 1,
+        beholder_epoch: None,
+        limits,
+        bad_log: BadMessageLog::new(Duration::from_secs(1)),
+        start: Instant::now(),
+        last_frame: None,
+        pose_tx,
+        pose_rx,
+        recording: None,
+        last_preview: None,
+        last_status: Instant::now(),
+        counters: Counters::default(),
+        cfg,
+    };
+    tracing::info!(
+        id = d.cfg.id,
+        name = %d.cfg.name,
+        source = %d.source.describe(),
+        state = d.machine.state().name(),
+        "spotter started"
+    );
+    let effects = d.machine.initial_effects();
+    d.apply(effects);
+    d.send_hello();
+    d.send_status();
+    let result = d.main_loop(&stop);
+    let effects = d.machine.on_exit();
+    d.apply(effects);
+    d.send_status();
+    tracing::info!("spotter stopped");
+    result
+}
+
+impl Daemon {
+    fn now_s(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    fn main_loop(&mut self, stop: &AtomicBool) -> Result<()> {
+        loop {
+            if stop.load(Ordering::SeqCst) {
+                tracing::info!("signal received, exiting");
+                return Ok(());
+            }
+            if self.machine.state() == State::Exiting {
+                return Ok(());
+            }
+            let trigger = self.receive(Duration::from_millis(20))?;
+            if let Some(frame) = trigger {
+                self.on_trigger(frame);
+            }
+            self.poll_pose();
+            if self.last_status.elapsed() >= Duration::from_secs(1) {
+                self.send_status();
+            }
+        }
+    }
+
+    /// Drains the commands socket (waiting up to `wait` for the first
+    /// message); returns the newest trigger's frame number.
+    fn receive(&mut self, wait: Duration) -> Result<Option<u64>> {
+        let mut newest: Option<u64> = None;
+        let mut first = true;
+        loop {
+            let flags = if first {
+                let ready = match self.sub.poll(zmq::POLLIN, wait.as_millis() as i64) {
+                    Ok(n) => n,
+                    // A signal: the main loop looks at the stop flag next.
+                    Err(zmq::Error::EINTR) => return Ok(newest),
+                    Err(e) => return Err(e).context("polling the commands socket"),
+                };
+                if ready == 0 {
+                    return Ok(newest);
+                }
+                zmq::DONTWAIT
+            } else {
+                zmq::DONTWAIT
+            };
+            first = false;
+            let bytes = match self.sub.recv_bytes(flags) {
+                Ok(b) => b,
+                Err(zmq::Error::EAGAIN) => return Ok(newest),
+                Err(zmq::Error::EINTR) => return Ok(newest),
+                Err(e) => return Err(e).context("receiving from the beholder"),
+            };
+            let env = match decode(&bytes, &self.limits) {
+                Ok(env) => env,
+                Err(e) => {
+                    if let Some(line) = self.bad_log.record(&e, self.start.elapsed()) {
+                        tracing::warn!(error = %line.error, suppressed = line.suppressed_since_last, "dropped a bad message from the beholder");
+                    }
+                    continue;
+                }
+            };
+            if self.beholder_epoch != Some(env.sender_epoch) {
+                if self.beholder_epoch.is_some() {
+                    tracing::info!("the beholder restarted; registering again");
+                }
+                self.beholder_epoch = Some(env.sender_epoch);
+                self.last_frame = None;
+                self.send_hello();
+            }
+            match env.message {
+                Message::Trigger(_) => {
+                    self.counters.triggers += 1;
+                    if newest.is_some() {
+                        // An older trigger we never served.
+                        self.counters.dropped_frames += 1;
+                    }
+                    newest = Some(env.frame);
+                }
+                Message::Command(c) if env.spotter_id == 0 || env.spotter_id == self.cfg.id => {
+                    tracing::info!(id = c.command_id, action = ?c.action, "command");
+                    let effects = self.machine.on_command(c.command_id, &c.action);
+                    self.apply(effects);
+                    // Acknowledge at once.
+                    self.send_status();
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn on_trigger(&mut self, frame: u64) {
+        if let Some(last) = self.last_frame
+            && frame > last + 1
+        {
+            // Frames the trigger loop skipped (the beholder numbers every one).
+            self.counters.dropped_frames += (frame - last - 1).min(1_000_000);
+        }
+        self.last_frame = Some(frame);
+        let action = self.machine.on_trigger(self.now_s());
+        match action {
+            OnTrigger::Ignore => {}
+            OnTrigger::EstimatePose => self.capture_for_pose(frame),
+            OnTrigger::Detect => self.detect(frame),
+        }
+    }
+
+    fn capture_for_pose(&mut self, frame: u64) {
+        let request = CaptureRequest {
+            frame,
+            lighting: self.machine.state().lighting(),
+        };
+        let job = match self.source.capture(&request) {
+            Ok(c) => PoseJob {
+                width: c.width,
+                height: c.height,
+                data: c.data.to_vec(),
+            },
+            Err(e) => {
+                self.counters.capture_errors += 1;
+                let effects = self
+                    .machine
+                    .on_pose_result(Err(e.to_string()), self.now_s());
+                self.apply(effects);
+                return;
+            }
+        };
+        if self.pose_tx.try_send(job).is_err() {
+            let effects = self
+                .machine
+                .on_pose_result(Err("pose worker busy".into()), self.now_s());
+            self.apply(effects);
+        }
+    }
+
+    fn poll_pose(&mut self) {
+        let result = match self.pose_rx.try_recv() {
+            Ok(r) => r,
+            Err(TryRecvError::Empty) => return,
+            Err(TryRecvError::Disconnected) => Err("pose worker stopped".into()),
+        };
+        let now = self.now_s();
+        match result {
+            Ok(estimate) => {
+                let effects = self.machine.on_pose_result(Ok(estimate.rms_px), now);
+                if self.machine.state() == State::Detecting {
+                    self.adopt_pose(&estimate.world_from_camera, estimate.rms_px);
+                }
+                self.apply(effects);
+            }
+            Err(reason) => {
+                tracing::warn!(%reason, "pose estimation failed; still looking for the floor target");
+                let effects = self.machine.on_pose_result(Err(reason), now);
+                self.apply(effects);
+            }
+        }
+        self.send_status();
+        self.send_hello();
+    }
+
+    fn adopt_pose(&mut self, world_from_camera: &Isometry3<f64>, rms_px: f64) {
+        self.camera = Some(Camera::new(
+            self.cfg.name.clone(),
+            self.intrinsics,
+            *world_from_camera,
+        ));
+        self.pose_rms_px = Some(rms_px);
+        let c = world_from_camera.translation.vector * 1000.0;
+        tracing::info!(
+            centre_mm = %format!("[{:.1}, {:.1}, {:.1}]", c.x, c.y, c.z),
+            rms_px,
+            "pose estimated"
+        );
+        let file = PoseFile::new(
+            world_from_camera,
+            rms_px,
+            &self.cfg.pose.board,
+            self.cfg.pose.square_mm,
+        );
+        let path = &self.cfg.pose_path();
+        match file.write(path) {
+            Ok(()) => self.machine.set_message(format!(
+                "pose estimated (reprojection RMS {rms_px:.3} px), saved to {}",
+                path.display()
+            )),
+            Err(e) => {
+                tracing::error!(error = %e, "cannot save the pose");
+                self.machine
+                    .set_message(format!("pose estimated but not saved: {e}"));
+            }
+        }
+    }
+
+    fn detect(&mut self, frame: u64) {
+        let _span = tracing::trace_span!("detect", frame).entered();
+        let request = CaptureRequest {
+            frame,
+            lighting: self.machine.state().lighting(),
+        };
+        let captured_unix_ns = unix_ns();
+        let captured = match self.source.capture(&request) {
+            Ok(c) => c,
+            Err(e) => {
+                self.counters.capture_errors += 1;
+                tracing::error!(error = %e, "capture failed");
+                self.machine.set_message(e.to_string());
+                return;
+            }
+        };
+        let (width, height, data) = (captured.width, captured.height, captured.data);
+        self.counters.frames += 1;
+        self.counters.frames_since_status += 1;
+        let cfg = DetectConfig {
+            threshold: self.machine.threshold(),
+            ..self.cfg.detect
+        };
+        let blobs = match self.detector.detect(
+            &Frame {
+                width,
+                height,
+                data,
+            },
+            &cfg,
+        ) {
+            Ok(b) => b,
+            Err(e) => {
+                self.counters.capture_errors += 1;
+                tracing::error!(error = %e, "frame unusable");
+                return;
+            }
+        };
+        self.counters.blobs_since_status += blobs.len() as u64;
+        let rays = match &self.camera {
+            Some(camera) => mimikry_detection::rays(camera, blobs),
+            None => Vec::new(),
+        };
+        // The preview and the recording need the frame after the source is
+        // free again: copy it only when one of them is on.
+        let preview = self.machine.preview();
+        let due = self.last_preview.is_none_or(|t| {
+            t.elapsed().as_secs_f64() >= 1.0 / f64::from(preview.max_rate_hz.max(0.1))
+        });
+        let want_preview = preview.mode != mimikry_protocol::ImageMode::Off && due;
+        let data = (want_preview || self.recording.is_some()).then(|| data.to_vec());
+        if self.camera.is_none() {
+            return;
+        }
+        tracing::trace!(frame, rays = rays.len(), "rays");
+        let blob_px: Vec<[f32; 2]> = rays.iter().map(|r| r.distorted_px).collect();
+        let env = Envelope {
+            spotter_id: self.cfg.id,
+            frame,
+            sender_epoch: self.epoch,
+            sent_unix_ns: unix_ns(),
+            message: Message::Rays(Rays {
+                captured_unix_ns,
+                rays,
+            }),
+        };
+        if self.send(&env) {
+            self.counters.rays_sent += 1;
+        }
+        let Some(data) = data else {
+            return;
+        };
+        if let Some(r) = &mut self.recording {
+            r.push(frame, &data);
+        }
+        if want_preview {
+            self.last_preview = Some(Instant::now());
+            match encode_preview(&data, width, height, self.machine.threshold(), &preview) {
+                Ok(Some(p)) => {
+                    let env = Envelope {
+                        spotter_id: self.cfg.id,
+                        frame,
+                        sender_epoch: self.epoch,
+                        sent_unix_ns: unix_ns(),
+                        message: Message::Image(Image {
+                            width_px: p.width_px,
+                            height_px: p.height_px,
+                            mode: preview.mode,
+                            jpeg: p.jpeg,
+                            blobs_px: blob_px,
+                        }),
+                    };
+                    if self.send(&env) {
+                        self.counters.previews += 1;
+                    }
+                }
+                Ok(None) => {}
+                Err(e) => tracing::warn!(error = %e, "preview failed"),
+            }
+        }
+    }
+
+    fn send(&mut self, env: &Envelope) -> bool {
+        let bytes = match encode(env) {
+            Ok(b) => b,
+            Err(e) => {
+                tracing::error!(error = %e, "cannot encode");
+                return false;
+            }
+        };
+        // Never block the trigger loop on a slow or absent beholder.
+        match self.push.send(bytes, zmq::DONTWAIT) {
+            Ok(()) => true,
+            Err(_) => {
+                self.counters.send_dropped += 1;
+                false
+            }
+        }
+    }
+
+    fn send_hello(&mut self) {
+        let (w, h) = self.source.size();
+        let env = Envelope {
+            spotter_id: self.cfg.id,
+            frame: 0,
+            sender_epoch: self.epoch,
+            sent_unix_ns: unix_ns(),
+            message: Message::Hello(Hello {
+                name: self.cfg.name.clone(),
+                width_px: w,
+                height_px: h,
+                software_version: env!("CARGO_PKG_VERSION").into(),
+                calibrated: self.camera.is_some(),
+            }),
+        };
+        self.send(&env);
+    }
+
+    fn send_status(&mut self) {
+        let elapsed = self.last_status.elapsed().as_secs_f64().max(1e-3);
+        self.last_status = Instant::now();
+        let c = &mut self.counters;
+        let fps = c.frames_since_status as f64 / elapsed;
+        let blobs = if c.frames_since_status > 0 {
+            c.blobs_since_status as f64 / c.frames_since_status as f64
+        } else {
+            0.0
+        };
+        c.frames_since_status = 0;
+        c.blobs_since_status = 0;
+        let counter = |name: &str, value: u64| Counter {
+            name: name.into(),
+            value,
+        };
+        let mut counters = vec![
+            counter("triggers", c.triggers),
+            counter("frames", c.frames),
+            counter("dropped_frames", c.dropped_frames),
+            counter("capture_errors", c.capture_errors),
+            counter("rays_messages", c.rays_sent),
+            counter("send_dropped", c.send_dropped),
+            counter("previews", c.previews),
+            counter("bad_messages", self.bad_log.total()),
+            counter("threshold", u64::from(self.machine.threshold())),
+        ];
+        let mut message = self.machine.message().map(str::to_string);
+        if let Some(r) = &self.recording {
+            counters.push(counter("recorded_frames", r.frames));
+            counters.push(counter("recording_dropped", r.dropped));
+            message = Some(r.summary());
+        }
+        tracing::debug!(state = self.machine.state().name(), fps, blobs, "status");
+        let env = Envelope {
+            spotter_id: self.cfg.id,
+            frame: self.last_frame.unwrap_or(0),
+            sender_epoch: self.epoch,
+            sent_unix_ns: unix_ns(),
+            message: Message::Status(Status {
+                daemon: DaemonKind::Spotter,
+                state: self.machine.state().name().into(),
+                frame_rate_hz: fps as f32,
+                calibrated: self.camera.is_some(),
+                reprojection_rms_px: self.pose_rms_px.map(|v| v as f32),
+                blobs_per_frame: blobs as f32,
+                acked_command_id: self.machine.acked(),
+                message,
+                counters,
+            }),
+        };
+        self.send(&env);
+    }
+
+    fn apply(&mut self, effects: Vec<Effect>) {
+        for e in effects {
+            match e {
+                Effect::Lights(l) => {
+                    if let Err(err) = self.leds.set(l) {
+                        tracing::error!(error = %err, "LEDs");
+                        self.machine.set_message(err.to_string());
+                    }
+                }
+                Effect::StartFrameRecording => {
+                    if self.recording.is_some() {
+                        continue;
+                    }
+                    match FrameRecording::start(
+                        &self.cfg.recording_directory,
+                        &self.cfg.name,
+                        self.cfg.id,
+                        self.epoch,
+                        self.source.size(),
+                    ) {
+                        Ok(r) => {
+                            self.machine.set_message(r.summary());
+                            self.recording = Some(r);
+                        }
+                        Err(err) => {
+                            tracing::error!(error = %format!("{err:#}"), "cannot record frames");
+                            self.machine
+                                .set_message(format!("cannot record frames: {err:#}"));
+                        }
+                    }
+                }
+                Effect::StopFrameRecording => {
+                    if let Some(r) = self.recording.take() {
+                        let summary = r.finish();
+                        self.machine.set_message(format!("finished {summary}"));
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,371 @@
+//! The spotter's state machine (thesis 5.2.2), pure: commands, triggers and
+//! pose results go in, what to do comes out. No sockets, clocks or devices.
+//!
+//! `Idle -> EstimatingPose -> Detecting -> Exiting`; any state can go to
+//! `Exiting`; a pose-estimation command from `Detecting` calibrates again.
+//! A failed estimate keeps the state (the board may have been covered) and
+//! is tried again on a later trigger.
+
+use mimikry_protocol::{CommandAction, ImageMode, RecordingKind};
+
+use crate::leds::Lighting;
+
+/// The spotter's phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// No pose yet; waiting for a pose-estimation command.
+    Idle,
+    /// Looking for the floor target (white LEDs on).
+    EstimatingPose,
+    /// Finding markers and sending rays (IR LEDs on).
+    Detecting,
+    /// Shutting down (LEDs off).
+    Exiting,
+}
+
+impl State {
+    /// Lower-case name, as in Status messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            State::Idle => "idle",
+            State::EstimatingPose => "estimating_pose",
+            State::Detecting => "detecting",
+            State::Exiting => "exiting",
+        }
+    }
+
+    /// The lights this state wants.
+    pub fn lighting(self) -> Lighting {
+        match self {
+            State::Idle | State::Exiting => Lighting::Off,
+            State::EstimatingPose => Lighting::White,
+            State::Detecting => Lighting::Ir,
+        }
+    }
+}
+
+/// The JPEG preview settings (off by default).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreviewSettings {
+    /// Off, grey or binarised.
+    pub mode: ImageMode,
+    /// JPEG quality, 1..=100.
+    pub jpeg_quality: u8,
+    /// Most previews per second.
+    pub max_rate_hz: f32,
+    /// Each side divided by this, 1..=16.
+    pub downscale: u8,
+}
+
+impl Default for PreviewSettings {
+    /// Off; when switched on without values: quality 30, 5 Hz, a quarter size.
+    fn default() -> Self {
+        PreviewSettings {
+            mode: ImageMode::Off,
+            jpeg_quality: 30,
+            max_rate_hz: 5.0,
+            downscale: 4,
+        }
+    }
+}
+
+/// What to do on a trigger.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnTrigger {
+    /// Nothing (idle, or a pose estimate is still running).
+    Ignore,
+    /// Capture a frame for pose estimation.
+    EstimatePose,
+    /// Capture, detect and send rays.
+    Detect,
+}
+
+/// Something the daemon must do after a transition.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Effect {
+    /// Switch the lights.
+    Lights(Lighting),
+    /// Start recording raw frames.
+    StartFrameRecording,
+    /// Stop recording raw frames.
+    StopFrameRecording,
+}
+
+/// The state machine with the run-time settings commands change.
+#[derive(Debug, Clone)]
+pub struct Machine {
+    state: State,
+    pose_in_flight: bool,
+    /// Seconds (of the caller's clock) before which a failed estimate is not retried.
+    retry_after_s: f64,
+    threshold: u8,
+    preview: PreviewSettings,
+    message: Option<String>,
+    acked: Option<u32>,
+    calibrated: bool,
+}
+
+/// Seconds between attempts while the floor target is not found.
+pub const POSE_RETRY_S: f64 = 1.0;
+
+impl Machine {
+    /// Starts in `Idle`, or in `Detecting` when a pose was loaded.
+    pub fn new(have_pose: bool, threshold: u8) -> Machine {
+        Machine {
+            state: if have_pose {
+                State::Detecting
+            } else {
+                State::Idle
+            },
+            pose_in_flight: false,
+            retry_after_s: 0.0,
+            threshold,
+            preview: PreviewSettings::default(),
+            message: None,
+            acked: None,
+            calibrated: have_pose,
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// Whether the spotter has a pose.
+    pub fn calibrated(&self) -> bool {
+        self.calibrated
+    }
+
+    /// The binarisation threshold in use.
+    pub fn threshold(&self) -> u8 {
+        self.threshold
+    }
+
+    /// The preview settings in use.
+    pub fn preview(&self) -> PreviewSettings {
+        self.preview
+    }
+
+    /// The last message for the user (errors of pose estimation, ...).
+    pub fn message(&self) -> Option<&str> {
+        self.message.as_deref()
+    }
+
+    /// The last command acknowledged.
+    pub fn acked(&self) -> Option<u32> {
+        self.acked
+    }
+
+    /// Sets the message shown in Status.
+    pub fn set_message(&mut self, message: impl Into<String>) {
+        self.message = Some(message.into());
+    }
+
+    fn go(&mut self, to: State, effects: &mut Vec<Effect>) {
+        if self.state != to {
+            tracing::info!(from = self.state.name(), to = to.name(), "state");
+            self.state = to;
+            effects.push(Effect::Lights(to.lighting()));
+        }
+    }
+
+    /// The lights to switch on at start.
+    pub fn initial_effects(&self) -> Vec<Effect> {
+        vec![Effect::Lights(self.state.lighting())]
+    }
+
+    /// Applies a command (already known to be addressed to this spotter).
+    pub fn on_command(&mut self, command_id: u32, action: &CommandAction) -> Vec<Effect> {
+        let mut effects = Vec::new();
+        if self.state == State::Exiting {
+            return effects;
+        }
+        match action {
+            CommandAction::EstimatePose => {
+                self.retry_after_s = 0.0;
+                self.message = Some("looking for the floor target".into());
+                self.go(State::EstimatingPose, &mut effects);
+            }
+            CommandAction::SetThreshold { threshold } => self.threshold = (*threshold).max(1),
+            CommandAction::ImageStream {
+                mode,
+                jpeg_quality,
+                max_rate_hz,
+                downscale,
+            } => {
+                self.preview = PreviewSettings {
+                    mode: *mode,
+                    jpeg_quality: (*jpeg_quality).clamp(1, 100),
+                    max_rate_hz: if max_rate_hz.is_finite() {
+                        max_rate_hz.clamp(0.1, 60.0)
+                    } else {
+                        PreviewSettings::default().max_rate_hz
+                    },
+                    downscale: (*downscale).clamp(1, 16),
+                }
+            }
+            CommandAction::StartRecording {
+                what: RecordingKind::Frames,
+            } => effects.push(Effect::StartFrameRecording),
+            CommandAction::StopRecording {
+                what: RecordingKind::Frames,
+            } => effects.push(Effect::StopFrameRecording),
+            CommandAction::Shutdown => self.exit(&mut effects),
+            // Meant for the beholder.
+            CommandAction::MatchModel
+            | CommandAction::DebugData { .. }
+            | CommandAction::StartRecording {
+                what: RecordingKind::Rays,
+            }
+            | CommandAction::StopRecording {
+                what: RecordingKind::Rays,
+            } => {}
+        }
+        self.acked = Some(command_id);
+        effects
+    }
+
+    fn exit(&mut self, effects: &mut Vec<Effect>) {
+        effects.push(Effect::StopFrameRecording);
+        self.go(State::Exiting, effects);
+    }
+
+    /// A signal or fatal error: go to `Exiting`.
+    pub fn on_exit(&mut self) -> Vec<Effect> {
+        let mut effects = Vec::new();
+        if self.state != State::Exiting {
+            self.exit(&mut effects);
+        }
+        effects
+    }
+
+    /// What a trigger arriving at `now_s` (caller's clock) should do.
+    pub fn on_trigger(&mut self, now_s: f64) -> OnTrigger {
+        match self.state {
+            State::Detecting => OnTrigger::Detect,
+            State::EstimatingPose if !self.pose_in_flight && now_s >= self.retry_after_s => {
+                self.pose_in_flight = true;
+                OnTrigger::EstimatePose
+            }
+            State::Idle | State::EstimatingPose | State::Exiting => OnTrigger::Ignore,
+        }
+    }
+
+    /// The result of a pose estimate started by [`OnTrigger::EstimatePose`].
+    pub fn on_pose_result(&mut self, result: Result<f64, String>, now_s: f64) -> Vec<Effect> {
+        let mut effects = Vec::new();
+        self.pose_in_flight = false;
+        if self.state != State::EstimatingPose {
+            return effects;
+        }
+        match result {
+            Ok(rms_px) => {
+                self.calibrated = true;
+                self.message = Some(format!("pose estimated, reprojection RMS {rms_px:.3} px"));
+                self.go(State::Detecting, &mut effects);
+            }
+            Err(reason) => {
+                self.message = Some(format!("pose estimation failed: {reason}"));
+                self.retry_after_s = now_s + POSE_RETRY_S;
+            }
+        }
+        effects
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_thesis_state_machine() {
+        let mut m = Machine::new(false, 160);
+        assert_eq!(m.state(), State::Idle);
+        assert_eq!(m.on_trigger(0.0), OnTrigger::Ignore);
+        let fx = m.on_command(1, &CommandAction::EstimatePose);
+        assert_eq!(fx, vec![Effect::Lights(Lighting::White)]);
+        assert_eq!(m.acked(), Some(1));
+        assert_eq!(m.on_trigger(0.1), OnTrigger::EstimatePose);
+        // One estimate at a time.
+        assert_eq!(m.on_trigger(0.2), OnTrigger::Ignore);
+        // A failure keeps the state and retries a second later.
+        assert!(
+            m.on_pose_result(Err("board not found".into()), 0.3)
+                .is_empty()
+        );
+        assert_eq!(m.state(), State::EstimatingPose);
+        assert!(m.message().unwrap().contains("board not found"));
+        assert_eq!(m.on_trigger(0.5), OnTrigger::Ignore);
+        assert_eq!(m.on_trigger(1.4), OnTrigger::EstimatePose);
+        let fx = m.on_pose_result(Ok(0.04), 1.5);
+        assert_eq!(fx, vec![Effect::Lights(Lighting::Ir)]);
+        assert_eq!(m.state(), State::Detecting);
+        assert!(m.calibrated());
+        assert_eq!(m.on_trigger(1.6), OnTrigger::Detect);
+        // Calibrate again from Detecting.
+        m.on_command(2, &CommandAction::EstimatePose);
+        assert_eq!(m.state(), State::EstimatingPose);
+        let fx = m.on_command(3, &CommandAction::Shutdown);
+        assert!(fx.contains(&Effect::Lights(Lighting::Off)));
+        assert_eq!(m.state(), State::Exiting);
+        assert_eq!(m.on_trigger(2.0), OnTrigger::Ignore);
+    }
+
+    #[test]
+    fn a_loaded_pose_goes_straight_to_detecting() {
+        let m = Machine::new(true, 160);
+        assert_eq!(m.state(), State::Detecting);
+        assert_eq!(m.initial_effects(), vec![Effect::Lights(Lighting::Ir)]);
+    }
+
+    #[test]
+    fn commands_change_threshold_and_preview_within_range() {
+        let mut m = Machine::new(true, 160);
+        m.on_command(1, &CommandAction::SetThreshold { threshold: 200 });
+        assert_eq!(m.threshold(), 200);
+        m.on_command(
+            2,
+            &CommandAction::ImageStream {
+                mode: ImageMode::Binarised,
+                jpeg_quality: 0,
+                max_rate_hz: f32::NAN,
+                downscale: 99,
+            },
+        );
+        let p = m.preview();
+        assert_eq!(
+            (p.mode, p.jpeg_quality, p.max_rate_hz, p.downscale),
+            (ImageMode::Binarised, 1, 5.0, 16)
+        );
+        assert_eq!(
+            m.on_command(
+                3,
+                &CommandAction::StartRecording {
+                    what: RecordingKind::Frames
+                }
+            ),
+            vec![Effect::StartFrameRecording]
+        );
+        // Ray recordings are the beholder's.
+        assert!(
+            m.on_command(
+                4,
+                &CommandAction::StartRecording {
+                    what: RecordingKind::Rays
+                }
+            )
+            .is_empty()
+        );
+    }
+
+    #[test]
+    fn a_late_pose_result_after_shutdown_changes_nothing() {
+        let mut m = Machine::new(false, 160);
+        m.on_command(1, &CommandAction::EstimatePose);
+        assert_eq!(m.on_trigger(0.0), OnTrigger::EstimatePose);
+        m.on_exit();
+        assert!(m.on_pose_result(Ok(0.1), 0.1).is_empty());
+        assert_eq!(m.state(), State::Exiting);
+    }
+}
