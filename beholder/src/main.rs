@@ -54,6 +54,9 @@ enum Command {
         /// Directory for per-frame debug data (intersections.csv).
         #[arg(long)]
         debug: Option<PathBuf>,
+        /// Also write the take as BVH (skeleton from the matched T-pose, centimetres).
+        #[arg(long)]
+        bvh: Option<PathBuf>,
         /// Configuration file for the processing thresholds.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -272,6 +275,7 @@ fn real_main(cli: Cli) -> Result<()> {
             recording,
             joints,
             debug,
+            bvh,
             config,
             skip_corrupt,
         } => {
@@ -282,6 +286,9 @@ fn real_main(cli: Cli) -> Result<()> {
                 debug.as_deref(),
                 &cfg.processing,
                 read_options(skip_corrupt),
+                beholder::offline::Exports {
+                    bvh: bvh.as_deref(),
+                },
             )?;
             if let Some(t) = s.truncation {
                 eprintln!("beholder: {}: {t}", recording.display());

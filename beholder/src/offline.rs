@@ -25,6 +25,21 @@ pub enum OfflineError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The take cannot be exported.
+    #[error("{path}: {source}")]
+    Export {
+        /// The file that was not written.
+        path: PathBuf,
+        /// Why.
+        source: mimikry_export::ExportError,
+    },
+}
+
+/// Files `replay` writes besides the joints CSV.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Exports<'a> {
+    /// BVH of the solved skeleton (centimetres, the capture's frame rate).
+    pub bvh: Option<&'a Path>,
 }
 
 /// One assembled frame of a recording, with its trigger time.
@@ -226,8 +241,12 @@ pub fn replay(
     debug_dir: Option<&Path>,
     processing: &ProcessorConfig,
     read: ReadOptions,
+    exports: Exports<'_>,
 ) -> Result<ReplaySummary, OfflineError> {
     let mut frames = RecordingFrames::open(recording, read)?;
+    let mut take: Vec<mimikry_export::bvh::Frame> = Vec::new();
+    let mut triggers: Vec<u64> = Vec::new();
+    let mut rest: Option<mimikry_export::skeleton::Pose> = None;
     let mut processor = Processor::new(*processing, Method::Production);
     processor.start_matching();
     let mut csv = JointsCsvWriter::create(joints_csv)?;
@@ -255,6 +274,19 @@ pub fn replay(
         let t0 = *first_trigger.get_or_insert(rf.trigger_unix_ns);
         let time_s = rf.trigger_unix_ns.saturating_sub(t0) as f64 * 1e-9;
         csv.write(&out, time_s)?;
+        if exports.bvh.is_some() {
+            let joints = out
+                .joints
+                .map(|j| j.measured.then(|| nalgebra::Point3::from(j.position_m)));
+            if rest.is_none()
+                && out.state == TrackingState::Tracking
+                && joints.iter().all(Option::is_some)
+            {
+                rest = Some(joints.map(|j| j.unwrap_or_else(nalgebra::Point3::origin)));
+            }
+            take.push(joints);
+            triggers.push(rf.trigger_unix_ns);
+        }
         summary.frames += 1;
         if out.state == TrackingState::Tracking {
             summary.tracked_frames += 1;
@@ -282,12 +314,37 @@ pub fn replay(
         }
     }
     csv.finish()?;
+    if let Some(path) = exports.bvh {
+        let export_err = |source| OfflineError::Export {
+            path: path.to_path_buf(),
+            source,
+        };
+        let rest = rest.ok_or(export_err(mimikry_export::ExportError::NoCompleteFrame))?;
+        let (text, _first) = mimikry_export::bvh::write_bvh(&rest, &take, frame_rate_hz(&triggers))
+            .map_err(export_err)?;
+        std::fs::write(path, text).map_err(write_err(path))?;
+    }
     if let Some((path, mut f)) = debug {
         f.flush().map_err(write_err(&path))?;
     }
     summary.bad_messages = frames.bad_messages();
     summary.truncation = frames.truncation();
     Ok(summary)
+}
+
+/// The capture's frame rate from its trigger times: the median interval
+/// (60 Hz when there are too few frames to tell).
+pub fn frame_rate_hz(trigger_unix_ns: &[u64]) -> f64 {
+    let mut dt: Vec<u64> = trigger_unix_ns
+        .windows(2)
+        .filter_map(|w| w[1].checked_sub(w[0]))
+        .filter(|&d| d > 0)
+        .collect();
+    if dt.is_empty() {
+        return 60.0;
+    }
+    dt.sort_unstable();
+    1e9 / dt[dt.len() / 2] as f64
 }
 
 /// `beholder rays-csv`: every ray of a recording as the rays CSV of

@@ -139,13 +139,47 @@ fn column_max(rows: &[u8], w: usize, out: &mut [u8]) {
     }
 }
 
-/// Bit i set where `chunk[i] >= t` (up to 32 pixels; compiles to a vector
-/// compare and a move-mask).
+const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+const HIGH: u64 = 0x8080_8080_8080_8080;
+const ONES: u64 = 0x0101_0101_0101_0101;
+
+/// The high bit of every byte of `x` that is >= `t` (t >= 1), eight pixels
+/// at once in a plain u64 (SWAR; no carries cross a byte because both
+/// addends of each byte are at most 127).
+#[inline]
+fn bright_bytes(x: u64, t: u8) -> u64 {
+    let n = t - 1; // v >= t <=> v > n
+    if n >= 128 {
+        // v > n <=> the high bit is set and the low seven bits exceed n - 128.
+        ((x & LOW7) + u64::from(127 - (n - 128)) * ONES) & x & HIGH
+    } else {
+        (((x & LOW7) + u64::from(127 - n) * ONES) | x) & HIGH
+    }
+}
+
+/// Whether any pixel of `chunk` is >= `t` (t >= 1).
+fn any_bright(chunk: &[u8], t: u8) -> bool {
+    let mut words = chunk.chunks_exact(8);
+    let mut acc = 0u64;
+    for word in &mut words {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(word);
+        acc |= bright_bytes(u64::from_le_bytes(b), t);
+    }
+    acc != 0 || words.remainder().iter().any(|&v| v >= t)
+}
+
+/// Bit i set where `chunk[i] >= t` (t >= 1; up to 32 pixels).
 fn bright_mask(chunk: &[u8], t: u8) -> u32 {
     if let Ok(full) = <&[u8; 32]>::try_from(chunk) {
         let mut m = 0u32;
-        for (i, &v) in full.iter().enumerate() {
-            m |= u32::from(v >= t) << i;
+        for (k, word) in full.chunks_exact(8).enumerate() {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(word);
+            let hi = bright_bytes(u64::from_le_bytes(b), t);
+            // Gather the eight high bits into one byte.
+            let bits = ((hi >> 7).wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32;
+            m |= bits << (8 * k);
         }
         m
     } else {
@@ -227,7 +261,7 @@ impl Detector {
             // looked at only there.
             self.bright_chunks.clear();
             for (k, c) in band.chunks(CHUNK).enumerate() {
-                if max_of(c) >= t {
+                if any_bright(c, t) {
                     self.bright_chunks.push(k as u32);
                 }
             }
@@ -449,6 +483,25 @@ pub fn rays(camera: &Camera, blobs: &[Blob]) -> Vec<mimikry_protocol::Ray> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_word_wise_bright_mask_equals_the_plain_one() {
+        let mut chunk = [0u8; 32];
+        for t in 1..=255u8 {
+            for seed in 0..8u32 {
+                for (i, c) in chunk.iter_mut().enumerate() {
+                    *c = ((i as u32 * 37 + seed * 101 + u32::from(t) * 7) % 256) as u8;
+                }
+                chunk[(seed as usize * 5) % 32] = t;
+                chunk[(seed as usize * 11 + 3) % 32] = t - 1;
+                let plain = chunk
+                    .iter()
+                    .enumerate()
+                    .fold(0u32, |m, (i, &v)| m | (u32::from(v >= t) << i));
+                assert_eq!(bright_mask(&chunk, t), plain, "t {t} seed {seed}");
+            }
+        }
+    }
 
     fn frame(w: u32, h: u32, bright: &[(u32, u32, u8)]) -> Vec<u8> {
         let mut d = vec![10u8; (w * h) as usize];

@@ -1,0 +1,30 @@
+//! Captures into the user's tools, as a pure library (text and bytes out,
+//! no files or sockets): [`bvh`] writes a BVH motion of a skeleton solved
+//! from the 13 joints.
+
+#![forbid(unsafe_code)]
+
+pub mod bvh;
+pub mod skeleton;
+
+/// Why a take cannot be exported.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ExportError {
+    /// No frame has all 13 joints known.
+    #[error("no frame has all 13 joints known: nothing to export")]
+    NoCompleteFrame,
+    /// The frame rate is not a positive number.
+    #[error("frame rate {fps} is not a positive number of frames per second")]
+    FrameRate {
+        /// What was given.
+        fps: f64,
+    },
+    /// The rest pose has a segment of no length.
+    #[error("segment {parent} -> {child} has no length in the rest pose")]
+    DegenerateRest {
+        /// The parent joint.
+        parent: &'static str,
+        /// The child joint.
+        child: &'static str,
+    },
+}

@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""Independent check of a BVH export: bvhio (PyPI) reads the file and does
+the forward kinematics, which is compared with the joints CSV of the same
+take at every frame and every measured joint.
+
+A BVH skeleton has fixed segment lengths, so its joints can differ from the
+measured ones by the segments' length changes along the chain from the hip
+and by nothing else: the check asserts |FK - measured| <= sum over the
+chain of |length this frame - rest length| + SLACK_MM, for every frame and
+joint whose chain was measured, and prints the plain worst difference too.
+
+Usage: check_bvh.py TAKE.bvh JOINTS.csv
+The BVH covers the CSV rows from the first one with all 13 joints measured.
+BVH axes are Y up, centimetres: BVH (x, y, z) = world (x, z, -y).
+"""
+import csv
+import sys
+
+import bvhio
+
+NAMES = [
+    "head", "chest", "hip",
+    "left_shoulder", "left_elbow", "left_hand",
+    "right_shoulder", "right_elbow", "right_hand",
+    "left_knee", "left_foot", "right_knee", "right_foot",
+]
+PARENT = {
+    "chest": "hip", "head": "chest",
+    "left_shoulder": "chest", "left_elbow": "left_shoulder", "left_hand": "left_elbow",
+    "right_shoulder": "chest", "right_elbow": "right_shoulder", "right_hand": "right_elbow",
+    "left_knee": "hip", "left_foot": "left_knee", "right_knee": "hip", "right_foot": "right_knee",
+}
+SLACK_MM = 1.0
+
+
+def dist(a, b):
+    return sum((x - y) ** 2 for x, y in zip(a, b)) ** 0.5
+
+
+def world_mm(p):
+    return (p.x * 10.0, -p.z * 10.0, p.y * 10.0)
+
+
+def main():
+    bvh_path, csv_path = sys.argv[1], sys.argv[2]
+    rows = []
+    with open(csv_path, newline="") as f:
+        for row in csv.DictReader(f):
+            measured = row["measured"]
+            pos = {}
+            for n, name in enumerate(NAMES):
+                if measured[n] == "1":
+                    pos[name] = tuple(float(row[f"{name}_{a}"]) for a in "xyz")
+            rows.append(pos)
+    first = next(i for i, r in enumerate(rows) if len(r) == 13)
+    rows = rows[first:]
+    root = bvhio.readAsHierarchy(bvh_path)
+    joints = {j.Name: j for j, _, _ in root.layout()}
+    missing = [n for n in NAMES if n not in joints]
+    if missing:
+        print(f"{bvh_path}: joints missing: {missing}")
+        return 1
+    frames = len(root.Keyframes)
+    if frames != len(rows):
+        print(f"{bvh_path}: {frames} frames, but the CSV has {len(rows)} from row {first}")
+        return 1
+    root.loadRestPose(recursive=True)
+    rest = {n: world_mm(joints[n].PositionWorld) for n in NAMES}
+    rest_len = {c: dist(rest[c], rest[p]) for c, p in PARENT.items()}
+    worst_plain = (0.0, None, None)
+    worst_excess = (-1e9, None, None)
+    compared = 0
+    for k in range(frames):
+        root.loadPose(k, recursive=True)
+        pos = rows[k]
+        for name in NAMES:
+            chain, j = [], name
+            while j in PARENT:
+                chain.append(j)
+                j = PARENT[j]
+            if name not in pos or any(c not in pos or PARENT[c] not in pos for c in chain):
+                continue
+            bound = sum(abs(dist(pos[c], pos[PARENT[c]]) - rest_len[c]) for c in chain)
+            err = dist(world_mm(joints[name].PositionWorld), pos[name])
+            compared += 1
+            if err > worst_plain[0]:
+                worst_plain = (err, k, name)
+            if err - bound > worst_excess[0]:
+                worst_excess = (err - bound, k, name)
+    print(
+        f"{frames} frames, {compared} measured joints compared: worst difference "
+        f"{worst_plain[0]:.1f} mm ({worst_plain[2]} at frame {worst_plain[1]}); beyond the "
+        f"segment-length changes at most {worst_excess[0]:.3f} mm ({worst_excess[2]} at frame "
+        f"{worst_excess[1]})"
+    )
+    if compared == 0 or worst_excess[0] > SLACK_MM:
+        print(f"FAIL: the skeleton differs by more than its segment-length changes + {SLACK_MM} mm")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+//! Exports of a finished take, checked by independent readers: the BVH of
+//! `beholder replay --bvh` read by `bvhio` (PyPI), whose forward kinematics
+//! must reproduce every measured joint of the joints CSV of the same take
+//! up to the segments' length changes (`tests/python/check_bvh.py`).
+
+use std::process::Command;
+
+use mimikry_sim::rays::{RayOptions, write_ray_recording};
+use mimikry_sim::{Motion, MotionOptions};
+use mimikry_system_tests::binary;
+
+fn python() -> String {
+    std::env::var("MIMIKRY_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+#[test]
+fn bvh_of_a_take_matches_its_joints_in_an_independent_reader() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let rig = mimikry_geometry::Rig::load("builtin:ring6").expect("ring6");
+    for motion_name in ["builtin:walk", "builtin:squat"] {
+        let motion = Motion::load(motion_name, None, MotionOptions::default()).expect("a motion");
+        let rec = dir.path().join("take.mrec");
+        let truth = dir.path().join("truth.csv");
+        let options = RayOptions {
+            noise_px: 0.2,
+            ..RayOptions::default()
+        };
+        write_ray_recording(&rig, &motion, Some(600), &options, &rec, &truth).expect("a recording");
+        let joints = dir.path().join("joints.csv");
+        let bvh = dir.path().join("take.bvh");
+        let out = Command::new(binary("beholder"))
+            .arg("replay")
+            .arg(&rec)
+            .arg("--joints")
+            .arg(&joints)
+            .arg("--bvh")
+            .arg(&bvh)
+            .output()
+            .expect("beholder runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = std::fs::read_to_string(&bvh).expect("a BVH file");
+        assert!(text.starts_with("HIERARCHY\nROOT hip\n"), "{}", &text[..40]);
+        assert!(text.contains("Frame Time: 0.01666667"), "60 Hz take");
+        let check = concat!(env!("CARGO_MANIFEST_DIR"), "/python/check_bvh.py");
+        let out = Command::new(python())
+            .arg(check)
+            .arg(&bvh)
+            .arg(&joints)
+            .output()
+            .expect("Python runs (set MIMIKRY_PYTHON to one with bvhio, or run .ci/run)");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        println!("{motion_name}: {stdout}");
+        assert!(
+            out.status.success(),
+            "{motion_name}: {stdout}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
