@@ -83,6 +83,15 @@ impl Default for RecordingConfig {
     }
 }
 
+/// Live streaming to other tools.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct StreamingConfig {
+    /// VMC protocol (OSC over UDP) receiver, `HOST:PORT` (VSeeFace, Warudo,
+    /// VNyan and EVMC4U listen on 39539); empty: off.
+    pub vmc_target: String,
+}
+
 /// The whole configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -95,6 +104,8 @@ pub struct BeholderConfig {
     pub recording: RecordingConfig,
     /// Reconstruction, matching and tracking thresholds.
     pub processing: ProcessorConfig,
+    /// Live streaming to other tools.
+    pub streaming: StreamingConfig,
 }
 
 /// A configuration problem.
@@ -137,7 +148,8 @@ impl BeholderConfig {
              # Units: milliseconds (_ms), hertz (_hz), metres (_m), degrees (_deg), bytes.\n\
              # [network]: ZeroMQ endpoints; spotters connect to spotters_bind (PUSH) and\n\
              # commands_bind (SUB), the mimic to control_bind (PUSH) and output_bind (SUB).\n\
-             # [processing.intersect] estimate: \"least_squares\" or \"centroid\" (the thesis).\n\n{body}"
+             # [processing.intersect] estimate: \"least_squares\" or \"centroid\" (the thesis).\n\
+             # [streaming] vmc_target: \"HOST:PORT\" of a VMC receiver (OSC over UDP, usually 39539); empty: off.\n\n{body}"
         )
     }
 
@@ -200,6 +212,13 @@ impl BeholderConfig {
                 format!("must be 1..={}", mimikry_protocol::HARD_MAX_PAYLOAD_BYTES),
             );
         }
+        let vmc = &self.streaming.vmc_target;
+        if !vmc.is_empty() && std::net::ToSocketAddrs::to_socket_addrs(vmc.as_str()).is_err() {
+            return bad(
+                "streaming.vmc_target",
+                format!("expected HOST:PORT, got {vmc:?}"),
+            );
+        }
         let i = &self.processing.intersect;
         for (key, v) in [
             (
@@ -241,6 +260,9 @@ mod tests {
         std::fs::write(&path, "[timing]\ntrigger_rate_hz = -1\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("timing.trigger_rate_hz"), "{e}");
+        std::fs::write(&path, "[streaming]\nvmc_target = \"nowhere\"\n").unwrap();
+        let e = BeholderConfig::load(&path).unwrap_err().to_string();
+        assert!(e.contains("streaming.vmc_target"), "{e}");
         std::fs::write(&path, "[processing.intersect]\nestimate = \"median\"\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("estimate") || e.contains("median"), "{e}");

@@ -433,6 +433,73 @@ struct Proc {
     frames_since_status: u64,
     last_status: Duration,
     late_or_lost: u64,
+    vmc: Option<Vmc>,
+}
+
+/// The VMC stream: a UDP socket and, once the T-pose is matched, the
+/// skeleton solved from it.
+struct Vmc {
+    socket: std::net::UdpSocket,
+    target: String,
+    stream: Option<mimikry_export::vmc::VmcStream>,
+    sent: u64,
+    errors: u64,
+}
+
+impl Vmc {
+    fn open(target: &str) -> Option<Vmc> {
+        if target.is_empty() {
+            return None;
+        }
+        match std::net::UdpSocket::bind("0.0.0.0:0").and_then(|s| {
+            s.set_nonblocking(true)?;
+            Ok(s)
+        }) {
+            Ok(socket) => {
+                tracing::info!(target, "streaming VMC");
+                Some(Vmc {
+                    socket,
+                    target: target.to_string(),
+                    stream: None,
+                    sent: 0,
+                    errors: 0,
+                })
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "no UDP socket for VMC; not streaming");
+                None
+            }
+        }
+    }
+
+    fn frame(&mut self, out: &FrameOutput, time_s: f64) {
+        if out.state != mimikry_protocol::TrackingState::Tracking {
+            // A new match gives a new rest pose.
+            self.stream = None;
+            return;
+        }
+        let measured = out
+            .joints
+            .map(|j| j.measured.then(|| nalgebra::Point3::from(j.position_m)));
+        if self.stream.is_none() && measured.iter().all(Option::is_some) {
+            let rest = measured.map(|p| p.unwrap_or_else(nalgebra::Point3::origin));
+            self.stream = mimikry_export::vmc::VmcStream::new(&rest).ok();
+        }
+        let Some(stream) = &mut self.stream else {
+            return;
+        };
+        let bytes = stream.frame(&measured, time_s);
+        // Never wait for a receiver: UDP, non-blocking, errors counted.
+        match self.socket.send_to(&bytes, self.target.as_str()) {
+            Ok(_) => self.sent += 1,
+            Err(e) => {
+                self.errors += 1;
+                if self.errors.is_power_of_two() {
+                    tracing::warn!(error = %e, errors = self.errors, "VMC send failed");
+                }
+            }
+        }
+    }
 }
 
 impl Proc {
@@ -449,7 +516,6 @@ impl Proc {
             processor.start_matching();
         }
         Proc {
-            cfg,
             output,
             shared,
             epoch,
@@ -466,6 +532,8 @@ impl Proc {
             frames_since_status: 0,
             last_status: Duration::ZERO,
             late_or_lost: 0,
+            vmc: Vmc::open(&cfg.streaming.vmc_target),
+            cfg,
         }
     }
 
@@ -751,6 +819,9 @@ impl Proc {
         self.frames_done += 1;
         self.frames_since_status += 1;
         tracing::trace!(frame = frame.frame, state = ?out.state, rays = frame.rays.len(), "processed");
+        if let Some(v) = &mut self.vmc {
+            v.frame(&out, self.start.elapsed().as_secs_f64());
+        }
         self.publish(
             0,
             out.frame,
@@ -828,6 +899,14 @@ impl Proc {
             Counter {
                 name: "complete_frames".into(),
                 value: a.complete_frames,
+            },
+            Counter {
+                name: "vmc_packets".into(),
+                value: self.vmc.as_ref().map_or(0, |v| v.sent),
+            },
+            Counter {
+                name: "vmc_send_errors".into(),
+                value: self.vmc.as_ref().map_or(0, |v| v.errors),
             },
             Counter {
                 name: "late_or_duplicate_messages".into(),

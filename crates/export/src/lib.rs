@@ -1,11 +1,12 @@
 //! Captures into the user's tools, as a pure library (text and bytes out,
 //! no files or sockets): [`bvh`] writes a BVH motion of a skeleton solved
-//! from the 13 joints.
+//! from the 13 joints; [`vmc`] makes the VMC protocol's OSC packets.
 
 #![forbid(unsafe_code)]
 
 pub mod bvh;
 pub mod skeleton;
+pub mod vmc;
 
 /// Why a take cannot be exported.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
