@@ -355,27 +355,19 @@ impl Daemon {
     /// message); returns the newest trigger's frame number.
     fn receive(&mut self, wait: Duration) -> Result<Option<u64>> {
         let mut newest: Option<u64> = None;
-        let mut first = true;
+        let ready = match self.sub.poll(zmq::POLLIN, wait.as_millis() as i64) {
+            Ok(n) => n,
+            // A signal: the main loop looks at the stop flag next.
+            Err(zmq::Error::EINTR) => return Ok(None),
+            Err(e) => return Err(e).context("polling the commands socket"),
+        };
+        if ready == 0 {
+            return Ok(None);
+        }
         loop {
-            let flags = if first {
-                let ready = match self.sub.poll(zmq::POLLIN, wait.as_millis() as i64) {
-                    Ok(n) => n,
-                    // A signal: the main loop looks at the stop flag next.
-                    Err(zmq::Error::EINTR) => return Ok(newest),
-                    Err(e) => return Err(e).context("polling the commands socket"),
-                };
-                if ready == 0 {
-                    return Ok(newest);
-                }
-                zmq::DONTWAIT
-            } else {
-                zmq::DONTWAIT
-            };
-            first = false;
-            let bytes = match self.sub.recv_bytes(flags) {
+            let bytes = match self.sub.recv_bytes(zmq::DONTWAIT) {
                 Ok(b) => b,
-                Err(zmq::Error::EAGAIN) => return Ok(newest),
-                Err(zmq::Error::EINTR) => return Ok(newest),
+                Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => return Ok(newest),
                 Err(e) => return Err(e).context("receiving from the beholder"),
             };
             let env = match decode(&bytes, &self.limits) {
@@ -397,11 +389,9 @@ impl Daemon {
             }
             match env.message {
                 Message::Trigger(_) => {
+                    // Only the newest is served; the frames skipped count
+                    // as dropped when it is (see on_trigger).
                     self.counters.triggers += 1;
-                    if newest.is_some() {
-                        // An older trigger we never served.
-                        self.counters.dropped_frames += 1;
-                    }
                     newest = Some(env.frame);
                 }
                 Message::Command(c) if env.spotter_id == 0 || env.spotter_id == self.cfg.id => {
@@ -420,7 +410,8 @@ impl Daemon {
         if let Some(last) = self.last_frame
             && frame > last + 1
         {
-            // Frames the trigger loop skipped (the beholder numbers every one).
+            // Frames not served: superseded by a newer trigger or lost on
+            // the way (the beholder numbers every one).
             self.counters.dropped_frames += (frame - last - 1).min(1_000_000);
         }
         self.last_frame = Some(frame);
@@ -481,8 +472,9 @@ impl Daemon {
                 self.apply(effects);
             }
         }
-        self.send_status();
+        // Hello first: the beholder learns the new calibration before the Status.
         self.send_hello();
+        self.send_status();
     }
 
     fn adopt_pose(&mut self, world_from_camera: &Isometry3<f64>, rms_px: f64) {

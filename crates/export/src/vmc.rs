@@ -140,26 +140,9 @@ fn message(addr: &str, name: &str, p: [f32; 3], q: [f32; 4]) -> OscPacket {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Point3;
 
     fn rest() -> Pose {
-        let p = |x: f64, y: f64, z: f64| Point3::new(x, y, z);
-        // Facing +X (left along +Y).
-        [
-            p(0.0, 0.0, 1.70),
-            p(0.0, 0.0, 1.40),
-            p(0.0, 0.0, 1.00),
-            p(0.0, 0.20, 1.45),
-            p(0.0, 0.50, 1.45),
-            p(0.0, 0.75, 1.45),
-            p(0.0, -0.20, 1.45),
-            p(0.0, -0.50, 1.45),
-            p(0.0, -0.75, 1.45),
-            p(0.0, 0.10, 0.50),
-            p(0.0, 0.10, 0.05),
-            p(0.0, -0.10, 0.50),
-            p(0.0, -0.10, 0.05),
-        ]
+        crate::skeleton::test_tpose()
     }
 
     fn decode(bytes: &[u8]) -> Vec<OscMessage> {
