@@ -57,6 +57,9 @@ enum Command {
         /// Also write the take as BVH (skeleton from the matched T-pose, centimetres).
         #[arg(long)]
         bvh: Option<PathBuf>,
+        /// Also write the take as C3D (13 labelled points, millimetres).
+        #[arg(long)]
+        c3d: Option<PathBuf>,
         /// Configuration file for the processing thresholds.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -276,6 +279,7 @@ fn real_main(cli: Cli) -> Result<()> {
             joints,
             debug,
             bvh,
+            c3d,
             config,
             skip_corrupt,
         } => {
@@ -288,6 +292,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 read_options(skip_corrupt),
                 beholder::offline::Exports {
                     bvh: bvh.as_deref(),
+                    c3d: c3d.as_deref(),
                 },
             )?;
             if let Some(t) = s.truncation {

@@ -40,6 +40,8 @@ pub enum OfflineError {
 pub struct Exports<'a> {
     /// BVH of the solved skeleton (centimetres, the capture's frame rate).
     pub bvh: Option<&'a Path>,
+    /// C3D of the 13 labelled points (millimetres; unmeasured = invalid).
+    pub c3d: Option<&'a Path>,
 }
 
 /// One assembled frame of a recording, with its trigger time.
@@ -274,7 +276,7 @@ pub fn replay(
         let t0 = *first_trigger.get_or_insert(rf.trigger_unix_ns);
         let time_s = rf.trigger_unix_ns.saturating_sub(t0) as f64 * 1e-9;
         csv.write(&out, time_s)?;
-        if exports.bvh.is_some() {
+        if exports.bvh.is_some() || exports.c3d.is_some() {
             let joints = out
                 .joints
                 .map(|j| j.measured.then(|| nalgebra::Point3::from(j.position_m)));
@@ -314,6 +316,14 @@ pub fn replay(
         }
     }
     csv.finish()?;
+    if let Some(path) = exports.c3d {
+        let bytes = mimikry_export::c3d::write_c3d(&JOINT_NAMES, &take, frame_rate_hz(&triggers))
+            .map_err(|source| OfflineError::Export {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        std::fs::write(path, bytes).map_err(write_err(path))?;
+    }
     if let Some(path) = exports.bvh {
         let export_err = |source| OfflineError::Export {
             path: path.to_path_buf(),

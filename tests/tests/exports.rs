@@ -1,4 +1,7 @@
-//! Exports of a finished take, checked by independent readers: the BVH of
+//! Exports of a finished take, checked by independent readers: the C3D of
+//! `beholder replay --c3d` read by `ezc3d` (PyPI), every value equal to the
+//! joints CSV within 0.01 mm and unmeasured samples invalid
+//! (`tests/python/check_c3d.py`); the BVH of
 //! `beholder replay --bvh` read by `bvhio` (PyPI), whose forward kinematics
 //! must reproduce every measured joint of the joints CSV of the same take
 //! up to the segments' length changes (`tests/python/check_bvh.py`).
@@ -14,7 +17,7 @@ fn python() -> String {
 }
 
 #[test]
-fn bvh_of_a_take_matches_its_joints_in_an_independent_reader() {
+fn c3d_and_bvh_of_a_take_match_its_joints_in_independent_readers() {
     let dir = tempfile::tempdir().expect("a temporary directory");
     let rig = mimikry_geometry::Rig::load("builtin:ring6").expect("ring6");
     for motion_name in ["builtin:walk", "builtin:squat"] {
@@ -28,6 +31,7 @@ fn bvh_of_a_take_matches_its_joints_in_an_independent_reader() {
         write_ray_recording(&rig, &motion, Some(600), &options, &rec, &truth).expect("a recording");
         let joints = dir.path().join("joints.csv");
         let bvh = dir.path().join("take.bvh");
+        let c3d = dir.path().join("take.c3d");
         let out = Command::new(binary("beholder"))
             .arg("replay")
             .arg(&rec)
@@ -35,6 +39,8 @@ fn bvh_of_a_take_matches_its_joints_in_an_independent_reader() {
             .arg(&joints)
             .arg("--bvh")
             .arg(&bvh)
+            .arg("--c3d")
+            .arg(&c3d)
             .output()
             .expect("beholder runs");
         assert!(
@@ -45,6 +51,20 @@ fn bvh_of_a_take_matches_its_joints_in_an_independent_reader() {
         let text = std::fs::read_to_string(&bvh).expect("a BVH file");
         assert!(text.starts_with("HIERARCHY\nROOT hip\n"), "{}", &text[..40]);
         assert!(text.contains("Frame Time: 0.01666667"), "60 Hz take");
+        let out = Command::new(python())
+            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/check_c3d.py"))
+            .arg(&c3d)
+            .arg(&joints)
+            .arg("60")
+            .output()
+            .expect("Python runs (set MIMIKRY_PYTHON to one with ezc3d, or run .ci/run)");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        println!("{motion_name} C3D: {stdout}");
+        assert!(
+            out.status.success(),
+            "{motion_name}: {stdout}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let check = concat!(env!("CARGO_MANIFEST_DIR"), "/python/check_bvh.py");
         let out = Command::new(python())
             .arg(check)

@@ -1,10 +1,12 @@
 //! Captures into the user's tools, as a pure library (text and bytes out,
-//! no files or sockets): [`bvh`] writes a BVH motion of a skeleton solved
+//! no files or sockets): [`c3d`] writes the labelled points as C3D; [`bvh`]
+//! writes a BVH motion of a skeleton solved
 //! from the 13 joints; [`vmc`] makes the VMC protocol's OSC packets.
 
 #![forbid(unsafe_code)]
 
 pub mod bvh;
+pub mod c3d;
 pub mod skeleton;
 pub mod vmc;
 
@@ -14,6 +16,12 @@ pub enum ExportError {
     /// No frame has all 13 joints known.
     #[error("no frame has all 13 joints known: nothing to export")]
     NoCompleteFrame,
+    /// A C3D file holds 1..=65535 frames.
+    #[error("{frames} frames: a C3D file holds 1 to 65535")]
+    FrameCount {
+        /// Frames given.
+        frames: usize,
+    },
     /// The frame rate is not a positive number.
     #[error("frame rate {fps} is not a positive number of frames per second")]
     FrameRate {
