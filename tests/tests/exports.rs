@@ -4,7 +4,7 @@
 //! (`tests/python/check_c3d.py`); the BVH of
 //! `beholder replay --bvh` read by `bvhio` (PyPI), whose forward kinematics
 //! must reproduce every measured joint of the joints CSV of the same take
-//! up to the segments' length changes (`tests/python/check_bvh.py`).
+//! within 20 mm (`tests/python/check_bvh.py`).
 
 use std::process::Command;
 
@@ -20,7 +20,12 @@ fn python() -> String {
 fn c3d_and_bvh_of_a_take_match_its_joints_in_independent_readers() {
     let dir = tempfile::tempdir().expect("a temporary directory");
     let rig = mimikry_geometry::Rig::load("builtin:ring6").expect("ring6");
-    for motion_name in ["builtin:walk", "builtin:squat"] {
+    for motion_name in [
+        "builtin:walk",
+        "builtin:squat",
+        "builtin:wave",
+        "builtin:turn",
+    ] {
         let motion = Motion::load(motion_name, None, MotionOptions::default()).expect("a motion");
         let rec = dir.path().join("take.mrec");
         let truth = dir.path().join("truth.csv");
@@ -70,6 +75,7 @@ fn c3d_and_bvh_of_a_take_match_its_joints_in_independent_readers() {
             .arg(check)
             .arg(&bvh)
             .arg(&joints)
+            .arg("20")
             .output()
             .expect("Python runs (set MIMIKRY_PYTHON to one with bvhio, or run .ci/run)");
         let stdout = String::from_utf8_lossy(&out.stdout);

@@ -50,7 +50,7 @@ pub fn write_bvh(rest: &Pose, frames: &[Frame], fps: f64) -> Result<(String, usi
         .iter()
         .position(|f| f.iter().all(Option::is_some))
         .ok_or(ExportError::NoCompleteFrame)?;
-    let skeleton = Skeleton::new(rest)?;
+    let skeleton = Skeleton::fitted(rest, &frames[first..])?;
     let mut out = String::from("HIERARCHY\n");
     hierarchy(&skeleton, 0, 0, &mut out);
     let count = frames.len() - first;

@@ -1,47 +1,68 @@
 //! A skeleton solved from the 13 joints: root at the hip; hip -> chest ->
 //! head; chest -> shoulders -> elbows -> hands; hip -> knees -> feet.
 //!
-//! Segment offsets come from a rest pose (the matched T-pose). Every bone is
-//! aimed exactly at its child each frame (a joint with several children gets
-//! one zero-length aiming joint per child: `spine`, `neck`, `*_collar`,
-//! `*_hip`), so forward kinematics reproduces every joint's direction from
-//! its parent and only the segment lengths are the rest pose's. The hip and
-//! the chest also carry a full orientation (up along the spine, across the
-//! shoulders / knees), which the aiming joints below them inherit, so the
-//! twist of the body reads naturally in an animation tool.
+//! The 13 markers sit on the skin, not at the joint centres: the shoulder
+//! marker on top of the shoulder, the one hip marker in front of the
+//! pelvis. So the arms and legs hang from joint centres, nodes of their own
+//! (`left_shoulder_centre`, `left_hip`, ...) fixed in the chest's or the
+//! pelvis's frame; [`Skeleton::fitted`] finds them from a take as the points
+//! the elbow and the knee keep a constant distance from (a least-squares
+//! sphere fit, the functional joint centre of gait labs); without a take
+//! they sit at the markers. The shoulder markers hang rigidly from the chest.
+//! A hidden torso marker is filled in from the other three (the torso is
+//! rigid); a hidden elbow or knee from its hand or foot (two-bone IK).
+//!
+//! Offsets come from the rest pose (the matched T-pose). Every aiming node
+//! turns its bone straight at the measured child each frame, so forward
+//! kinematics gives every joint's direction exactly and only the bone
+//! lengths are fixed. The hip (upright: one hip marker cannot show the
+//! pelvis tilting; turned across the shoulders) and the chest (up to the
+//! head, across the shoulders) carry a full orientation that the bones
+//! below inherit, so the body's twist reads naturally in an animation tool.
+//! The spine bends about a pivot fitted like the joint centres.
 
 use mimikry_protocol::{JOINT_NAMES, joint};
-use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix4, Point3, Rotation3, UnitQuaternion, Vector3, Vector4};
 
 use crate::ExportError;
 
 /// How a node's orientation is found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Rule {
-    /// The hip: up to the chest, across the shoulders and knees.
+    /// The hip: upright, turned across the shoulders (one hip marker shows
+    /// no tilt of the pelvis).
     Pelvis,
     /// The chest: up to the head, across the shoulders.
     Thorax,
     /// Aimed at joint `.0` (the smallest turn from where the parent points it).
     Aim(usize),
-    /// Keeps its parent's orientation (hands, feet, head).
+    /// Keeps its parent's orientation (hands, feet, head, shoulder markers).
     Leaf,
 }
 
-/// One node of the BVH hierarchy.
+/// Where a node sits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Anchor {
+    /// At one of the 13 joints (markers).
+    Joint(usize),
+    /// At joint centre `.0` of [`CENTRES`].
+    Centre(usize),
+}
+
+/// One node of the hierarchy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Node {
     /// BVH joint name.
     pub name: &'static str,
     /// Parent node (None for the root).
     pub parent: Option<usize>,
-    /// Which of the 13 joints it sits at.
-    pub at: usize,
+    /// Where it sits.
+    pub at: Anchor,
     /// How its orientation is found.
     pub rule: Rule,
 }
 
-const fn node(name: &'static str, parent: Option<usize>, at: usize, rule: Rule) -> Node {
+const fn node(name: &'static str, parent: Option<usize>, at: Anchor, rule: Rule) -> Node {
     Node {
         name,
         parent,
@@ -50,72 +71,123 @@ const fn node(name: &'static str, parent: Option<usize>, at: usize, rule: Rule) 
     }
 }
 
+const fn j(joint: usize) -> Anchor {
+    Anchor::Joint(joint)
+}
+
+/// A joint centre: which node's frame holds it, which joint swings about it,
+/// and the marker it sits at without a fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Centre {
+    /// The node whose orientation carries it (chest or hip).
+    pub frame_node: usize,
+    /// The joint that keeps a constant distance from it.
+    pub swinging: usize,
+    /// Where it is without a fit.
+    pub marker: usize,
+}
+
+/// Shoulders (in the chest's frame), hips and the spine's pivot (in the
+/// pelvis's frame).
+pub const CENTRES: [Centre; 5] = [
+    Centre {
+        frame_node: 2,
+        swinging: joint::LEFT_ELBOW,
+        marker: joint::LEFT_SHOULDER,
+    },
+    Centre {
+        frame_node: 2,
+        swinging: joint::RIGHT_ELBOW,
+        marker: joint::RIGHT_SHOULDER,
+    },
+    Centre {
+        frame_node: 0,
+        swinging: joint::LEFT_KNEE,
+        marker: joint::HIP,
+    },
+    Centre {
+        frame_node: 0,
+        swinging: joint::RIGHT_KNEE,
+        marker: joint::HIP,
+    },
+    Centre {
+        frame_node: 0,
+        swinging: joint::CHEST,
+        marker: joint::HIP,
+    },
+];
+
 /// The hierarchy, parents before children (depth first, BVH order).
 pub const NODES: [Node; 19] = [
-    node("hip", None, joint::HIP, Rule::Pelvis),
-    node("spine", Some(0), joint::HIP, Rule::Aim(joint::CHEST)),
-    node("chest", Some(1), joint::CHEST, Rule::Thorax),
-    node("neck", Some(2), joint::CHEST, Rule::Aim(joint::HEAD)),
-    node("head", Some(3), joint::HEAD, Rule::Leaf),
-    node(
-        "left_collar",
-        Some(2),
-        joint::CHEST,
-        Rule::Aim(joint::LEFT_SHOULDER),
-    ),
+    node("hip", None, j(joint::HIP), Rule::Pelvis),
+    node("spine", Some(0), Anchor::Centre(4), Rule::Aim(joint::CHEST)),
+    node("chest", Some(1), j(joint::CHEST), Rule::Thorax),
+    node("neck", Some(2), j(joint::CHEST), Rule::Aim(joint::HEAD)),
+    node("head", Some(3), j(joint::HEAD), Rule::Leaf),
     node(
         "left_shoulder",
-        Some(5),
-        joint::LEFT_SHOULDER,
+        Some(2),
+        j(joint::LEFT_SHOULDER),
+        Rule::Leaf,
+    ),
+    node(
+        "left_shoulder_centre",
+        Some(2),
+        Anchor::Centre(0),
         Rule::Aim(joint::LEFT_ELBOW),
     ),
     node(
         "left_elbow",
         Some(6),
-        joint::LEFT_ELBOW,
+        j(joint::LEFT_ELBOW),
         Rule::Aim(joint::LEFT_HAND),
     ),
-    node("left_hand", Some(7), joint::LEFT_HAND, Rule::Leaf),
-    node(
-        "right_collar",
-        Some(2),
-        joint::CHEST,
-        Rule::Aim(joint::RIGHT_SHOULDER),
-    ),
+    node("left_hand", Some(7), j(joint::LEFT_HAND), Rule::Leaf),
     node(
         "right_shoulder",
-        Some(9),
-        joint::RIGHT_SHOULDER,
+        Some(2),
+        j(joint::RIGHT_SHOULDER),
+        Rule::Leaf,
+    ),
+    node(
+        "right_shoulder_centre",
+        Some(2),
+        Anchor::Centre(1),
         Rule::Aim(joint::RIGHT_ELBOW),
     ),
     node(
         "right_elbow",
         Some(10),
-        joint::RIGHT_ELBOW,
+        j(joint::RIGHT_ELBOW),
         Rule::Aim(joint::RIGHT_HAND),
     ),
-    node("right_hand", Some(11), joint::RIGHT_HAND, Rule::Leaf),
-    node("left_hip", Some(0), joint::HIP, Rule::Aim(joint::LEFT_KNEE)),
+    node("right_hand", Some(11), j(joint::RIGHT_HAND), Rule::Leaf),
+    node(
+        "left_hip",
+        Some(0),
+        Anchor::Centre(2),
+        Rule::Aim(joint::LEFT_KNEE),
+    ),
     node(
         "left_knee",
         Some(13),
-        joint::LEFT_KNEE,
+        j(joint::LEFT_KNEE),
         Rule::Aim(joint::LEFT_FOOT),
     ),
-    node("left_foot", Some(14), joint::LEFT_FOOT, Rule::Leaf),
+    node("left_foot", Some(14), j(joint::LEFT_FOOT), Rule::Leaf),
     node(
         "right_hip",
         Some(0),
-        joint::HIP,
+        Anchor::Centre(3),
         Rule::Aim(joint::RIGHT_KNEE),
     ),
     node(
         "right_knee",
         Some(16),
-        joint::RIGHT_KNEE,
+        j(joint::RIGHT_KNEE),
         Rule::Aim(joint::RIGHT_FOOT),
     ),
-    node("right_foot", Some(17), joint::RIGHT_FOOT, Rule::Leaf),
+    node("right_foot", Some(17), j(joint::RIGHT_FOOT), Rule::Leaf),
 ];
 
 /// 13 joint positions, metres, world frame (Z up), DESIGN.md's order.
@@ -134,9 +206,93 @@ fn frame(up: Vector3<f64>, across: Vector3<f64>) -> Option<Matrix3<f64>> {
 }
 
 fn pelvis_frame(p: &Partial) -> Option<Matrix3<f64>> {
-    let across = (p[joint::LEFT_SHOULDER]? - p[joint::RIGHT_SHOULDER]?)
-        + (p[joint::LEFT_KNEE]? - p[joint::RIGHT_KNEE]?);
-    frame(p[joint::CHEST]? - p[joint::HIP]?, across)
+    frame(
+        Vector3::z(),
+        p[joint::LEFT_SHOULDER]? - p[joint::RIGHT_SHOULDER]?,
+    )
+}
+
+/// The frame of node `frame_node` (0 pelvis, 2 thorax) and its origin.
+fn segment_frame(frame_node: usize, p: &Partial) -> Option<(Matrix3<f64>, Point3<f64>)> {
+    if frame_node == 0 {
+        Some((pelvis_frame(p)?, p[joint::HIP]?))
+    } else {
+        Some((thorax_frame(p)?, p[joint::CHEST]?))
+    }
+}
+
+/// How far a joint must swing for its centre to be fitted (10 degrees from
+/// its mean direction).
+const MIN_SWING_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+
+/// The centre a joint swings about, from its places `points` in the
+/// parent's frame; `near` (the marker the centre replaces) decides where
+/// along the axis a swing in one plane leaves it (any point of that axis
+/// keeps the same distance from the whole arc). None when the points do not
+/// pin a centre down: too few, too little swing, not a sphere.
+fn fit_centre(points: &[Vector3<f64>], near: &Vector3<f64>) -> Option<Vector3<f64>> {
+    if points.len() < 30 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let mean = points.iter().fold(Vector3::zeros(), |a, q| a + q) / n;
+    let cov = points.iter().fold(Matrix3::zeros(), |a, q| {
+        a + (q - mean) * (q - mean).transpose()
+    }) / n;
+    let eig = cov.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let (low, high) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[2]]);
+    if high.max(0.0).sqrt() < 0.02 {
+        return None; // it hardly moved
+    }
+    let centre = if low.max(0.0).sqrt() < 0.005 {
+        // A swing in one plane: a circle in that plane, then along its axis
+        // to the point nearest `near`.
+        let normal: Vector3<f64> = eig.eigenvectors.column(order[0]).into();
+        let e1: Vector3<f64> = eig.eigenvectors.column(order[2]).into();
+        let e2 = normal.cross(&e1);
+        let mut ata = Matrix3::zeros();
+        let mut atb = Vector3::zeros();
+        for q in points {
+            let (x, y) = ((q - mean).dot(&e1), (q - mean).dot(&e2));
+            let row = Vector3::new(2.0 * x, 2.0 * y, 1.0);
+            ata += row * row.transpose();
+            atb += row * (x * x + y * y);
+        }
+        let sol = ata.try_inverse()? * atb;
+        let in_plane = mean + e1 * sol[0] + e2 * sol[1];
+        in_plane + normal * (near - in_plane).dot(&normal)
+    } else {
+        // |q - c|^2 = r^2  <=>  2 q.c + (r^2 - |c|^2) = |q|^2, linear in (c, k).
+        let mut ata = Matrix4::zeros();
+        let mut atb = Vector4::zeros();
+        for q in points {
+            let row = Vector4::new(2.0 * q.x, 2.0 * q.y, 2.0 * q.z, 1.0);
+            ata += row * row.transpose();
+            atb += row * q.norm_squared();
+        }
+        let x = ata.try_inverse()? * atb;
+        Vector3::new(x[0], x[1], x[2])
+    };
+    let radii: Vec<f64> = points.iter().map(|q| (q - centre).norm()).collect();
+    let r = radii.iter().sum::<f64>() / n;
+    let rms = (radii.iter().map(|d| (d - r).powi(2)).sum::<f64>() / n).sqrt();
+    let dir_mean = points
+        .iter()
+        .filter_map(|q| (q - centre).try_normalize(1e-9))
+        .fold(Vector3::zeros(), |a, d| a + d)
+        .try_normalize(1e-9)?;
+    let spread = points
+        .iter()
+        .filter_map(|q| (q - centre).try_normalize(1e-9))
+        .map(|d| d.dot(&dir_mean).clamp(-1.0, 1.0).acos())
+        .fold(0.0, f64::max);
+    let ok = centre.iter().all(|v| v.is_finite())
+        && (0.1..1.0).contains(&r)
+        && rms < 0.01
+        && spread > MIN_SWING_RAD;
+    ok.then_some(centre)
 }
 
 fn thorax_frame(p: &Partial) -> Option<Matrix3<f64>> {
@@ -163,9 +319,13 @@ fn swing(a: &Vector3<f64>, b: &Vector3<f64>) -> UnitQuaternion<f64> {
 pub struct Skeleton {
     /// Each node's offset from its parent in the rest pose, metres, world axes.
     pub offsets: [Vector3<f64>; 19],
+    /// Each node's place in the rest pose, metres.
+    rest_at: [Point3<f64>; 19],
     rest: Pose,
     rest_pelvis: Matrix3<f64>,
     rest_thorax: Matrix3<f64>,
+    /// Which joint centres came from a fit.
+    pub fitted_centres: [bool; 5],
 }
 
 /// One frame's solution.
@@ -179,41 +339,107 @@ pub struct Solved {
 }
 
 impl Skeleton {
-    /// The skeleton of `rest` (the matched T-pose).
+    /// The skeleton of `rest` (the matched T-pose), joint centres at the
+    /// markers.
     pub fn new(rest: &Pose) -> Result<Skeleton, ExportError> {
-        for n in NODES.iter().skip(1) {
+        Skeleton::with_centres(rest, [None; 5])
+    }
+
+    /// The skeleton of `rest` with joint centres fitted to `frames` (a
+    /// take): each centre is the point, fixed in its chest or pelvis frame,
+    /// that its elbow, knee or chest keeps a constant distance from. A centre the
+    /// take cannot pin down (too few frames, too little motion) stays at
+    /// its marker.
+    pub fn fitted(rest: &Pose, frames: &[Partial]) -> Result<Skeleton, ExportError> {
+        let centres = CENTRES.map(|c| {
+            let mut local = Vec::new();
+            let mut near = Vector3::zeros();
+            for f in frames {
+                let Some((m, o)) = segment_frame(c.frame_node, f) else {
+                    continue;
+                };
+                let (Some(swinging), Some(marker)) = (f[c.swinging], f[c.marker]) else {
+                    continue;
+                };
+                local.push(m.transpose() * (swinging - o));
+                near += m.transpose() * (marker - o);
+            }
+            let near = near / local.len().max(1) as f64;
+            fit_centre(&local, &near)
+        });
+        Skeleton::with_centres(rest, centres)
+    }
+
+    fn with_centres(
+        rest: &Pose,
+        centres_local: [Option<Vector3<f64>>; 5],
+    ) -> Result<Skeleton, ExportError> {
+        let bad = |parent, child| ExportError::DegenerateRest { parent, child };
+        let all = rest.map(Some);
+        let rest_pelvis = pelvis_frame(&all).ok_or(bad("hip", "left_shoulder"))?;
+        let rest_thorax = thorax_frame(&all).ok_or(bad("chest", "head"))?;
+        let centre_at = |k: usize| -> Point3<f64> {
+            let c = CENTRES[k];
+            match centres_local[k] {
+                Some(local) => {
+                    let (m, o) = if c.frame_node == 0 {
+                        (rest_pelvis, rest[joint::HIP])
+                    } else {
+                        (rest_thorax, rest[joint::CHEST])
+                    };
+                    o + m * local
+                }
+                None => rest[c.marker],
+            }
+        };
+        let rest_at: [Point3<f64>; 19] = std::array::from_fn(|i| match NODES[i].at {
+            Anchor::Joint(jt) => rest[jt],
+            Anchor::Centre(k) => centre_at(k),
+        });
+        for (i, n) in NODES.iter().enumerate() {
             if let Rule::Aim(child) = n.rule
-                && (rest[child] - rest[n.at]).norm() < 1e-6
+                && (rest[child] - rest_at[i]).norm() < 1e-6
             {
-                return Err(ExportError::DegenerateRest {
-                    parent: JOINT_NAMES[n.at],
-                    child: JOINT_NAMES[child],
-                });
+                return Err(bad(n.name, JOINT_NAMES[child]));
             }
         }
         let offsets = std::array::from_fn(|i| match NODES[i].parent {
-            Some(p) => rest[NODES[i].at] - rest[NODES[p].at],
+            Some(p) => rest_at[i] - rest_at[p],
             None => Vector3::zeros(),
         });
-        let bad = |parent, child| ExportError::DegenerateRest { parent, child };
-        let all = rest.map(Some);
         Ok(Skeleton {
             offsets,
+            rest_at,
             rest: *rest,
-            rest_pelvis: pelvis_frame(&all).ok_or(bad("hip", "chest"))?,
-            rest_thorax: thorax_frame(&all).ok_or(bad("chest", "head"))?,
+            rest_pelvis,
+            rest_thorax,
+            fitted_centres: centres_local.map(|c| c.is_some()),
         })
     }
 
-    /// Solves one frame. Where a rotation cannot be found this frame (a
-    /// joint it needs was not measured, or the spine lies along the shoulder
-    /// line) the node keeps its rotation relative to its parent from
-    /// `previous`; an unmeasured hip keeps the previous root position.
+    /// Solves one frame. A hidden elbow or knee whose hand or foot was
+    /// measured is placed by two-bone inverse kinematics (bending as last
+    /// frame). Where a rotation cannot be found otherwise (a joint it needs
+    /// was not measured, or the spine lies along the shoulder line) the node
+    /// keeps its rotation relative to its parent from `previous`; an
+    /// unmeasured hip keeps the previous root position.
     pub fn solve(&self, pose: &Partial, previous: Option<&Solved>) -> Solved {
+        let filled = self.fill_torso(pose);
+        let pose = &filled;
         let mut global = [UnitQuaternion::identity(); 19];
         let mut local = [UnitQuaternion::identity(); 19];
+        let root_m = pose[joint::HIP]
+            .or(previous.map(|s| s.root_m))
+            .unwrap_or(self.rest[joint::HIP]);
+        // Where each node is this frame (forward kinematics so far): bones
+        // aim from there, so a fixed length never bends a direction.
+        let mut at = [root_m; 19];
+        let before = previous.map(|s| self.forward(s));
         for (i, n) in NODES.iter().enumerate() {
             let parent = n.parent.map_or(UnitQuaternion::identity(), |p| global[p]);
+            if let Some(p) = n.parent {
+                at[i] = at[p] + parent * self.offsets[i];
+            }
             let from_frames = |now: Option<Matrix3<f64>>, rest: &Matrix3<f64>| {
                 now.map(|m| {
                     UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
@@ -225,10 +451,12 @@ impl Skeleton {
                 Rule::Pelvis => from_frames(pelvis_frame(pose), &self.rest_pelvis),
                 Rule::Thorax => from_frames(thorax_frame(pose), &self.rest_thorax),
                 Rule::Aim(child) => {
-                    let rest_dir = self.rest[child] - self.rest[n.at];
-                    match (pose[child], pose[n.at]) {
-                        (Some(c), Some(a)) if (c - a).norm() > 1e-9 => {
-                            Some(swing(&(parent * rest_dir), &(c - a)) * parent)
+                    let rest_dir = self.rest[child] - self.rest_at[i];
+                    let target = pose[child]
+                        .or_else(|| self.two_bone(i, child, pose, &at[i], before.as_ref()));
+                    match target {
+                        Some(c) if (c - at[i]).norm() > 1e-9 => {
+                            Some(swing(&(parent * rest_dir), &(c - at[i])) * parent)
                         }
                         _ => None,
                     }
@@ -241,10 +469,82 @@ impl Skeleton {
             });
             local[i] = parent.inverse() * global[i];
         }
-        let root_m = pose[joint::HIP]
-            .or(previous.map(|s| s.root_m))
-            .unwrap_or(self.rest[joint::HIP]);
         Solved { root_m, local }
+    }
+
+    /// The torso's markers (chest, head, shoulders) move together: one of
+    /// them hidden while the other three are seen is put where the rest
+    /// pose's torso, fitted to those three (Kabsch), has it.
+    fn fill_torso(&self, pose: &Partial) -> Partial {
+        const TORSO: [usize; 4] = [
+            joint::CHEST,
+            joint::HEAD,
+            joint::LEFT_SHOULDER,
+            joint::RIGHT_SHOULDER,
+        ];
+        let mut out = *pose;
+        let missing: Vec<usize> = TORSO
+            .iter()
+            .copied()
+            .filter(|&t| pose[t].is_none())
+            .collect();
+        let [hidden] = missing[..] else {
+            return out;
+        };
+        let seen: Vec<usize> = TORSO.iter().copied().filter(|&t| t != hidden).collect();
+        let centroid = |pts: &[Point3<f64>]| {
+            pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len() as f64
+        };
+        let rest: Vec<Point3<f64>> = seen.iter().map(|&t| self.rest[t]).collect();
+        let now: Vec<Point3<f64>> = seen.iter().filter_map(|&t| pose[t]).collect();
+        let (cr, cn) = (centroid(&rest), centroid(&now));
+        let mut h = Matrix3::zeros();
+        for (r, n) in rest.iter().zip(&now) {
+            h += (r.coords - cr) * (n.coords - cn).transpose();
+        }
+        let svd = h.svd(true, true);
+        let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+            return out;
+        };
+        let mut d = Matrix3::identity();
+        if (v_t.transpose() * u.transpose()).determinant() < 0.0 {
+            d[(2, 2)] = -1.0;
+        }
+        let r = v_t.transpose() * d * u.transpose();
+        out[hidden] = Some(Point3::from(r * (self.rest[hidden].coords - cr) + cn));
+        out
+    }
+
+    /// Where hidden joint `child` (aimed at from node `i`, at `start`) must
+    /// be for its own measured child to be reached: two-bone inverse
+    /// kinematics, bending in the plane the limb bent in last frame.
+    fn two_bone(
+        &self,
+        i: usize,
+        child: usize,
+        pose: &Partial,
+        start: &Point3<f64>,
+        before: Option<&Pose>,
+    ) -> Option<Point3<f64>> {
+        let mid = NODES
+            .iter()
+            .position(|n| n.parent == Some(i) && n.at == Anchor::Joint(child))?;
+        let Rule::Aim(end_joint) = NODES[mid].rule else {
+            return None;
+        };
+        let end = NODES
+            .iter()
+            .position(|n| n.parent == Some(mid) && n.at == Anchor::Joint(end_joint))?;
+        let target = pose[end_joint]?;
+        let (l1, l2) = (self.offsets[mid].norm(), self.offsets[end].norm());
+        let to = target - start;
+        let d = to.norm().clamp(1e-6, l1 + l2 - 1e-9);
+        let u = to.try_normalize(1e-9)?;
+        let bend = before.map_or(Vector3::z(), |b| b[child] - start);
+        let v = (bend - u * bend.dot(&u)).try_normalize(1e-9)?;
+        let a = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d);
+        let h = (l1 * l1 - a * a).max(0.0).sqrt();
+        Some(start + u * a + v * h)
     }
 
     /// Forward kinematics: the 13 joint positions of a solved frame.
@@ -265,7 +565,10 @@ impl Skeleton {
         }
         let mut pose = [Point3::origin(); 13];
         for (i, n) in NODES.iter().enumerate() {
-            pose[n.at] = at[i];
+            // The spine, neck and chest nodes share their joint's place.
+            if let Anchor::Joint(jt) = n.at {
+                pose[jt] = at[i];
+            }
         }
         pose
     }
@@ -348,5 +651,38 @@ mod tests {
                 child: "left_hand"
             })
         ));
+    }
+
+    #[test]
+    fn fitted_centres_follow_a_marker_above_the_joint() {
+        // A shoulder marker 6 cm above the true shoulder joint; the elbow
+        // swings about the joint: the fit finds the joint, and forward
+        // kinematics then keeps every arm joint.
+        let rest = tpose();
+        let joint_centre = rest[joint::LEFT_SHOULDER] - Vector3::new(0.0, 0.0, 0.06);
+        let upper = (rest[joint::LEFT_ELBOW] - joint_centre).norm();
+        let fore = (rest[joint::LEFT_HAND] - rest[joint::LEFT_ELBOW]).norm();
+        let mut frames: Vec<Partial> = Vec::new();
+        for k in 0..120 {
+            let a = f64::from(k) / 120.0 * 2.0;
+            let b = f64::from(k % 17) / 17.0 - 0.5;
+            let dir = Vector3::new(b.sin() * a.cos(), a.cos() * b.cos(), -a.sin()).normalize();
+            let mut p = rest;
+            p[joint::LEFT_ELBOW] = joint_centre + dir * upper;
+            p[joint::LEFT_HAND] = p[joint::LEFT_ELBOW] + dir * fore;
+            frames.push(p.map(Some));
+        }
+        let sk = Skeleton::fitted(&rest, &frames).unwrap();
+        assert!(sk.fitted_centres[0], "left shoulder centre fitted");
+        let mut previous = None;
+        for f in &frames {
+            let s = sk.solve(f, previous.as_ref());
+            let back = sk.forward(&s);
+            for jt in [joint::LEFT_SHOULDER, joint::LEFT_ELBOW, joint::LEFT_HAND] {
+                let e = (back[jt] - f[jt].unwrap()).norm();
+                assert!(e < 1e-6, "{}: {e}", JOINT_NAMES[jt]);
+            }
+            previous = Some(s);
+        }
     }
 }
