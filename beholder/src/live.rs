@@ -478,11 +478,10 @@ impl Vmc {
             self.stream = None;
             return;
         }
-        let measured = out
-            .joints
-            .map(|j| j.measured.then(|| nalgebra::Point3::from(j.position_m)));
-        if self.stream.is_none() && measured.iter().all(Option::is_some) {
-            let rest = measured.map(|p| p.unwrap_or_else(nalgebra::Point3::origin));
+        let measured = mimikry_export::skeleton::measured(&out.joints);
+        if self.stream.is_none()
+            && let Some(rest) = mimikry_export::skeleton::complete(&measured)
+        {
             self.stream = mimikry_export::vmc::VmcStream::new(&rest).ok();
         }
         let Some(stream) = &mut self.stream else {

@@ -246,9 +246,8 @@ pub fn replay(
     exports: Exports<'_>,
 ) -> Result<ReplaySummary, OfflineError> {
     let mut frames = RecordingFrames::open(recording, read)?;
-    let mut take: Vec<mimikry_export::bvh::Frame> = Vec::new();
+    let mut take: Vec<mimikry_export::skeleton::Partial> = Vec::new();
     let mut triggers: Vec<u64> = Vec::new();
-    let mut rest: Option<mimikry_export::skeleton::Pose> = None;
     let mut processor = Processor::new(*processing, Method::Production);
     processor.start_matching();
     let mut csv = JointsCsvWriter::create(joints_csv)?;
@@ -277,16 +276,7 @@ pub fn replay(
         let time_s = rf.trigger_unix_ns.saturating_sub(t0) as f64 * 1e-9;
         csv.write(&out, time_s)?;
         if exports.bvh.is_some() || exports.c3d.is_some() {
-            let joints = out
-                .joints
-                .map(|j| j.measured.then(|| nalgebra::Point3::from(j.position_m)));
-            if rest.is_none()
-                && out.state == TrackingState::Tracking
-                && joints.iter().all(Option::is_some)
-            {
-                rest = Some(joints.map(|j| j.unwrap_or_else(nalgebra::Point3::origin)));
-            }
-            take.push(joints);
+            take.push(mimikry_export::skeleton::measured(&out.joints));
             triggers.push(rf.trigger_unix_ns);
         }
         summary.frames += 1;
@@ -316,22 +306,19 @@ pub fn replay(
         }
     }
     csv.finish()?;
+    let fps = frame_rate_hz(&triggers);
+    let export_err = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| OfflineError::Export { path, source }
+    };
     if let Some(path) = exports.c3d {
-        let bytes = mimikry_export::c3d::write_c3d(&JOINT_NAMES, &take, frame_rate_hz(&triggers))
-            .map_err(|source| OfflineError::Export {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let bytes =
+            mimikry_export::c3d::write_c3d(&JOINT_NAMES, &take, fps).map_err(export_err(path))?;
         std::fs::write(path, bytes).map_err(write_err(path))?;
     }
     if let Some(path) = exports.bvh {
-        let export_err = |source| OfflineError::Export {
-            path: path.to_path_buf(),
-            source,
-        };
-        let rest = rest.ok_or(export_err(mimikry_export::ExportError::NoCompleteFrame))?;
-        let (text, _first) = mimikry_export::bvh::write_bvh(&rest, &take, frame_rate_hz(&triggers))
-            .map_err(export_err)?;
+        let (text, _first) =
+            mimikry_export::bvh::write_bvh(&take, fps).map_err(export_err(path))?;
         std::fs::write(path, text).map_err(write_err(path))?;
     }
     if let Some((path, mut f)) = debug {

@@ -6,10 +6,10 @@
 
 use std::fmt::Write;
 
-use nalgebra::{Matrix3, Point3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use crate::ExportError;
-use crate::skeleton::{NODES, Pose, Skeleton, Solved};
+use crate::skeleton::{NODES, Partial, Skeleton, Solved, complete};
 
 /// World axes (Z up) into BVH axes (Y up).
 fn to_bvh() -> Matrix3<f64> {
@@ -34,23 +34,21 @@ pub fn zxy_degrees(q: &UnitQuaternion<f64>) -> [f64; 3] {
     [a.to_degrees(), b.to_degrees(), cc.to_degrees()]
 }
 
-/// One frame of a take: the 13 joints, None where not measured this frame.
-pub type Frame = [Option<Point3<f64>>; 13];
-
-/// The BVH text of `frames` at `fps`, with `rest` as the skeleton's rest
-/// pose. Frames before the first one with every joint measured are left
-/// out; after it, a bone whose joints were not measured keeps its last bend
-/// (see [`Skeleton::solve`]). Returns the text and the index of the first
-/// exported frame.
-pub fn write_bvh(rest: &Pose, frames: &[Frame], fps: f64) -> Result<(String, usize), ExportError> {
+/// The BVH text of `frames` (the joints measured in each) at `fps`. The
+/// first frame with every joint measured (the matched T-pose) is the rest
+/// pose and the first frame written; after it, a bone whose joints were not
+/// measured keeps its last bend (see [`Skeleton::solve`]). Returns the text
+/// and the index of the first exported frame.
+pub fn write_bvh(frames: &[Partial], fps: f64) -> Result<(String, usize), ExportError> {
     if !(fps.is_finite() && fps > 0.0) {
         return Err(ExportError::FrameRate { fps });
     }
-    let first = frames
+    let (first, rest) = frames
         .iter()
-        .position(|f| f.iter().all(Option::is_some))
+        .enumerate()
+        .find_map(|(k, f)| complete(f).map(|p| (k, p)))
         .ok_or(ExportError::NoCompleteFrame)?;
-    let skeleton = Skeleton::fitted(rest, &frames[first..])?;
+    let skeleton = Skeleton::fitted(&rest, &frames[first..])?;
     let mut out = String::from("HIERARCHY\n");
     hierarchy(&skeleton, 0, 0, &mut out);
     let count = frames.len() - first;

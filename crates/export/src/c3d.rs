@@ -12,7 +12,7 @@
 use nalgebra::Point3;
 
 use crate::ExportError;
-use crate::bvh::Frame;
+use crate::skeleton::Partial;
 
 const BLOCK: usize = 512;
 /// Intel processor type in the parameter section.
@@ -118,7 +118,7 @@ fn parameter_section(groups: &[Group]) -> Vec<u8> {
 /// The C3D file of a take: `labels` (at most 255, each up to 30 characters)
 /// and, per frame, each point's position (world metres) or None when not
 /// measured; `fps` frames per second.
-pub fn write_c3d(labels: &[&str], frames: &[Frame], fps: f64) -> Result<Vec<u8>, ExportError> {
+pub fn write_c3d(labels: &[&str], frames: &[Partial], fps: f64) -> Result<Vec<u8>, ExportError> {
     if !(fps.is_finite() && fps > 0.0) {
         return Err(ExportError::FrameRate { fps });
     }

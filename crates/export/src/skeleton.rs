@@ -196,6 +196,19 @@ pub type Pose = [Point3<f64>; 13];
 /// A frame's joints: None where the joint was not measured.
 pub type Partial = [Option<Point3<f64>>; 13];
 
+/// The joints of a frame that were measured in it.
+pub fn measured(joints: &[mimikry_protocol::JointSample; 13]) -> Partial {
+    joints.map(|j| j.measured.then(|| Point3::from(j.position_m)))
+}
+
+/// All 13 joints, if every one was measured.
+pub fn complete(frame: &Partial) -> Option<Pose> {
+    frame
+        .iter()
+        .all(Option::is_some)
+        .then(|| frame.map(|p| p.unwrap_or_else(Point3::origin)))
+}
+
 /// An orthonormal frame with Z along `up` and X along `across` made
 /// perpendicular to it; None when they are parallel or zero.
 fn frame(up: Vector3<f64>, across: Vector3<f64>) -> Option<Matrix3<f64>> {
@@ -434,7 +447,8 @@ impl Skeleton {
         // Where each node is this frame (forward kinematics so far): bones
         // aim from there, so a fixed length never bends a direction.
         let mut at = [root_m; 19];
-        let before = previous.map(|s| self.forward(s));
+        // Last frame's joints, worked out only if a hidden joint needs them.
+        let mut before: Option<Option<Pose>> = None;
         for (i, n) in NODES.iter().enumerate() {
             let parent = n.parent.map_or(UnitQuaternion::identity(), |p| global[p]);
             if let Some(p) = n.parent {
@@ -452,8 +466,10 @@ impl Skeleton {
                 Rule::Thorax => from_frames(thorax_frame(pose), &self.rest_thorax),
                 Rule::Aim(child) => {
                     let rest_dir = self.rest[child] - self.rest_at[i];
-                    let target = pose[child]
-                        .or_else(|| self.two_bone(i, child, pose, &at[i], before.as_ref()));
+                    let target = pose[child].or_else(|| {
+                        let last = before.get_or_insert_with(|| previous.map(|s| self.forward(s)));
+                        self.two_bone(i, child, pose, &at[i], last.as_ref())
+                    });
                     match target {
                         Some(c) if (c - at[i]).norm() > 1e-9 => {
                             Some(swing(&(parent * rest_dir), &(c - at[i])) * parent)
