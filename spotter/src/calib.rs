@@ -196,7 +196,10 @@ fn refine_criteria() -> Result<TermCriteria, CalibError> {
 /// minutes), and the corners are then refined at full size.
 const MAX_SEARCH_WIDTH: u32 = 1000;
 
-fn corner_search(image: &Mat, board: &BoardSpec) -> Result<Option<Vector<Point2f>>, CalibError> {
+fn corner_search(
+    image: &impl core::ToInputArray,
+    board: &BoardSpec,
+) -> Result<Option<Vector<Point2f>>, CalibError> {
     let mut corners = Vector::<Point2f>::new();
     let flags = calib3d::CALIB_CB_ADAPTIVE_THRESH
         | calib3d::CALIB_CB_NORMALIZE_IMAGE
@@ -251,11 +254,7 @@ pub fn find_corners(
                 .collect::<Vector<Point2f>>()
         })
     } else {
-        let m = mat.try_clone().map_err(|e| CalibError::OpenCv {
-            call: "Mat::try_clone",
-            reason: e.message,
-        })?;
-        corner_search(&m, board)?
+        corner_search(&mat, board)?
     };
     let Some(mut corners) = corners else {
         return Ok(None);

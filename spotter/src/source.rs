@@ -373,6 +373,8 @@ pub struct FileSource {
     kind: FileKind,
     frame: GreyImage,
     size: (u32, u32),
+    /// The frame read at opening has not been served yet.
+    first_pending: bool,
 }
 
 impl std::fmt::Debug for FileSource {
@@ -417,14 +419,12 @@ impl FileSource {
                 data: Vec::new(),
             },
             size: (0, 0),
+            first_pending: false,
         };
         source.advance()?;
         source.size = (source.frame.width, source.frame.height);
-        // Start again from the first frame.
-        match &mut source.kind {
-            FileKind::Recording { path, reader } => *reader = open_frames(path)?,
-            FileKind::Images { next, .. } => *next = 0,
-        }
+        // The first capture serves the frame just read.
+        source.first_pending = true;
         Ok(source)
     }
 
@@ -504,7 +504,9 @@ impl FrameSource for FileSource {
     }
 
     fn capture(&mut self, _request: &CaptureRequest) -> Result<Captured<'_>, SourceError> {
-        self.advance()?;
+        if !std::mem::take(&mut self.first_pending) {
+            self.advance()?;
+        }
         Ok(Captured {
             width: self.frame.width,
             height: self.frame.height,
