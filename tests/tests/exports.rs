@@ -10,10 +10,23 @@ use std::process::Command;
 
 use mimikry_sim::rays::{RayOptions, write_ray_recording};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::binary;
+use mimikry_system_tests::{binary, run_checker};
 
-fn python() -> String {
-    std::env::var("MIMIKRY_PYTHON").unwrap_or_else(|_| "python3".into())
+/// Runs a checker and asserts it passed, printing its one-line summary.
+fn check(what: &str, script: &str, args: &[&std::path::Path], extra: &str) {
+    let out = run_checker(
+        script,
+        args.iter()
+            .map(|p| p.as_os_str())
+            .chain(std::iter::once(std::ffi::OsStr::new(extra))),
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{what}: {stdout}");
+    assert!(
+        out.status.success(),
+        "{what}: {stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
@@ -56,34 +69,17 @@ fn c3d_and_bvh_of_a_take_match_its_joints_in_independent_readers() {
         let text = std::fs::read_to_string(&bvh).expect("a BVH file");
         assert!(text.starts_with("HIERARCHY\nROOT hip\n"), "{}", &text[..40]);
         assert!(text.contains("Frame Time: 0.01666667"), "60 Hz take");
-        let out = Command::new(python())
-            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/check_c3d.py"))
-            .arg(&c3d)
-            .arg(&joints)
-            .arg("60")
-            .output()
-            .expect("Python runs (set MIMIKRY_PYTHON to one with ezc3d, or run .ci/run)");
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        println!("{motion_name} C3D: {stdout}");
-        assert!(
-            out.status.success(),
-            "{motion_name}: {stdout}{}",
-            String::from_utf8_lossy(&out.stderr)
+        check(
+            &format!("{motion_name} C3D"),
+            "check_c3d.py",
+            &[&c3d, &joints],
+            "60",
         );
-        let check = concat!(env!("CARGO_MANIFEST_DIR"), "/python/check_bvh.py");
-        let out = Command::new(python())
-            .arg(check)
-            .arg(&bvh)
-            .arg(&joints)
-            .arg("20")
-            .output()
-            .expect("Python runs (set MIMIKRY_PYTHON to one with bvhio, or run .ci/run)");
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        println!("{motion_name}: {stdout}");
-        assert!(
-            out.status.success(),
-            "{motion_name}: {stdout}{}",
-            String::from_utf8_lossy(&out.stderr)
+        check(
+            &format!("{motion_name} BVH"),
+            "check_bvh.py",
+            &[&bvh, &joints],
+            "20",
         );
     }
 }

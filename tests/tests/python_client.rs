@@ -2,20 +2,11 @@
 //! example `tests/python/joints_client.py` (pyzmq) subscribes to a
 //! `beholder run --replay` and prints the 13 joints of each frame.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 
 use mimikry_sim::rays::{RayOptions, write_ray_recording};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::binary;
-
-struct Kill(Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        self.0.kill().ok();
-        self.0.wait().ok();
-    }
-}
+use mimikry_system_tests::{KillOnDrop, binary, python};
 
 #[test]
 fn python_client_prints_the_joints_of_a_replay() {
@@ -43,7 +34,7 @@ fn python_client_prints_the_joints_of_a_replay() {
         ),
     )
     .expect("config written");
-    let _beholder = Kill(
+    let _beholder = KillOnDrop::new(
         Command::new(binary("beholder"))
             .arg("run")
             .arg("--config")
@@ -56,7 +47,7 @@ fn python_client_prints_the_joints_of_a_replay() {
             .spawn()
             .expect("beholder starts"),
     );
-    let python = std::env::var("MIMIKRY_PYTHON").unwrap_or_else(|_| "python3".into());
+    let python = python();
     let client = concat!(env!("CARGO_MANIFEST_DIR"), "/python/joints_client.py");
     let out = Command::new(&python)
         .arg(client)

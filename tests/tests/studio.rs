@@ -8,23 +8,12 @@
 #![expect(clippy::unwrap_used, reason = "test fixtures fail loudly")]
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use mimikry_protocol::{DecodeLimits, JOINT_NAMES, Message, TrackingState, decode};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::binary;
-
-struct Kill(Vec<Child>);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            c.kill().ok();
-            c.wait().ok();
-        }
-    }
-}
+use mimikry_system_tests::{KillOnDrop, binary};
 
 const BASE: u16 = 17230;
 /// The take's frame rate: how far the actor moves from frame to frame.
@@ -96,17 +85,17 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 fn six_rendering_spotters_estimate_their_poses_and_the_beholder_tracks() {
     let dir = tempfile::tempdir().unwrap();
     let (beholder_cfg, spotter_cfg) = write_configs(dir.path());
-    let mut children = Kill(Vec::new());
-    children.0.push(
+    let mut children = Vec::new();
+    children.push(KillOnDrop::new(
         Command::new(binary("beholder"))
             .args(["run", "--config", beholder_cfg.to_str().unwrap()])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .unwrap(),
-    );
+    ));
     for i in 1..=6 {
-        children.0.push(
+        children.push(KillOnDrop::new(
             Command::new(binary("spotter"))
                 .current_dir(dir.path())
                 .args(["run", "--config", spotter_cfg.to_str().unwrap()])
@@ -115,7 +104,7 @@ fn six_rendering_spotters_estimate_their_poses_and_the_beholder_tracks() {
                 .stderr(Stdio::null())
                 .spawn()
                 .unwrap(),
-        );
+        ));
     }
     let ctx = zmq::Context::new();
     let output = ctx.socket(zmq::SUB).unwrap();
@@ -235,8 +224,8 @@ fn six_rendering_spotters_estimate_their_poses_and_the_beholder_tracks() {
     // Shutdown reaches every process.
     send(&["shutdown", "--wait", "0.5"]);
     let until = Instant::now() + Duration::from_secs(5);
-    for c in &mut children.0 {
-        while c.try_wait().unwrap().is_none() {
+    for c in &mut children {
+        while c.child().try_wait().unwrap().is_none() {
             assert!(Instant::now() < until, "a process ignored Shutdown");
             std::thread::sleep(Duration::from_millis(50));
         }

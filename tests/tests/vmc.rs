@@ -3,23 +3,11 @@
 //! `beholder run --replay` plays a virtual-studio take, and checks bone
 //! names, unit quaternions, bone offsets and the root's height.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 
 use mimikry_sim::rays::{RayOptions, write_ray_recording};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::binary;
-
-/// A child killed on drop unless taken.
-struct Kill(Option<Child>);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        if let Some(c) = &mut self.0 {
-            c.kill().ok();
-            c.wait().ok();
-        }
-    }
-}
+use mimikry_system_tests::{KillOnDrop, binary, python};
 
 #[test]
 fn a_vmc_receiver_gets_the_humanoid_bones_at_the_capture_rate() {
@@ -48,9 +36,8 @@ fn a_vmc_receiver_gets_the_humanoid_bones_at_the_capture_rate() {
         ),
     )
     .expect("config written");
-    let python = std::env::var("MIMIKRY_PYTHON").unwrap_or_else(|_| "python3".into());
-    let mut receiver = Kill(Some(
-        Command::new(&python)
+    let mut receiver = KillOnDrop::new(
+        Command::new(python())
             .arg(concat!(
                 env!("CARGO_MANIFEST_DIR"),
                 "/python/vmc_receiver.py"
@@ -60,10 +47,10 @@ fn a_vmc_receiver_gets_the_humanoid_bones_at_the_capture_rate() {
             .stderr(Stdio::piped())
             .spawn()
             .expect("Python runs (set MIMIKRY_PYTHON to one with python-osc, or run .ci/run)"),
-    ));
+    );
     // Let the receiver bind before the stream starts.
     std::thread::sleep(std::time::Duration::from_millis(700));
-    let _beholder = Kill(Some(
+    let _beholder = KillOnDrop::new(
         Command::new(binary("beholder"))
             .arg("run")
             .arg("--config")
@@ -75,11 +62,9 @@ fn a_vmc_receiver_gets_the_humanoid_bones_at_the_capture_rate() {
             .stderr(Stdio::null())
             .spawn()
             .expect("beholder starts"),
-    ));
+    );
     let out = receiver
-        .0
         .take()
-        .expect("the receiver")
         .wait_with_output()
         .expect("the receiver ends");
     let stdout = String::from_utf8_lossy(&out.stdout);
