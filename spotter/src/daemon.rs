@@ -642,7 +642,7 @@ impl Daemon {
                 width_px: w,
                 height_px: h,
                 software_version: env!("CARGO_PKG_VERSION").into(),
-                calibrated: self.camera.is_some(),
+                calibrated: self.machine.calibrated(),
             }),
         };
         self.send(&env);
@@ -691,7 +691,7 @@ impl Daemon {
                 daemon: DaemonKind::Spotter,
                 state: self.machine.state().name().into(),
                 frame_rate_hz: fps as f32,
-                calibrated: self.camera.is_some(),
+                calibrated: self.machine.calibrated(),
                 reprojection_rms_px: self.pose_rms_px.map(|v| v as f32),
                 blobs_per_frame: blobs as f32,
                 acked_command_id: self.machine.acked(),
