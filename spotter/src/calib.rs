@@ -287,8 +287,8 @@ pub struct Calibration {
 pub const MIN_VIEWS: usize = 3;
 
 /// `calibrateCamera` over the corners of several views of `board`.
-pub fn calibrate(
-    views: &[Vec<[f32; 2]>],
+pub fn calibrate<V: AsRef<[[f32; 2]]>>(
+    views: &[V],
     board: &BoardSpec,
     width: u32,
     height: u32,
@@ -303,7 +303,12 @@ pub fn calibrate(
     let object_points: Vector<Vector<Point3f>> = views.iter().map(|_| object.clone()).collect();
     let image_points: Vector<Vector<Point2f>> = views
         .iter()
-        .map(|v| v.iter().map(|p| Point2f::new(p[0], p[1])).collect())
+        .map(|v| {
+            v.as_ref()
+                .iter()
+                .map(|p| Point2f::new(p[0], p[1]))
+                .collect()
+        })
         .collect();
     let mut camera_matrix = Mat::default();
     let mut dist = Mat::default();

@@ -73,6 +73,12 @@ pub struct View {
     pub corners: Vec<[f32; 2]>,
 }
 
+impl AsRef<[[f32; 2]]> for View {
+    fn as_ref(&self) -> &[[f32; 2]] {
+        &self.corners
+    }
+}
+
 /// Whether `corners` is nearly the same view as one already taken: every
 /// corner within `min_shift_px` on average of an accepted view's.
 pub fn is_near_duplicate(accepted: &[View], corners: &[[f32; 2]], min_shift_px: f64) -> bool {
@@ -183,8 +189,7 @@ pub fn calibrate_from_images(images: &str, board: &BoardSpec) -> Result<Calibrat
         }
     }
     let (w, h) = size.unwrap_or((0, 0));
-    let corners: Vec<Vec<[f32; 2]>> = views.iter().map(|v| v.corners.clone()).collect();
-    let calibration = calibrate(&corners, board, w, h).with_context(|| {
+    let calibration = calibrate(&views, board, w, h).with_context(|| {
         format!(
             "calibrating from {images} (board {} with {} mm squares)",
             board.name(),
@@ -242,8 +247,7 @@ pub fn calibrate_live(
         });
         progress(&format!("{}/{wanted} views", views.len()));
     }
-    let corners: Vec<Vec<[f32; 2]>> = views.iter().map(|v| v.corners.clone()).collect();
-    let calibration = calibrate(&corners, board, w, h)?;
+    let calibration = calibrate(&views, board, w, h)?;
     Ok(CalibrationReport {
         calibration,
         views,
