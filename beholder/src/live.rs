@@ -22,8 +22,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
 use mimikry_protocol::{
-    BadMessageLog, Command, CommandAction, Counter, DaemonKind, DebugPoint, DebugRay, DecodeLimits,
-    Envelope, Joints, Message, MessageKind, RecordingKind, Status, Trigger, decode, encode,
+    BadMessageLog, Command, CommandAction, Counter, DaemonKind, DecodeLimits, Envelope, Joints,
+    Message, MessageKind, RecordingKind, Status, Trigger, decode, encode,
 };
 use mimikry_reconstruction::assembly::{Added, AssembledFrame, Assembler};
 use mimikry_reconstruction::{FrameOutput, Method, Processor};
@@ -309,7 +309,8 @@ impl Net {
                     MessageKind::Hello
                     | MessageKind::Rays
                     | MessageKind::Status
-                    | MessageKind::Image => {
+                    | MessageKind::Image
+                    | MessageKind::CameraPose => {
                         if env.spotter_id == 0 {
                             self.bad(
                                 "spotters",
@@ -408,6 +409,8 @@ struct SpotterInfo {
     last_seen: Duration,
     online: bool,
     hello: Option<Vec<u8>>,
+    /// The spotter's last CameraPose message, as received.
+    camera_pose: Option<Vec<u8>>,
 }
 
 struct Recording {
@@ -675,6 +678,7 @@ impl Proc {
                     last_seen: at,
                     online: true,
                     hello: Some(raw.clone()),
+                    camera_pose: None,
                 },
             );
             self.assembler.register(id, h.calibrated);
@@ -712,6 +716,14 @@ impl Proc {
         if let Message::Image(_) = &env.message {
             self.output.send(&raw, zmq::DONTWAIT).ok();
         }
+        if let Message::CameraPose(_) = &env.message {
+            if self.debug.2 {
+                self.output.send(&raw, zmq::DONTWAIT).ok();
+            }
+            if let Some(s) = self.spotters.get_mut(&id) {
+                s.camera_pose = Some(raw.clone());
+            }
+        }
         if let Some(r) = &mut self.recording
             && matches!(env.message, Message::Rays(_) | Message::Hello(_))
             && let Err(e) = r.writer.append(unix_ns(), &raw)
@@ -739,7 +751,17 @@ impl Proc {
                 rays,
                 intersections,
                 cameras,
-            } => self.debug = (*rays, *intersections, *cameras),
+            } => {
+                self.debug = (*rays, *intersections, *cameras);
+                // The cameras at once, not only with the spotters' next Status.
+                if *cameras {
+                    for s in self.spotters.values() {
+                        if let Some(raw) = &s.camera_pose {
+                            self.output.send(raw, zmq::DONTWAIT).ok();
+                        }
+                    }
+                }
+            }
             CommandAction::StartRecording {
                 what: RecordingKind::Rays,
             } => self.start_recording(command.command_id),
@@ -835,7 +857,12 @@ impl Proc {
             self.publish(
                 0,
                 out.frame,
-                Message::Debug(debug_message(&out, &frame, rays_on, intersections_on)),
+                Message::Debug(crate::offline::debug_message(
+                    &out,
+                    &frame,
+                    rays_on,
+                    intersections_on,
+                )),
             );
         }
     }
@@ -964,48 +991,6 @@ fn next_recording_path(dir: &Path, unix_s: u64) -> PathBuf {
         n += 1;
     }
     path
-}
-
-fn debug_message(
-    out: &FrameOutput,
-    frame: &AssembledFrame,
-    rays: bool,
-    intersections: bool,
-) -> mimikry_protocol::Debug {
-    let point = |p: &mimikry_reconstruction::Point| DebugPoint {
-        position_m: [p.position_m.x, p.position_m.y, p.position_m.z],
-        ray_count: p.rays.len() as u16,
-    };
-    mimikry_protocol::Debug {
-        threeway: if intersections {
-            out.intersections.threeway.iter().map(point).collect()
-        } else {
-            Vec::new()
-        },
-        twoway: if intersections {
-            out.intersections.twoway.iter().map(point).collect()
-        } else {
-            Vec::new()
-        },
-        rays: if rays {
-            frame
-                .rays
-                .iter()
-                .map(|r| DebugRay {
-                    spotter_id: r.spotter_id,
-                    ray: mimikry_protocol::Ray {
-                        origin_m: [r.origin_m.x, r.origin_m.y, r.origin_m.z],
-                        direction: [r.direction.x, r.direction.y, r.direction.z],
-                        distorted_px: [0.0, 0.0],
-                        area_px: 0,
-                        mean_intensity: 0.0,
-                    },
-                })
-                .collect()
-        } else {
-            Vec::new()
-        },
-    }
 }
 
 /// Subscription prefixes of a spotter (moved to the protocol crate, which

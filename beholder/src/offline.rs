@@ -6,7 +6,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use mimikry_protocol::{DecodeLimits, JOINT_NAMES, Message, TrackingState};
+use mimikry_protocol::{DebugPoint, DebugRay, DecodeLimits, JOINT_NAMES, Message, TrackingState};
 use mimikry_reconstruction::assembly::{AssembledFrame, Assembler};
 use mimikry_reconstruction::{FrameOutput, Method, Processor, ProcessorConfig};
 use mimikry_recording::{ReadOptions, Reader, RecordingError, Truncation};
@@ -385,4 +385,48 @@ pub fn rays_csv(
     }
     out.flush().map_err(write_err(out_path))?;
     Ok((n, reader.truncation()))
+}
+
+/// The Debug message of a processed frame: its intersections and the rays it
+/// used, each only when asked for.
+pub fn debug_message(
+    out: &FrameOutput,
+    frame: &AssembledFrame,
+    rays: bool,
+    intersections: bool,
+) -> mimikry_protocol::Debug {
+    let point = |p: &mimikry_reconstruction::Point| DebugPoint {
+        position_m: [p.position_m.x, p.position_m.y, p.position_m.z],
+        ray_count: p.rays.len() as u16,
+    };
+    mimikry_protocol::Debug {
+        threeway: if intersections {
+            out.intersections.threeway.iter().map(point).collect()
+        } else {
+            Vec::new()
+        },
+        twoway: if intersections {
+            out.intersections.twoway.iter().map(point).collect()
+        } else {
+            Vec::new()
+        },
+        rays: if rays {
+            frame
+                .rays
+                .iter()
+                .map(|r| DebugRay {
+                    spotter_id: r.spotter_id,
+                    ray: mimikry_protocol::Ray {
+                        origin_m: [r.origin_m.x, r.origin_m.y, r.origin_m.z],
+                        direction: [r.direction.x, r.direction.y, r.direction.z],
+                        distorted_px: [0.0, 0.0],
+                        area_px: 0,
+                        mean_intensity: 0.0,
+                    },
+                })
+                .collect()
+        } else {
+            Vec::new()
+        },
+    }
 }

@@ -31,11 +31,13 @@ pub enum MessageKind {
     Debug = 8,
     /// One raw grey camera frame (frame recordings).
     Frame = 9,
+    /// A spotter's intrinsics and pose (for the viewer's camera frusta).
+    CameraPose = 10,
 }
 
 impl MessageKind {
     /// Every kind, in code order.
-    pub const ALL: [MessageKind; 9] = [
+    pub const ALL: [MessageKind; 10] = [
         MessageKind::Hello,
         MessageKind::Rays,
         MessageKind::Trigger,
@@ -45,6 +47,7 @@ impl MessageKind {
         MessageKind::Joints,
         MessageKind::Debug,
         MessageKind::Frame,
+        MessageKind::CameraPose,
     ];
 
     /// The wire code.
@@ -69,6 +72,7 @@ impl MessageKind {
             MessageKind::Joints => "joints",
             MessageKind::Debug => "debug",
             MessageKind::Frame => "frame",
+            MessageKind::CameraPose => "camera_pose",
         }
     }
 }

@@ -269,6 +269,31 @@ pub struct Frame {
     pub pixels: Vec<u8>,
 }
 
+/// A spotter's camera: intrinsics and pose in the world frame. Spotters send
+/// it with every Status while they have a pose; the beholder passes it on to
+/// its output only while the cameras debug layer is on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct CameraPose {
+    /// Camera name.
+    pub name: String,
+    /// Image width, pixels.
+    pub width_px: u32,
+    /// Image height, pixels.
+    pub height_px: u32,
+    /// Focal lengths x and y, pixels.
+    pub focal_px: [f64; 2],
+    /// Principal point x and y, pixels.
+    pub principal_point_px: [f64; 2],
+    /// Rotation of `world_from_camera` as a unit quaternion `[x, y, z, w]`;
+    /// the camera frame is OpenCV's (x right, y down, z along the view).
+    pub world_from_camera_rotation_xyzw: [f64; 4],
+    /// Camera centre in the world frame, metres.
+    pub centre_m: [f64; 3],
+    /// Reprojection RMS of the pose, pixels.
+    pub reprojection_rms_px: f32,
+}
+
 /// The beholder's processing state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(test, derive(Arbitrary))]
@@ -377,6 +402,8 @@ pub enum Message {
     Debug(Debug),
     /// See [`Frame`].
     Frame(Frame),
+    /// See [`CameraPose`].
+    CameraPose(CameraPose),
 }
 
 impl Message {
@@ -392,6 +419,7 @@ impl Message {
             Message::Joints(_) => MessageKind::Joints,
             Message::Debug(_) => MessageKind::Debug,
             Message::Frame(_) => MessageKind::Frame,
+            Message::CameraPose(_) => MessageKind::CameraPose,
         }
     }
 }

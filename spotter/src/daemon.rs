@@ -700,6 +700,13 @@ impl Daemon {
             }),
         };
         self.send(&env);
+        if let Some(camera) = &self.camera {
+            let pose = camera_pose(camera, self.pose_rms_px.unwrap_or(0.0));
+            self.send(&Envelope {
+                message: Message::CameraPose(pose),
+                ..env
+            });
+        }
     }
 
     fn apply(&mut self, effects: Vec<Effect>) {
@@ -741,5 +748,22 @@ impl Daemon {
                 }
             }
         }
+    }
+}
+
+/// The wire form of a camera's intrinsics and pose.
+fn camera_pose(camera: &Camera, rms_px: f64) -> mimikry_protocol::CameraPose {
+    let iso = camera.world_from_camera();
+    let q = iso.rotation.coords;
+    let i = &camera.intrinsics;
+    mimikry_protocol::CameraPose {
+        name: camera.name.clone(),
+        width_px: i.width_px,
+        height_px: i.height_px,
+        focal_px: [i.fx, i.fy],
+        principal_point_px: [i.cx, i.cy],
+        world_from_camera_rotation_xyzw: [q.x, q.y, q.z, q.w],
+        centre_m: iso.translation.vector.into(),
+        reprojection_rms_px: rms_px as f32,
     }
 }

@@ -78,3 +78,46 @@ where
             panic!("{script}: Python does not run ({e}); set MIMIKRY_PYTHON or run .ci/run")
         })
 }
+
+/// A child started in a process group of its own, the whole group killed
+/// and the child reaped when dropped: for `xvfb-run`, whose X server and
+/// program would outlive a kill of the script alone.
+#[derive(Debug)]
+pub struct GroupKillOnDrop(std::process::Child);
+
+impl GroupKillOnDrop {
+    /// Spawns `command` as the leader of a new process group.
+    pub fn spawn(command: &mut std::process::Command) -> std::io::Result<GroupKillOnDrop> {
+        use std::os::unix::process::CommandExt;
+        command.process_group(0).spawn().map(GroupKillOnDrop)
+    }
+
+    /// Waits up to `timeout` for the child to exit; `None` if it is still running.
+    pub fn wait_for(
+        &mut self,
+        timeout: std::time::Duration,
+    ) -> std::io::Result<Option<std::process::ExitStatus>> {
+        let until = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(s) = self.0.try_wait()? {
+                return Ok(Some(s));
+            }
+            if std::time::Instant::now() > until {
+                return Ok(None);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for GroupKillOnDrop {
+    fn drop(&mut self) {
+        // The group's id is the leader's pid.
+        std::process::Command::new("kill")
+            .args(["-KILL", "--", &format!("-{}", self.0.id())])
+            .stderr(std::process::Stdio::null())
+            .status()
+            .ok();
+        self.0.wait().ok();
+    }
+}

@@ -221,6 +221,39 @@ fn six_rendering_spotters_estimate_their_poses_and_the_beholder_tracks() {
     assert!(max <= 10.0, "max {max:.2} mm");
     assert!(right >= 0.999, "labels right {:.2} %", right * 100.0);
 
+    // The cameras layer: nothing of it before it is asked for, then every
+    // spotter's pose, where the rig has the camera.
+    let rig = mimikry_geometry::Rig::load("builtin:ring6").unwrap();
+    let mut poses = std::collections::BTreeMap::new();
+    let drain = |window: Duration, poses: &mut std::collections::BTreeMap<u16, [f64; 3]>| {
+        let until = Instant::now() + window;
+        while Instant::now() < until {
+            if output.poll(zmq::POLLIN, 50).unwrap() == 0 {
+                continue;
+            }
+            let env = decode(&output.recv_bytes(0).unwrap(), &limits).unwrap();
+            if let Message::CameraPose(p) = env.message {
+                poses.insert(env.spotter_id, p.centre_m);
+            }
+        }
+    };
+    drain(Duration::from_millis(1500), &mut poses);
+    assert!(
+        poses.is_empty(),
+        "camera poses before the layer is on: {poses:?}"
+    );
+    send(&["debug-data", "--cameras"]);
+    drain(Duration::from_millis(2500), &mut poses);
+    assert_eq!(poses.len(), 6, "camera poses of {:?}", poses.keys());
+    for (id, c) in &poses {
+        let truth = rig.camera(&format!("cam{id}")).unwrap().centre_m();
+        let d = (nalgebra::Point3::from(*c) - truth).norm() * 1000.0;
+        assert!(
+            d < 5.0,
+            "spotter {id}: pose centre {d:.2} mm from the rig's"
+        );
+    }
+
     // Shutdown reaches every process.
     send(&["shutdown", "--wait", "0.5"]);
     let until = Instant::now() + Duration::from_secs(5);

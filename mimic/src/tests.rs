@@ -1,0 +1,407 @@
+//! The mimic's systems on `MinimalPlugins`: no window, no GPU, no sockets.
+
+use std::sync::mpsc::{Receiver, SyncSender};
+use std::time::Duration;
+
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use mimikry_protocol::{
+    CommandAction, Counter, DaemonKind, Envelope, JOINT_COUNT, JointSample, Joints, Message,
+    Status, TrackingState,
+};
+
+use crate::commands::{CommandLog, Outcome, SendCommand};
+use crate::config::{MimicConfig, RigChoice};
+use crate::layers::DebugLayers;
+use crate::link::{Link, Outbound};
+use crate::rigs::{JointLook, JointSphere, RigMaterials, ShownRigs};
+use crate::view::Inbound;
+use crate::{AppMode, Connection, CorePlugin, Phase};
+
+struct TestApp {
+    app: App,
+    to_mimic: SyncSender<Inbound>,
+    from_mimic: Receiver<Outbound>,
+}
+
+/// Live mode with a detached link; every update advances the clock 100 ms.
+fn live_app() -> TestApp {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default()))
+        .init_asset::<Mesh>()
+        .init_asset::<StandardMaterial>()
+        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(
+            100,
+        )))
+        .add_plugins(CorePlugin {
+            config: MimicConfig::default(),
+            mode: AppMode::Live,
+        });
+    let (link, to_mimic, from_mimic) = Link::detached();
+    app.insert_resource(link);
+    crate::link::add_link_systems(&mut app, 2.5);
+    app.insert_resource(ShownRigs(RigChoice::Simple))
+        .add_systems(Startup, crate::rigs::spawn_simple_rig)
+        .add_systems(
+            Update,
+            (
+                crate::rigs::update_simple_rig,
+                crate::layers::ask_for_layers,
+            ),
+        );
+    app.update();
+    TestApp {
+        app,
+        to_mimic,
+        from_mimic,
+    }
+}
+
+fn message(spotter_id: u16, message: Message) -> Inbound {
+    Inbound::Message {
+        envelope: Box::new(Envelope {
+            spotter_id,
+            frame: 7,
+            sender_epoch: 1,
+            sent_unix_ns: 0,
+            message,
+        }),
+        received_unix_ns: 0,
+    }
+}
+
+fn joints(state: TrackingState, last_known: usize) -> Inbound {
+    let joints: [JointSample; JOINT_COUNT] = std::array::from_fn(|i| JointSample {
+        position_m: [i as f64 * 0.1, 0.5, 1.0],
+        measured: i != last_known,
+        known: true,
+    });
+    message(
+        0,
+        Message::Joints(Joints {
+            trigger_unix_ns: 0,
+            state,
+            joints,
+        }),
+    )
+}
+
+fn status(acked: Option<u32>) -> Inbound {
+    message(
+        0,
+        Message::Status(Status {
+            daemon: DaemonKind::Beholder,
+            state: "ModelTracking".into(),
+            frame_rate_hz: 60.0,
+            calibrated: true,
+            reprojection_rms_px: None,
+            blobs_per_frame: 0.0,
+            acked_command_id: acked,
+            message: None,
+            counters: vec![Counter {
+                name: "spotters_online".into(),
+                value: 6,
+            }],
+        }),
+    )
+}
+
+fn sent(t: &TestApp) -> Vec<Outbound> {
+    t.from_mimic.try_iter().collect()
+}
+
+#[test]
+fn a_joints_message_moves_the_spheres_and_a_last_known_joint_looks_different() {
+    let mut t = live_app();
+    t.to_mimic.send(joints(TrackingState::Tracking, 5)).unwrap();
+    t.app.update();
+    t.app.update();
+    let last_known = t.app.world().resource::<RigMaterials>().last_known.clone();
+    let world = t.app.world_mut();
+    let mut q = world.query::<(
+        &JointSphere,
+        &Transform,
+        &Visibility,
+        &JointLook,
+        &MeshMaterial3d<StandardMaterial>,
+    )>();
+    let mut seen = 0;
+    for (JointSphere(i), tf, vis, look, material) in q.iter(world) {
+        seen += 1;
+        let want = Vec3::new(*i as f32 * 0.1, 0.5, 1.0);
+        assert!(
+            tf.translation.distance(want) < 1e-6,
+            "joint {i} at {}",
+            tf.translation
+        );
+        assert_eq!(*vis, Visibility::Visible);
+        if *i == 5 {
+            assert_eq!(*look, JointLook::LastKnown);
+            assert_eq!(material.0, last_known);
+            assert!(tf.scale.x < 1.0);
+        } else {
+            assert_eq!(*look, JointLook::Measured);
+            assert_ne!(material.0, last_known);
+        }
+    }
+    assert_eq!(seen, JOINT_COUNT);
+    assert_eq!(
+        *t.app.world().resource::<State<Phase>>().get(),
+        Phase::Tracking
+    );
+
+    // Measured again: the normal look comes back.
+    t.to_mimic
+        .send(joints(TrackingState::Tracking, 99))
+        .unwrap();
+    t.app.update();
+    let world = t.app.world_mut();
+    let mut q = world.query::<(&JointSphere, &JointLook)>();
+    assert!(q.iter(world).all(|(_, l)| *l == JointLook::Measured));
+}
+
+#[test]
+fn toggling_a_debug_layer_sends_the_command() {
+    let mut t = live_app();
+    sent(&t);
+    t.app.world_mut().resource_mut::<DebugLayers>().rays = true;
+    // Asked for in Update, sent in the next frame's PreUpdate.
+    t.app.update();
+    t.app.update();
+    let out = sent(&t);
+    assert!(
+        out.iter().any(|o| o.spotter_id == 0
+            && o.command.action
+                == CommandAction::DebugData {
+                    rays: true,
+                    intersections: false,
+                    cameras: true,
+                }),
+        "{out:?}"
+    );
+    // Unchanged layers send nothing.
+    t.app.update();
+    assert!(sent(&t).is_empty());
+}
+
+#[test]
+fn the_connection_follows_the_beholder_and_a_reconnect_asks_for_the_layers_again() {
+    let mut t = live_app();
+    let state = |t: &TestApp| *t.app.world().resource::<State<Connection>>().get();
+    assert_eq!(state(&t), Connection::Disconnected);
+    t.to_mimic.send(status(None)).unwrap();
+    t.app.update();
+    t.app.update();
+    assert_eq!(state(&t), Connection::Connected);
+    let out = sent(&t);
+    assert!(
+        out.iter()
+            .any(|o| matches!(o.command.action, CommandAction::DebugData { .. })),
+        "connecting asks for the debug layers: {out:?}"
+    );
+    // 3 s of silence (30 updates of 100 ms): disconnected, still running.
+    for _ in 0..30 {
+        t.app.update();
+    }
+    assert_eq!(state(&t), Connection::Disconnected);
+    // The beholder is back (restarted: its layers are off): asked again.
+    t.to_mimic.send(status(None)).unwrap();
+    t.app.update();
+    t.app.update();
+    assert_eq!(state(&t), Connection::Connected);
+    assert!(
+        sent(&t)
+            .iter()
+            .any(|o| matches!(o.command.action, CommandAction::DebugData { .. }))
+    );
+}
+
+#[test]
+fn a_command_shows_its_acknowledgement_or_its_failure() {
+    let mut t = live_app();
+    t.app.world_mut().write_message(SendCommand {
+        spotter_id: 0,
+        action: CommandAction::MatchModel,
+    });
+    t.app.update();
+    let out = sent(&t);
+    let id = out
+        .iter()
+        .find(|o| o.command.action == CommandAction::MatchModel)
+        .map(|o| o.command.command_id)
+        .unwrap();
+    assert_eq!(
+        t.app
+            .world()
+            .resource::<CommandLog>()
+            .last_labelled("match model")
+            .unwrap()
+            .outcome,
+        Outcome::Pending
+    );
+    t.to_mimic.send(status(Some(id))).unwrap();
+    t.app.update();
+    let log = t.app.world().resource::<CommandLog>();
+    let e = log.last_labelled("match model").unwrap();
+    assert_eq!(e.outcome, Outcome::Acked);
+    assert_eq!(e.acks, vec![(DaemonKind::Beholder, 0)]);
+
+    // The network thread could not send one: the panel says why.
+    t.app.world_mut().write_message(SendCommand {
+        spotter_id: 3,
+        action: CommandAction::EstimatePose,
+    });
+    t.app.update();
+    let id = sent(&t)
+        .iter()
+        .find(|o| o.command.action == CommandAction::EstimatePose)
+        .map(|o| o.command.command_id)
+        .unwrap();
+    t.to_mimic
+        .send(Inbound::SendFailed {
+            command_id: id,
+            reason: "no beholder at tcp://127.0.0.1:7003".into(),
+        })
+        .unwrap();
+    t.app.update();
+    let log = t.app.world().resource::<CommandLog>();
+    assert_eq!(
+        log.last_labelled("estimate pose (spotter 3)")
+            .unwrap()
+            .outcome,
+        Outcome::Failed("no beholder at tcp://127.0.0.1:7003".into())
+    );
+}
+
+/// A replay of a simulated take: it loads, plays, steps and pauses.
+#[test]
+fn a_replay_loads_plays_and_steps() {
+    use mimikry_sim::rays::{RayOptions, write_ray_recording};
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("take.mrec");
+    let truth = dir.path().join("truth.csv");
+    let rig = mimikry_geometry::Rig::load("builtin:ring6").unwrap();
+    let motion =
+        mimikry_sim::Motion::load("builtin:walk", None, mimikry_sim::MotionOptions::default())
+            .unwrap();
+    write_ray_recording(
+        &rig,
+        &motion,
+        Some(240),
+        &RayOptions::default(),
+        &rec,
+        &truth,
+    )
+    .unwrap();
+
+    let mut app = App::new();
+    app.add_plugins(MinimalPlugins)
+        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(
+            50,
+        )))
+        .add_plugins(CorePlugin {
+            config: MimicConfig::default(),
+            mode: AppMode::Replay,
+        })
+        .add_plugins(crate::replay::ReplayPlugin { path: rec.clone() });
+    // The rig's cameras come from the recording's metadata.
+    assert_eq!(
+        app.world()
+            .resource::<crate::view::SystemView>()
+            .cameras
+            .len(),
+        6
+    );
+    for _ in 0..200 {
+        app.update();
+        if app.world().resource::<crate::replay::ReplayTake>().loaded {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let take = app.world().resource::<crate::replay::ReplayTake>();
+    assert!(take.loaded && take.error.is_none(), "{:?}", take.error);
+    assert_eq!(take.frames.len(), 240);
+    assert_eq!(take.progress(), Some(1.0));
+    let (tracked, _) = crate::replay::tracked(take);
+    assert!(tracked > 200, "{tracked} tracked frames");
+
+    // The export dialog's files are exactly what `beholder replay` writes.
+    let frames: Vec<_> = take
+        .frames
+        .iter()
+        .map(|f| (f.out.clone(), f.trigger_unix_ns, f.time_s))
+        .collect();
+    let out = |name: &str| dir.path().join(name).display().to_string();
+    let paths = [out("m.csv"), out("m.c3d"), out("m.bvh")];
+    let progress = std::sync::atomic::AtomicU32::new(0);
+    let said = crate::replay::export(&frames, &paths, &progress).unwrap();
+    assert!(said.contains("m.bvh"), "{said}");
+    assert_eq!(progress.load(std::sync::atomic::Ordering::Relaxed), 1000);
+    let (b_csv, b_c3d, b_bvh) = (out("b.csv"), out("b.c3d"), out("b.bvh"));
+    beholder::offline::replay(
+        &rec,
+        std::path::Path::new(&b_csv),
+        None,
+        &beholder::BeholderConfig::default().processing,
+        mimikry_recording::ReadOptions::default(),
+        beholder::offline::Exports {
+            bvh: Some(std::path::Path::new(&b_bvh)),
+            c3d: Some(std::path::Path::new(&b_c3d)),
+        },
+    )
+    .unwrap();
+    for (a, b) in paths.iter().zip([&b_csv, &b_c3d, &b_bvh]) {
+        assert!(
+            std::fs::read(a).unwrap() == std::fs::read(b).unwrap(),
+            "{a} differs from {b}"
+        );
+    }
+    assert!(crate::replay::export(&[], &paths, &progress).is_err());
+
+    // Playing: 10 updates of 50 ms at speed 1 is 0.5 s into the take.
+    let start = app
+        .world()
+        .resource::<crate::replay::ReplayClock>()
+        .position_s;
+    for _ in 0..10 {
+        app.update();
+    }
+    let p = app
+        .world()
+        .resource::<crate::replay::ReplayClock>()
+        .position_s;
+    assert!((p - start - 0.5).abs() < 0.02, "{start} -> {p}");
+    let frame_now = |app: &App| {
+        app.world()
+            .resource::<crate::view::SystemView>()
+            .joints
+            .as_ref()
+            .map(|(f, _)| *f)
+            .unwrap()
+    };
+    let shown = frame_now(&app);
+
+    // A step pauses and shows the next frame.
+    app.world_mut()
+        .resource_scope(|world, mut clock: Mut<crate::replay::ReplayClock>| {
+            let take = world.resource::<crate::replay::ReplayTake>();
+            clock.step(take, 1);
+        });
+    app.update();
+    app.update();
+    assert_eq!(frame_now(&app), shown + 1);
+    assert!(!app.world().resource::<crate::replay::ReplayClock>().playing);
+
+    // Commands other than the debug layers need a live system.
+    app.world_mut().write_message(SendCommand {
+        spotter_id: 0,
+        action: CommandAction::MatchModel,
+    });
+    app.update();
+    let log = app.world().resource::<CommandLog>();
+    assert!(matches!(
+        log.last_labelled("match model").unwrap().outcome,
+        Outcome::Failed(_)
+    ));
+}
