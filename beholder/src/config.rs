@@ -48,7 +48,9 @@ pub struct TimingConfig {
     /// A frame is processed this long after its trigger with the rays that
     /// arrived (later rays are counted as late), milliseconds.
     pub frame_deadline_ms: f64,
-    /// A spotter silent for this long is marked offline, milliseconds.
+    /// A calibrated spotter silent for this long is marked offline,
+    /// milliseconds (36 frames at 60 Hz; one without a pose, which only
+    /// sends its Status once a second, gets at least 3 s).
     pub spotter_timeout_ms: f64,
     /// Status messages per second.
     pub status_rate_hz: f64,
@@ -60,7 +62,7 @@ impl Default for TimingConfig {
         TimingConfig {
             trigger_rate_hz: 60.0,
             frame_deadline_ms: 12.0,
-            spotter_timeout_ms: 1000.0,
+            spotter_timeout_ms: 600.0,
             status_rate_hz: 1.0,
         }
     }

@@ -435,6 +435,8 @@ struct Proc {
     frames_done: u64,
     frames_since_status: u64,
     last_status: Duration,
+    /// Send a Status at the next housekeeping (a spotter came or went).
+    status_now: bool,
     late_or_lost: u64,
     vmc: Option<Vmc>,
 }
@@ -533,6 +535,7 @@ impl Proc {
             frames_done: 0,
             frames_since_status: 0,
             last_status: Duration::ZERO,
+            status_now: false,
             late_or_lost: 0,
             vmc: Vmc::open(&cfg.streaming.vmc_target),
             cfg,
@@ -682,6 +685,7 @@ impl Proc {
                 },
             );
             self.assembler.register(id, h.calibrated);
+            self.status_now = true;
             self.update_idle();
         } else if let Some(s) = self.spotters.get_mut(&id) {
             if s.epoch != env.sender_epoch {
@@ -694,6 +698,7 @@ impl Proc {
                 s.online = true;
                 tracing::info!(spotter = id, "spotter back online");
                 self.assembler.register(id, s.calibrated);
+                self.status_now = true;
             }
         }
         if let Message::Rays(r) = &env.message {
@@ -877,11 +882,14 @@ impl Proc {
             if s.online && now.saturating_sub(s.last_seen) > limit {
                 s.online = false;
                 self.assembler.unregister(*id);
+                self.status_now = true;
                 tracing::warn!(spotter = id, name = %s.name, "spotter offline");
             }
         }
         let every = Duration::from_secs_f64(1.0 / self.cfg.timing.status_rate_hz);
-        if now.saturating_sub(self.last_status) >= every {
+        // A spotter that comes or goes is told at once, not with the next
+        // regular Status.
+        if std::mem::take(&mut self.status_now) || now.saturating_sub(self.last_status) >= every {
             let elapsed = now.saturating_sub(self.last_status).as_secs_f64().max(1e-3);
             let rate = self.frames_since_status as f64 / elapsed;
             self.last_status = now;

@@ -264,6 +264,7 @@ impl Plugin for LinkPlugin {
 /// insert [`Link::detached`] instead).
 pub fn add_link_systems(app: &mut App, disconnected_after_s: f64) {
     app.insert_resource(DisconnectAfter(disconnected_after_s))
+        .init_resource::<BeforeDisconnect>()
         .add_systems(
             PreUpdate,
             (receive, send_commands, watch_connection)
@@ -327,17 +328,38 @@ pub fn send_commands(
     }
 }
 
+/// What the mimic knew when the beholder went silent.
+#[derive(Debug, Clone, Copy, Default, Resource)]
+pub struct BeforeDisconnect {
+    /// The beholder's epoch then.
+    pub epoch: Option<u64>,
+    /// Whether it was matching or tracking.
+    pub active: bool,
+}
+
 /// A beholder that (re)appears has its debug layers off, and new spotters
-/// send no previews: ask again.
+/// send no previews: ask again. A restarted beholder (a new epoch) that was
+/// matching or tracking is asked to match again, so capture goes on
+/// without anyone pressing a button.
 pub fn resend_settings(
     layers: Res<DebugLayers>,
     panel: Option<Res<crate::panel::PanelState>>,
+    view: Res<SystemView>,
+    mut before: ResMut<BeforeDisconnect>,
     mut send: MessageWriter<SendCommand>,
 ) {
     send.write(SendCommand {
         spotter_id: 0,
         action: layers.command(),
     });
+    if before.active && before.epoch.is_some() && view.beholder_epoch != before.epoch {
+        tracing::info!("the beholder restarted while capturing: matching again");
+        send.write(SendCommand {
+            spotter_id: 0,
+            action: mimikry_protocol::CommandAction::MatchModel,
+        });
+    }
+    *before = BeforeDisconnect::default();
     if let Some(p) = panel
         && p.image_mode != mimikry_protocol::ImageMode::Off
     {
@@ -355,6 +377,7 @@ pub fn watch_connection(
     view: Res<SystemView>,
     state: Res<State<Connection>>,
     mut next: ResMut<NextState<Connection>>,
+    mut before: ResMut<BeforeDisconnect>,
 ) {
     let now = time.elapsed_secs_f64();
     let connected = view.last_message_s.is_some_and(|t| now - t <= after.0);
@@ -365,6 +388,12 @@ pub fn watch_connection(
     };
     if *state.get() != want {
         tracing::info!(state = ?want, "beholder connection");
+        if want == Connection::Disconnected {
+            *before = BeforeDisconnect {
+                epoch: view.beholder_epoch,
+                active: view.tracking_state() != mimikry_protocol::TrackingState::Idle,
+            };
+        }
         next.set(want);
     }
 }

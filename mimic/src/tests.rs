@@ -58,11 +58,15 @@ fn live_app() -> TestApp {
 }
 
 fn message(spotter_id: u16, message: Message) -> Inbound {
+    message_of_epoch(spotter_id, 1, message)
+}
+
+fn message_of_epoch(spotter_id: u16, sender_epoch: u64, message: Message) -> Inbound {
     Inbound::Message {
         envelope: Box::new(Envelope {
             spotter_id,
             frame: 7,
-            sender_epoch: 1,
+            sender_epoch,
             sent_unix_ns: 0,
             message,
         }),
@@ -214,6 +218,44 @@ fn the_connection_follows_the_beholder_and_a_reconnect_asks_for_the_layers_again
             .iter()
             .any(|o| matches!(o.command.action, CommandAction::DebugData { .. }))
     );
+}
+
+#[test]
+fn a_restarted_beholder_is_asked_to_match_again_a_reconnected_one_is_not() {
+    let mut t = live_app();
+    let match_sent = |t: &TestApp| {
+        sent(t)
+            .iter()
+            .any(|o| o.command.action == CommandAction::MatchModel)
+    };
+    t.to_mimic
+        .send(joints(TrackingState::Tracking, 99))
+        .unwrap();
+    t.app.update();
+    t.app.update();
+    assert!(!match_sent(&t), "first connection: nothing to restart");
+    // The network was away, the same beholder (epoch 1) is still tracking.
+    for _ in 0..30 {
+        t.app.update();
+    }
+    t.to_mimic
+        .send(joints(TrackingState::Tracking, 99))
+        .unwrap();
+    t.app.update();
+    t.app.update();
+    assert!(!match_sent(&t), "the same beholder keeps its tracking");
+    // It was killed and restarted: a new epoch, and it has forgotten the model.
+    for _ in 0..30 {
+        t.app.update();
+    }
+    if let Inbound::Message { envelope, .. } = status(None) {
+        t.to_mimic
+            .send(message_of_epoch(0, 2, envelope.message))
+            .unwrap();
+    }
+    t.app.update();
+    t.app.update();
+    assert!(match_sent(&t), "a restarted beholder matches again");
 }
 
 #[test]

@@ -207,6 +207,8 @@ pub struct SystemView {
     pub keep_s: f64,
     /// Previews that did not decode.
     pub bad_previews: u64,
+    /// The beholder's start-up epoch (changes when it restarts).
+    pub beholder_epoch: Option<u64>,
 }
 
 impl Default for SystemView {
@@ -221,6 +223,7 @@ impl Default for SystemView {
             last_message_s: None,
             keep_s: 10.0,
             bad_previews: 0,
+            beholder_epoch: None,
         }
     }
 }
@@ -238,10 +241,12 @@ impl SystemView {
                     spotter_id,
                     frame,
                     message,
+                    sender_epoch,
                     ..
                 } = *envelope;
                 match message {
                     Message::Joints(j) => {
+                        self.beholder_epoch = Some(sender_epoch);
                         let latency_ms =
                             received_unix_ns.saturating_sub(j.trigger_unix_ns) as f64 * 1e-6;
                         // A replay's frames are old; only live latency is plotted.
@@ -277,6 +282,7 @@ impl SystemView {
                         });
                         match st.daemon {
                             DaemonKind::Beholder => {
+                                self.beholder_epoch = Some(sender_epoch);
                                 History::push(
                                     &mut self.history.frame_rate_hz,
                                     now_s,

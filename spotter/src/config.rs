@@ -90,7 +90,8 @@ pub struct SpotterConfig {
     pub id: u16,
     /// Human-readable name (sent in Hello).
     pub name: String,
-    /// `v4l2:/dev/videoN`, `sim:` (or `sim:CAMERA`), `file:FRAMES.mrec|DIR|GLOB`.
+    /// `v4l2:/dev/videoN`, `sim:` (or `sim:CAMERA`), `sim-rays:` (or
+    /// `sim-rays:CAMERA`), `file:FRAMES.mrec|DIR|GLOB`.
     pub source: String,
     /// ROS camera_info YAML; empty: the source's own (only `sim:` has one).
     pub intrinsics: PathBuf,
@@ -176,7 +177,7 @@ impl SpotterConfig {
         format!(
             "# Mimikry spotter configuration. Every key is optional; these are the defaults.\n\
              # Units: pixels (_px, detect.*_area_px), millimetres (_mm), microseconds (_us).\n\
-             # source: v4l2:/dev/videoN | sim: | sim:CAMERA | file:FRAMES.mrec | file:DIR | file:GLOB\n\
+             # source: v4l2:/dev/videoN | sim: | sim:CAMERA | sim-rays: | sim-rays:CAMERA | file:FRAMES.mrec | file:DIR | file:GLOB\n\
              # leds.kind: bright-pi | none. v4l2.pixel_format: GREY | YUYV | NV12 | YU12.\n\
              # Optional keys not shown: leds.dim (0..=50), leds.gain (0..=15), v4l2.exposure_us.\n\n{body}"
         )

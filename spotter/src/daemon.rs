@@ -517,6 +517,22 @@ impl Daemon {
             lighting: self.machine.state().lighting(),
         };
         let captured_unix_ns = unix_ns();
+        // The ray-level virtual studio knows its blobs without a frame.
+        if let Some(found) = self.source.detections(&request) {
+            match found {
+                Ok(blobs) => {
+                    self.counters.frames += 1;
+                    self.counters.frames_since_status += 1;
+                    self.send_rays(frame, captured_unix_ns, &blobs);
+                }
+                Err(e) => {
+                    self.counters.capture_errors += 1;
+                    tracing::error!(error = %e, "capture failed");
+                    self.machine.set_message(e.to_string());
+                }
+            }
+            return;
+        }
         let captured = match self.source.capture(&request) {
             Ok(c) => c,
             Err(e) => {
@@ -541,17 +557,13 @@ impl Daemon {
             },
             &cfg,
         ) {
-            Ok(b) => b,
+            // A copy (a dozen blobs) frees the detector's buffers for the send.
+            Ok(b) => b.to_vec(),
             Err(e) => {
                 self.counters.capture_errors += 1;
                 tracing::error!(error = %e, "frame unusable");
                 return;
             }
-        };
-        self.counters.blobs_since_status += blobs.len() as u64;
-        let rays = match &self.camera {
-            Some(camera) => mimikry_detection::rays(camera, blobs),
-            None => Vec::new(),
         };
         // The preview and the recording need the frame after the source is
         // free again: copy it only when one of them is on.
@@ -561,24 +573,9 @@ impl Daemon {
         });
         let want_preview = preview.mode != mimikry_protocol::ImageMode::Off && due;
         let data = (want_preview || self.recording.is_some()).then(|| data.to_vec());
-        if self.camera.is_none() {
+        let Some(blob_px) = self.send_rays(frame, captured_unix_ns, &blobs) else {
             return;
-        }
-        tracing::trace!(frame, rays = rays.len(), "rays");
-        let blob_px: Vec<[f32; 2]> = rays.iter().map(|r| r.distorted_px).collect();
-        let env = Envelope {
-            spotter_id: self.cfg.id,
-            frame,
-            sender_epoch: self.epoch,
-            sent_unix_ns: unix_ns(),
-            message: Message::Rays(Rays {
-                captured_unix_ns,
-                rays,
-            }),
         };
-        if self.send(&env) {
-            self.counters.rays_sent += 1;
-        }
         let Some(data) = data else {
             return;
         };
@@ -610,6 +607,35 @@ impl Daemon {
                 Err(e) => tracing::warn!(error = %e, "preview failed"),
             }
         }
+    }
+
+    /// Sends the rays of `blobs` (when the spotter has a pose) and returns
+    /// the blob centres for the preview.
+    fn send_rays(
+        &mut self,
+        frame: u64,
+        captured_unix_ns: u64,
+        blobs: &[mimikry_detection::Blob],
+    ) -> Option<Vec<[f32; 2]>> {
+        self.counters.blobs_since_status += blobs.len() as u64;
+        let camera = self.camera.as_ref()?;
+        let rays = mimikry_detection::rays(camera, blobs);
+        tracing::trace!(frame, rays = rays.len(), "rays");
+        let blob_px: Vec<[f32; 2]> = rays.iter().map(|r| r.distorted_px).collect();
+        let env = Envelope {
+            spotter_id: self.cfg.id,
+            frame,
+            sender_epoch: self.epoch,
+            sent_unix_ns: unix_ns(),
+            message: Message::Rays(Rays {
+                captured_unix_ns,
+                rays,
+            }),
+        };
+        if self.send(&env) {
+            self.counters.rays_sent += 1;
+        }
+        Some(blob_px)
     }
 
     fn send(&mut self, env: &Envelope) -> bool {

@@ -41,7 +41,8 @@ enum Command {
         /// The camera's intrinsics (ROS camera_info YAML), overriding the config.
         #[arg(long)]
         intrinsics: Option<PathBuf>,
-        /// Frame source, overriding the config: v4l2:/dev/videoN, sim:[CAMERA], file:PATH.
+        /// Frame source, overriding the config: v4l2:/dev/videoN, sim:[CAMERA],
+        /// sim-rays:[CAMERA], file:PATH.
         #[arg(long)]
         source: Option<String>,
         /// Spotter id, overriding the config (1..=65535).

@@ -77,6 +77,15 @@ pub trait FrameSource: Send {
     fn size(&self) -> (u32, u32);
     /// Captures one frame.
     fn capture(&mut self, request: &CaptureRequest) -> Result<Captured<'_>, SourceError>;
+    /// The blobs of the frame `request` asks for, without a frame: only the
+    /// ray-level virtual studio (`sim-rays:`) knows them; every other source
+    /// returns `None` and is captured and detected.
+    fn detections(
+        &mut self,
+        _request: &CaptureRequest,
+    ) -> Option<Result<Vec<mimikry_detection::Blob>, SourceError>> {
+        None
+    }
     /// Intrinsics the source knows by itself (the virtual camera's), if any.
     fn known_intrinsics(&self) -> Option<Intrinsics> {
         None
@@ -111,6 +120,12 @@ pub struct SimSettings {
     /// Start the take again (with its T-pose) after its last frame, so a
     /// live studio always comes back to a T-pose to match.
     pub loop_motion: bool,
+    /// Ray level: the markers' pixels come from the simulation, not from a
+    /// rendered frame (`sim-rays:`; the floor target is still rendered for
+    /// the pose).
+    pub rays_only: bool,
+    /// Blob-centre noise of the ray level, pixels (standard deviation).
+    pub noise_px: f64,
 }
 
 impl Default for SimSettings {
@@ -126,6 +141,8 @@ impl Default for SimSettings {
             seed: 1,
             sensor_noise: 2.0,
             loop_motion: true,
+            rays_only: false,
+            noise_px: 0.2,
         }
     }
 }
@@ -204,8 +221,15 @@ impl SimSource {
 impl FrameSource for SimSource {
     fn describe(&self) -> String {
         format!(
-            "sim: camera {} of {}, motion {}",
-            self.settings.camera, self.settings.rig, self.settings.motion
+            "{} camera {} of {}, motion {}",
+            if self.settings.rays_only {
+                "sim-rays:"
+            } else {
+                "sim:"
+            },
+            self.settings.camera,
+            self.settings.rig,
+            self.settings.motion
         )
     }
 
@@ -271,6 +295,42 @@ impl FrameSource for SimSource {
             height: image.height,
             data: &image.data,
         })
+    }
+
+    fn detections(
+        &mut self,
+        request: &CaptureRequest,
+    ) -> Option<Result<Vec<mimikry_detection::Blob>, SourceError>> {
+        if !self.settings.rays_only || request.lighting == Lighting::White {
+            return None;
+        }
+        let markers = self
+            .motion
+            .markers_at_frame(self.motion_frame(request.frame));
+        let body = Body::from_markers(&markers);
+        let mut rng = rng_for(self.settings.seed, request.frame, self.camera_index);
+        let options = mimikry_sim::rays::RayOptions {
+            noise_px: self.settings.noise_px,
+            seed: self.settings.seed,
+            ..Default::default()
+        };
+        Some(
+            mimikry_sim::rays::detect(&self.camera, &markers, &body, &options, &mut rng)
+                .map(|found| {
+                    found
+                        .iter()
+                        .map(|d| mimikry_detection::Blob {
+                            centre: d.distorted_px,
+                            area_px: (std::f64::consts::PI * d.radius_px * d.radius_px).max(1.0)
+                                as u32,
+                            mean_intensity: 255.0,
+                        })
+                        .collect()
+                })
+                .map_err(|e| SourceError::Sim {
+                    reason: e.to_string(),
+                }),
+        )
     }
 
     fn known_intrinsics(&self) -> Option<Intrinsics> {
@@ -523,6 +583,17 @@ pub fn open_source(
 ) -> Result<Box<dyn FrameSource>, SourceError> {
     if let Some(device) = spec.strip_prefix("v4l2:") {
         Ok(Box::new(crate::v4l2::V4l2Source::open(device, v4l2)?))
+    } else if let Some(camera) = spec.strip_prefix("sim-rays:") {
+        let camera = if camera.is_empty() {
+            sim.camera.clone()
+        } else {
+            camera.to_string()
+        };
+        Ok(Box::new(SimSource::new(&SimSettings {
+            camera,
+            rays_only: true,
+            ..sim.clone()
+        })?))
     } else if spec == "sim:" || spec == "sim" {
         Ok(Box::new(SimSource::new(sim)?))
     } else if let Some(camera) = spec.strip_prefix("sim:") {

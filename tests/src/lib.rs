@@ -121,3 +121,272 @@ impl Drop for GroupKillOnDrop {
         self.0.wait().ok();
     }
 }
+
+/// A live studio on loopback for the system tests: `beholder run` and one
+/// ray-level simulated spotter process (`--source sim-rays:`) per camera of
+/// `builtin:ringN`, every process the real binary, all killed when dropped.
+pub struct Studio {
+    /// Configs, logs and the spotters' pose files.
+    pub dir: tempfile::TempDir,
+    /// First of the beholder's four ports.
+    pub base: u16,
+    /// Cameras.
+    pub cameras: u16,
+    /// The beholder.
+    pub beholder: Option<KillOnDrop>,
+    /// Spotter `i` is `spotters[i - 1]`.
+    pub spotters: Vec<Option<KillOnDrop>>,
+    /// Subscribed to everything the beholder publishes.
+    pub output: zmq::Socket,
+    _ctx: zmq::Context,
+}
+
+impl std::fmt::Debug for Studio {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Studio")
+            .field("dir", &self.dir.path())
+            .field("base", &self.base)
+            .field("cameras", &self.cameras)
+            .finish_non_exhaustive()
+    }
+}
+
+/// A message of the beholder's output with its receive time.
+#[derive(Debug)]
+pub struct Received {
+    /// The message.
+    pub envelope: mimikry_protocol::Envelope,
+    /// Wall clock at receipt, nanoseconds since the Unix epoch.
+    pub received_unix_ns: u64,
+}
+
+/// Nanoseconds since the Unix epoch.
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+impl Studio {
+    /// Writes the configs (`extra_beholder` is appended to the beholder's)
+    /// and starts the beholder and every spotter.
+    pub fn start(base: u16, cameras: u16, rate_hz: f64, extra_beholder: &str) -> Studio {
+        let dir = tempfile::tempdir().expect("a temporary directory");
+        let port = |i: u16| format!("tcp://127.0.0.1:{}", base + i);
+        std::fs::write(
+            dir.path().join("beholder.toml"),
+            format!(
+                "[network]\nspotters_bind = \"{}\"\ncommands_bind = \"{}\"\ncontrol_bind = \"{}\"\n\
+                 output_bind = \"{}\"\n[timing]\ntrigger_rate_hz = {rate_hz}\n{extra_beholder}",
+                port(0),
+                port(1),
+                port(2),
+                port(3)
+            ),
+        )
+        .expect("beholder config");
+        std::fs::write(
+            dir.path().join("spotter.toml"),
+            format!(
+                "source = \"sim-rays:\"\n[network]\nrays_connect = \"{}\"\ncommands_connect = \"{}\"\n\
+                 [leds]\nkind = \"none\"\n[sim]\nrig = \"builtin:ring{cameras}\"\nmotion = \"builtin:walk\"\n\
+                 fps = {rate_hz}\ntpose_frames = {}\n",
+                port(0),
+                port(1),
+                (rate_hz * 3.0) as u32
+            ),
+        )
+        .expect("spotter config");
+        let ctx = zmq::Context::new();
+        let output = ctx.socket(zmq::SUB).expect("a SUB socket");
+        output.set_subscribe(b"").expect("subscribe");
+        output.set_rcvhwm(100_000).expect("high-water mark");
+        output.connect(&port(3)).expect("connect");
+        let mut s = Studio {
+            dir,
+            base,
+            cameras,
+            beholder: None,
+            spotters: (0..cameras).map(|_| None).collect(),
+            output,
+            _ctx: ctx,
+        };
+        s.start_beholder(&[]);
+        for i in 1..=cameras {
+            s.start_spotter(i, false);
+        }
+        s
+    }
+
+    /// The endpoint of the beholder's port `i` (0 spotters, 1 commands, 2
+    /// control, 3 output).
+    pub fn port(&self, i: u16) -> String {
+        format!("tcp://127.0.0.1:{}", self.base + i)
+    }
+
+    /// Starts (or restarts) the beholder with extra arguments.
+    pub fn start_beholder(&mut self, extra: &[&str]) {
+        let log = std::fs::File::create(self.dir.path().join("beholder.log")).expect("a log");
+        let child = std::process::Command::new(binary("beholder"))
+            .current_dir(self.dir.path())
+            .args(["run", "--config", "beholder.toml"])
+            .args(extra)
+            .stdout(std::process::Stdio::null())
+            .stderr(log)
+            .spawn()
+            .expect("beholder starts");
+        self.beholder = Some(KillOnDrop::new(child));
+    }
+
+    /// Starts (or restarts) spotter `i` (`cam{i}`), with its saved pose if
+    /// `with_pose`.
+    pub fn start_spotter(&mut self, i: u16, with_pose: bool) {
+        let log =
+            std::fs::File::create(self.dir.path().join(format!("spotter{i}.log"))).expect("a log");
+        let mut c = std::process::Command::new(binary("spotter"));
+        c.current_dir(self.dir.path())
+            .args(["run", "--config", "spotter.toml", "--id", &i.to_string()])
+            .args(["--name", &format!("cam{i}")]);
+        if with_pose {
+            c.args(["--pose", &format!("cam{i}.pose.toml")]);
+        }
+        let child = c
+            .stdout(std::process::Stdio::null())
+            .stderr(log)
+            .spawn()
+            .expect("spotter starts");
+        self.spotters[usize::from(i) - 1] = Some(KillOnDrop::new(child));
+    }
+
+    /// Resident memory of the beholder and every spotter, kibibytes
+    /// (`/proc/PID/status`), by name.
+    pub fn resident_kib(&mut self) -> Vec<(String, u64)> {
+        let mut out = Vec::new();
+        let mut named: Vec<(String, &mut Option<KillOnDrop>)> =
+            vec![("beholder".into(), &mut self.beholder)];
+        for (i, s) in self.spotters.iter_mut().enumerate() {
+            named.push((format!("spotter{}", i + 1), s));
+        }
+        for (name, p) in named {
+            let Some(p) = p.as_mut() else { continue };
+            let status = std::fs::read_to_string(format!("/proc/{}/status", p.child().id()))
+                .unwrap_or_default();
+            let kib = status
+                .lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+                .unwrap_or(0);
+            out.push((name, kib));
+        }
+        out
+    }
+
+    /// Kills a process with SIGKILL (no chance to clean up) and reaps it.
+    pub fn kill(process: &mut Option<KillOnDrop>) {
+        if let Some(mut p) = process.take() {
+            let mut child = p.take();
+            child.kill().ok();
+            child.wait().ok();
+        }
+    }
+
+    /// The next output message within `timeout`, if it decodes.
+    pub fn next(&self, timeout: std::time::Duration) -> Option<Received> {
+        let ms = timeout.as_millis().max(1) as i64;
+        if self.output.poll(zmq::POLLIN, ms).ok()? == 0 {
+            return None;
+        }
+        let bytes = self.output.recv_bytes(0).ok()?;
+        let received_unix_ns = unix_ns();
+        let envelope =
+            mimikry_protocol::decode(&bytes, &mimikry_protocol::DecodeLimits::default()).ok()?;
+        Some(Received {
+            envelope,
+            received_unix_ns,
+        })
+    }
+
+    /// Reads the output until `done` says so; panics naming `what` after
+    /// `timeout`. Returns how long it took.
+    pub fn wait_for(
+        &self,
+        what: &str,
+        timeout: std::time::Duration,
+        mut done: impl FnMut(&Received) -> bool,
+    ) -> std::time::Duration {
+        let start = std::time::Instant::now();
+        loop {
+            let left = timeout.saturating_sub(start.elapsed());
+            assert!(
+                !left.is_zero(),
+                "{what}: not within {timeout:?} (logs in {})",
+                self.dir.path().display()
+            );
+            if let Some(r) = self.next(left.min(std::time::Duration::from_millis(100)))
+                && done(&r)
+            {
+                return start.elapsed();
+            }
+        }
+    }
+
+    /// Sends a command through the control socket and returns who acknowledged it.
+    pub fn send(&self, action: mimikry_protocol::CommandAction) -> Vec<beholder::send::Ack> {
+        beholder::send::send_command(
+            &self.port(2),
+            &self.port(3),
+            0,
+            action,
+            std::time::Duration::from_millis(1500),
+        )
+        .unwrap_or_else(|e| panic!("command: {e:#}"))
+    }
+
+    /// Every spotter registered, poses estimated from the rendered floor
+    /// target, the model matched: the studio is tracking.
+    pub fn calibrate_and_track(&self) {
+        use mimikry_protocol::{CommandAction, DaemonKind, Message, TrackingState};
+        let n = usize::from(self.cameras);
+        let mut seen = std::collections::BTreeSet::new();
+        self.wait_for(
+            "every spotter's Status",
+            std::time::Duration::from_secs(60),
+            |r| {
+                if let Message::Status(s) = &r.envelope.message
+                    && s.daemon == DaemonKind::Spotter
+                {
+                    seen.insert(r.envelope.spotter_id);
+                }
+                seen.len() >= n
+            },
+        );
+        self.send(CommandAction::EstimatePose);
+        let mut calibrated = std::collections::BTreeSet::new();
+        self.wait_for(
+            "every spotter calibrated",
+            std::time::Duration::from_secs(120),
+            |r| {
+                if let Message::Status(s) = &r.envelope.message
+                    && s.daemon == DaemonKind::Spotter
+                    && s.calibrated
+                {
+                    calibrated.insert(r.envelope.spotter_id);
+                }
+                calibrated.len() >= n
+            },
+        );
+        self.send(CommandAction::MatchModel);
+        self.wait_for("tracking", std::time::Duration::from_secs(60), |r| {
+            matches!(&r.envelope.message, Message::Joints(j) if j.state == TrackingState::Tracking)
+        });
+    }
+}
+
+/// A named counter of a Status.
+pub fn counter(status: &mimikry_protocol::Status, name: &str) -> Option<u64> {
+    status
+        .counters
+        .iter()
+        .find(|c| c.name == name)
+        .map(|c| c.value)
+}

@@ -185,20 +185,21 @@ impl Rig {
 /// mild distortion typical of the lens), evenly spaced on a circle of 3 m
 /// radius around [`STUDIO_CENTRE_M`], 2.2 m high, looking at the centre 1 m
 /// above the floor. Principal points differ a little per camera, as real ones do.
+/// `ringN` with any N from 3 to 32 is the same ring with N cameras (the
+/// large studios of the latency tests).
 pub fn builtin_rig(name: &str) -> Result<Rig, GeometryError> {
-    let count = match name {
-        "ring4" => 4,
-        "ring6" => 6,
-        "ring8" => 8,
-        _ => {
-            return Err(GeometryError::Rig {
-                source_name: format!("builtin:{name}"),
-                reason: format!(
-                    "no such built-in rig (known: {})",
-                    BUILTIN_RIGS.map(|r| format!("builtin:{r}")).join(", ")
-                ),
-            });
-        }
+    let count = name
+        .strip_prefix("ring")
+        .and_then(|n| n.parse::<u32>().ok())
+        .filter(|n| (3..=32).contains(n));
+    let Some(count) = count else {
+        return Err(GeometryError::Rig {
+            source_name: format!("builtin:{name}"),
+            reason: format!(
+                "no such built-in rig (known: {}, or ringN for 3..32 cameras)",
+                BUILTIN_RIGS.map(|r| format!("builtin:{r}")).join(", ")
+            ),
+        });
     };
     ring_rig(&format!("builtin:{name}"), count)
 }

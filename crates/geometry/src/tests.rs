@@ -240,8 +240,16 @@ fn rig_errors_name_the_key() {
         assert!(err.contains("r.toml"), "{err:?} should name the file");
         assert!(!err.contains('\n'), "one line: {err:?}");
     }
-    let err = Rig::load("builtin:ring5").unwrap_err().to_string();
-    assert!(err.contains("builtin:ring6"), "{err}");
+    for bad in [
+        "builtin:ring2",
+        "builtin:ring33",
+        "builtin:square6",
+        "builtin:ring",
+    ] {
+        let err = Rig::load(bad).unwrap_err().to_string();
+        assert!(err.contains("builtin:ring6") && err.contains(bad), "{err}");
+    }
+    assert_eq!(Rig::load("builtin:ring16").unwrap().cameras().len(), 16);
     let err = Rig::load("/nonexistent/rig.toml").unwrap_err().to_string();
     assert!(err.starts_with("rig /nonexistent/rig.toml: "), "{err}");
 }

@@ -96,6 +96,23 @@ impl Processor {
         self.tracker.as_ref().map(|t| &t.skeleton)
     }
 
+    /// Re-acquires the labels from `three` with the learned skeleton;
+    /// returns which joints it measured.
+    fn reacquire(&mut self, three: &[Point3<f64>]) -> Option<[bool; 13]> {
+        let tolerance = self.config.tracking.segment_tolerance_m;
+        let t = self.tracker.as_mut()?;
+        let pose = tracking::reacquire(three, &t.skeleton, tolerance)?;
+        t.resume(pose);
+        let mut measured = [false; 13];
+        for j in 0..13 {
+            if let Some(p) = pose[j] {
+                self.last[j] = Some(p);
+                measured[j] = true;
+            }
+        }
+        Some(measured)
+    }
+
     /// Processes one assembled frame.
     pub fn process(&mut self, frame: u64, rays: &[RayObs]) -> FrameOutput {
         let intersections = intersect::intersect(rays, &self.config.intersect, self.method);
@@ -148,24 +165,20 @@ impl Processor {
                         }
                     }
                     if step.lost {
-                        self.state = TrackingState::Lost;
+                        // Labels that went wrong are put right from this
+                        // frame's points with the learned skeleton where it
+                        // can be done at once, so tracking has no gap.
+                        match self.reacquire(&three) {
+                            Some(m) => measured = m,
+                            None => self.state = TrackingState::Lost,
+                        }
                     }
                 }
             }
             TrackingState::Lost => {
                 let tolerance = self.config.tracking.segment_tolerance_m;
-                let found = self
-                    .tracker
-                    .as_ref()
-                    .and_then(|t| tracking::reacquire(&three, &t.skeleton, tolerance));
-                if let (Some(pose), Some(t)) = (found, &mut self.tracker) {
-                    t.resume(pose);
-                    for j in 0..13 {
-                        if let Some(p) = pose[j] {
-                            self.last[j] = Some(p);
-                            measured[j] = true;
-                        }
-                    }
+                if let Some(m) = self.reacquire(&three) {
+                    measured = m;
                     self.state = TrackingState::Tracking;
                 } else if let (Ok(ids), Some(t)) = (
                     matching::match_tpose(&three, &self.config.matching),

@@ -1,0 +1,368 @@
+//! Faults, each asserted, on a live studio of six ray-level spotters at
+//! 60 Hz (every process the real binary): a spotter killed and restarted,
+//! the beholder killed and restarted, garbage on the beholder's sockets, a
+//! recording cut by `kill -9`.
+
+use std::time::{Duration, Instant};
+
+use mimikry_protocol::{
+    CommandAction, DaemonKind, Envelope, Message, MessageKind, RecordingKind, TrackingState, encode,
+};
+use mimikry_sim::{Motion, MotionOptions};
+use mimikry_system_tests::{Studio, counter};
+
+/// The tests measure timing: one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+const RATE_HZ: f64 = 60.0;
+
+fn score() -> mimikry_demo::Score {
+    let motion = Motion::load(
+        "builtin:walk",
+        None,
+        MotionOptions {
+            fps: RATE_HZ,
+            tpose_frames: (RATE_HZ * 3.0) as u32,
+            ..MotionOptions::default()
+        },
+    )
+    .expect("the walk");
+    mimikry_demo::Score::new(motion, 30)
+}
+
+/// Watches the joints for `window`: every frame number must follow the
+/// last (no gap) and, if `strict`, be tracked; returns the frames seen and
+/// how many were tracked.
+fn watch_frames(
+    studio: &Studio,
+    window: Duration,
+    score: &mut mimikry_demo::Score,
+    strict: bool,
+) -> (u64, u64) {
+    let start = Instant::now();
+    let mut last: Option<u64> = None;
+    let (mut frames, mut tracked) = (0, 0);
+    while start.elapsed() < window {
+        let Some(r) = studio.next(Duration::from_millis(100)) else {
+            continue;
+        };
+        if let Message::Joints(j) = &r.envelope.message {
+            let f = r.envelope.frame;
+            if let Some(l) = last {
+                assert_eq!(f, l + 1, "frame {} follows frame {l}", f);
+            }
+            last = Some(f);
+            frames += 1;
+            tracked += u64::from(j.state == TrackingState::Tracking);
+            if strict && j.state != TrackingState::Tracking {
+                let missing: Vec<&str> = j
+                    .joints
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, s)| !s.measured)
+                    .map(|(i, _)| mimikry_protocol::JOINT_NAMES[i])
+                    .collect();
+                panic!(
+                    "frame {f} not tracked ({:?}); unmeasured: {missing:?}",
+                    j.state
+                );
+            }
+            score.add(f, j);
+        }
+    }
+    (frames, tracked)
+}
+
+/// [`watch_frames`], strict.
+fn watch_tracking(studio: &Studio, window: Duration, score: &mut mimikry_demo::Score) -> u64 {
+    watch_frames(studio, window, score, true).0
+}
+
+/// The beholder's next Status with `spotter_{id}_online` = `online`.
+fn spotter_online(r: &mimikry_system_tests::Received, id: u16, online: u64) -> bool {
+    matches!(&r.envelope.message, Message::Status(s)
+        if s.daemon == DaemonKind::Beholder
+            && counter(s, &format!("spotter_{id}_online")) == Some(online))
+}
+
+#[test]
+fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let mut studio = Studio::start(17280, 6, RATE_HZ, "");
+    studio.calibrate_and_track();
+    studio.send(CommandAction::DebugData {
+        rays: true,
+        intersections: false,
+        cameras: false,
+    });
+    let mut before = score();
+    watch_tracking(&studio, Duration::from_secs(2), &mut before);
+
+    Studio::kill(&mut studio.spotters[2]);
+    let offline = studio.wait_for("spotter 3 offline", Duration::from_secs(3), |r| {
+        spotter_online(r, 3, 0)
+    });
+    println!(
+        "spotter 3 marked offline {:.0} ms after kill -9",
+        offline.as_secs_f64() * 1e3
+    );
+    assert!(
+        offline <= Duration::from_millis(1000),
+        "offline after {offline:?}"
+    );
+    // Five cameras: every frame is still published. With a 120 degree hole
+    // in the ring the legs are seen by two cameras at most and their labels
+    // can go wrong (issue 7's note has the numbers): measured, not asserted.
+    let mut five = score();
+    let (frames, tracked) = watch_frames(&studio, Duration::from_secs(3), &mut five, false);
+    let s5 = five.summary();
+    println!(
+        "five spotters: {frames} frames in 3 s, {tracked} tracked, labels right in {:.1} %",
+        s5.labels_right * 100.0
+    );
+    assert!(frames > 150, "{frames} frames in 3 s with five spotters");
+
+    let restarted = Instant::now();
+    studio.start_spotter(3, true);
+    studio.wait_for("rays of the restarted spotter 3", Duration::from_secs(2), |r| {
+        matches!(&r.envelope.message, Message::Debug(d) if d.rays.iter().any(|x| x.spotter_id == 3))
+    });
+    println!(
+        "restarted spotter 3 contributes rays after {:.0} ms",
+        restarted.elapsed().as_secs_f64() * 1e3
+    );
+    // Six again: the labels are put right (the second opinion twice a
+    // second) and stay right.
+    studio.wait_for(
+        "tracking with six",
+        Duration::from_secs(10),
+        |r| matches!(&r.envelope.message, Message::Joints(j) if j.state == TrackingState::Tracking),
+    );
+    std::thread::sleep(Duration::from_secs(1));
+    while studio.next(Duration::ZERO).is_some() {}
+    let mut six = score();
+    watch_tracking(&studio, Duration::from_secs(3), &mut six);
+    let s = six.summary();
+    println!(
+        "six again: labels right {:.2} %, RMS {:.2} mm",
+        s.labels_right * 100.0,
+        s.rms_mm
+    );
+    assert!(
+        s.labels_right >= 0.999,
+        "labels right {:.2} %",
+        s.labels_right * 100.0
+    );
+    assert!(s.rms_mm <= 1.5, "RMS {:.2} mm", s.rms_mm);
+}
+
+#[test]
+fn a_killed_and_restarted_beholder_finds_its_spotters_again() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let mut studio = Studio::start(17290, 6, RATE_HZ, "");
+    studio.calibrate_and_track();
+    Studio::kill(&mut studio.beholder);
+    std::thread::sleep(Duration::from_millis(500));
+    let restarted = Instant::now();
+    // As a supervisor (systemd, the demo) restarts it: matching at once.
+    studio.start_beholder(&["--match-on-start"]);
+    let back = studio.wait_for("all six spotters back", Duration::from_secs(3), |r| {
+        matches!(&r.envelope.message, Message::Status(s)
+            if s.daemon == DaemonKind::Beholder && counter(s, "spotters_online") == Some(6))
+    });
+    println!(
+        "all spotters back {:.0} ms after the beholder restarted",
+        back.as_secs_f64() * 1e3
+    );
+    // Nothing else was restarted and nothing crashed.
+    for (i, s) in studio.spotters.iter_mut().enumerate() {
+        let s = s.as_mut().expect("running");
+        assert!(
+            s.child().try_wait().expect("status").is_none(),
+            "spotter {} exited",
+            i + 1
+        );
+    }
+    // A new beholder knows no model: tracking again means it matched again
+    // (the simulated take restarts with the trigger numbers, in its T-pose).
+    studio.wait_for(
+        "tracking again",
+        Duration::from_secs(40),
+        |r| matches!(&r.envelope.message, Message::Joints(j) if j.state == TrackingState::Tracking),
+    );
+    println!(
+        "tracking again {:.1} s after the restart",
+        restarted.elapsed().as_secs_f64()
+    );
+}
+
+#[test]
+fn garbage_on_the_beholders_sockets_is_counted_and_tracking_goes_on() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let studio = Studio::start(17300, 6, RATE_HZ, "");
+    studio.calibrate_and_track();
+    let bad_before = bad_messages(&studio);
+    let ctx = zmq::Context::new();
+    let pushers: Vec<zmq::Socket> = [0u16, 2]
+        .iter()
+        .map(|i| {
+            let s = ctx.socket(zmq::PUSH).expect("PUSH");
+            s.set_sndhwm(100_000).expect("hwm");
+            s.connect(&studio.port(*i)).expect("connect");
+            s
+        })
+        .collect();
+    // Every kind of bad: random bytes, a truncated header, a payload size
+    // far beyond the limit, a valid message from spotter id 0, a Trigger
+    // where only spotters' messages belong.
+    let valid = encode(&Envelope {
+        spotter_id: 0,
+        frame: 1,
+        sender_epoch: 1,
+        sent_unix_ns: 0,
+        message: Message::Rays(mimikry_protocol::Rays {
+            captured_unix_ns: 0,
+            rays: Vec::new(),
+        }),
+    })
+    .expect("encodes");
+    let mut oversized = valid.clone();
+    oversized[28..32].copy_from_slice(&u32::MAX.to_le_bytes());
+    let trigger = encode(&Envelope {
+        spotter_id: 3,
+        frame: 1,
+        sender_epoch: 1,
+        sent_unix_ns: 0,
+        message: Message::Trigger(mimikry_protocol::Trigger { trigger_unix_ns: 0 }),
+    })
+    .expect("encodes");
+    let samples: Vec<Vec<u8>> = vec![
+        (0..200u32).map(|i| (i * 7919 % 251) as u8).collect(),
+        valid[..20].to_vec(),
+        oversized,
+        valid,
+        trigger,
+        mimikry_protocol::subscription_prefix(MessageKind::Hello, 9),
+    ];
+    // A flood of 10 000 a second for 5 s, while the joints are watched.
+    let flood = std::thread::spawn(move || {
+        let start = Instant::now();
+        let mut sent = 0u64;
+        while start.elapsed() < Duration::from_secs(5) {
+            for _ in 0..100 {
+                let s = &pushers[(sent % 2) as usize];
+                s.send(
+                    &samples[(sent % samples.len() as u64) as usize],
+                    zmq::DONTWAIT,
+                )
+                .ok();
+                sent += 1;
+            }
+            let due = Duration::from_secs_f64(sent as f64 / 10_000.0);
+            if let Some(wait) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        sent
+    });
+    let mut score = score();
+    let frames = watch_tracking(&studio, Duration::from_secs(6), &mut score);
+    let sent = flood.join().expect("flood");
+    assert!(frames > 330, "{frames} frames in 6 s under the flood");
+    std::thread::sleep(Duration::from_millis(1200));
+    let counted = bad_messages(&studio) - bad_before;
+    println!("{sent} bad messages sent, {counted} counted, {frames} frames tracked meanwhile");
+    assert!(
+        counted as f64 >= sent as f64 * 0.99,
+        "{counted} of {sent} counted"
+    );
+    let log = std::fs::read_to_string(studio.dir.path().join("beholder.log")).unwrap_or_default();
+    let lines = log
+        .lines()
+        .filter(|l| l.contains("dropped a bad message"))
+        .count();
+    assert!(
+        lines <= 20,
+        "{lines} log lines for the flood: not rate limited"
+    );
+    let s = score.summary();
+    assert!(
+        s.labels_right >= 0.999,
+        "labels right {:.2} %",
+        s.labels_right * 100.0
+    );
+}
+
+fn bad_messages(studio: &Studio) -> u64 {
+    let mut n = 0;
+    studio.wait_for("a beholder Status", Duration::from_secs(3), |r| {
+        match &r.envelope.message {
+            Message::Status(s) if s.daemon == DaemonKind::Beholder => {
+                n = counter(s, "bad_messages").unwrap_or(0);
+                true
+            }
+            _ => false,
+        }
+    });
+    n
+}
+
+#[test]
+fn a_recording_cut_by_kill_minus_9_is_readable_up_to_the_kill() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let mut studio = Studio::start(
+        17310,
+        6,
+        RATE_HZ,
+        "[recording]\ndirectory = \"recordings\"\n",
+    );
+    studio.calibrate_and_track();
+    studio.send(CommandAction::StartRecording {
+        what: RecordingKind::Rays,
+    });
+    let mut last_frame = 0;
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(2) {
+        if let Some(r) = studio.next(Duration::from_millis(50))
+            && matches!(r.envelope.message, Message::Joints(_))
+        {
+            last_frame = r.envelope.frame;
+        }
+    }
+    Studio::kill(&mut studio.beholder);
+    let dir = studio.dir.path().join("recordings");
+    let file = std::fs::read_dir(&dir)
+        .expect("the recordings directory")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "mrec"))
+        .expect("a recording");
+    let mut reader =
+        mimikry_recording::Reader::open(&file, mimikry_recording::ReadOptions::default())
+            .expect("the header reads");
+    let mut newest = 0;
+    let mut records = 0;
+    while let Some(rec) = reader.next_record().expect("records up to the cut read") {
+        records += 1;
+        if let Ok(env) = rec.decode(&mimikry_protocol::DecodeLimits::default()) {
+            newest = newest.max(env.frame);
+        }
+    }
+    println!(
+        "{records} records read, newest frame {newest}, last joints seen {last_frame}, cut: {:?}",
+        reader.truncation()
+    );
+    assert!(records > 100, "{records} records");
+    assert!(
+        newest + 1 >= last_frame,
+        "the file ends at frame {newest}, joints were seen up to {last_frame}"
+    );
+}

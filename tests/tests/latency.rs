@@ -1,0 +1,167 @@
+//! Latency on loopback: ray-level simulated spotters (no rendering), every
+//! process the real binary. A subscriber measures trigger -> joints
+//! received from the trigger time each Joints message carries. Target p99
+//! <= 2 ms; the test prints the percentiles and fails above 5 ms, so a busy
+//! shared machine does not break CI while a real regression does; no frame
+//! may be dropped. The 120 Hz run is also the soak: the resident memory of
+//! every process may grow by less than 5 % after the first minute.
+//! `MIMIKRY_LATENCY_SECONDS` sets the length (CI: 120 s; 600 before a
+//! release).
+
+use std::time::{Duration, Instant};
+
+use mimikry_demo::percentile;
+use mimikry_protocol::{DaemonKind, Message, TrackingState};
+use mimikry_system_tests::{Studio, counter};
+
+/// The tests measure timing: one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn seconds(default: f64) -> f64 {
+    std::env::var("MIMIKRY_LATENCY_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+/// What a run measured.
+struct Run {
+    /// Trigger -> joints, milliseconds, sorted.
+    latencies: Vec<f64>,
+    /// Frames never published.
+    missing: u64,
+    /// Frames closed by the deadline without every spotter.
+    partial: u64,
+    /// Resident memory after the first minute (or half the run) and at the
+    /// end, kibibytes, by process.
+    memory: Vec<(String, u64, u64)>,
+}
+
+/// Runs a studio of `cameras` at `rate_hz` for `secs` of tracking.
+fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64) -> Run {
+    let mut studio = Studio::start(base, cameras, rate_hz, "");
+    studio.calibrate_and_track();
+    let settle = (secs / 2.0).min(60.0);
+    let mut early: Option<Vec<(String, u64)>> = None;
+    let mut latencies = Vec::new();
+    let (mut first, mut last, mut frames) = (None, 0u64, 0u64);
+    let mut partial: Option<(u64, u64)> = None;
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < secs {
+        if early.is_none() && start.elapsed().as_secs_f64() >= settle {
+            early = Some(studio.resident_kib());
+        }
+        let Some(r) = studio.next(Duration::from_millis(200)) else {
+            continue;
+        };
+        match &r.envelope.message {
+            Message::Joints(j) => {
+                latencies.push(r.received_unix_ns.saturating_sub(j.trigger_unix_ns) as f64 * 1e-6);
+                first.get_or_insert(r.envelope.frame);
+                last = r.envelope.frame;
+                frames += 1;
+                assert_ne!(
+                    j.state,
+                    TrackingState::Lost,
+                    "tracking lost at frame {last}"
+                );
+            }
+            Message::Status(s) if s.daemon == DaemonKind::Beholder => {
+                let p = counter(s, "partial_frames").unwrap_or(0);
+                partial = Some((partial.map_or(p, |(a, _)| a), p));
+            }
+            _ => {}
+        }
+    }
+    let expected = first.map_or(0, |f| last - f + 1);
+    latencies.sort_by(f64::total_cmp);
+    let (a, b) = partial.unwrap_or((0, 0));
+    let late = studio.resident_kib();
+    let memory = early
+        .unwrap_or_default()
+        .into_iter()
+        .zip(late)
+        .map(|((name, a), (_, b))| (name, a, b))
+        .collect();
+    Run {
+        latencies,
+        missing: expected.saturating_sub(frames),
+        partial: b - a,
+        memory,
+    }
+}
+
+fn report(what: &str, run: &Run) {
+    let (l, missing, partial) = (&run.latencies, run.missing, run.partial);
+    println!(
+        "{what}: {} frames, trigger -> joints p50 {:.3} ms, p99 {:.3} ms, p99.9 {:.3} ms, max {:.3} ms; {missing} frames missing, {partial} partial",
+        l.len(),
+        percentile(l, 0.5),
+        percentile(l, 0.99),
+        percentile(l, 0.999),
+        l.last().copied().unwrap_or(0.0)
+    );
+}
+
+#[test]
+fn six_spotters_at_120_hz() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let secs = seconds(120.0);
+    let run = measure(17260, 6, 120.0, secs);
+    report("6 spotters at 120 Hz", &run);
+    let mut memory_ok = true;
+    for (name, a, b) in &run.memory {
+        let growth = (*b as f64 - *a as f64) / (*a as f64).max(1.0);
+        println!(
+            "{name}: resident {a} KiB after the first part, {b} KiB at the end ({:+.1} %)",
+            growth * 100.0
+        );
+        memory_ok &= *a > 0 && growth < 0.05;
+    }
+    let (l, missing, partial) = (&run.latencies, run.missing, run.partial);
+    assert!(
+        l.len() as f64 > secs * 120.0 * 0.95,
+        "{} frames in {secs} s",
+        l.len()
+    );
+    assert_eq!(missing, 0, "frames dropped");
+    // A frame closed by the 12 ms deadline before one spotter's rays came
+    // is still published, with the others' rays; a busy shared machine
+    // makes a few (at most 0.5 % pass).
+    assert!(
+        partial * 200 <= l.len() as u64,
+        "{partial} frames closed by the deadline without every spotter"
+    );
+    let p99 = percentile(l, 0.99);
+    assert!(p99 <= 5.0, "p99 {p99:.3} ms (target 2 ms)");
+    assert!(
+        memory_ok,
+        "resident memory grew by 5 % or more after the first part"
+    );
+}
+
+#[test]
+fn sixteen_spotters_at_240_hz() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let secs = seconds(20.0);
+    let run = measure(17270, 16, 240.0, secs);
+    report("16 spotters at 240 Hz", &run);
+    let (l, missing, partial) = (&run.latencies, run.missing, run.partial);
+    assert!(
+        l.len() as f64 > secs * 240.0 * 0.95,
+        "{} frames in {secs} s",
+        l.len()
+    );
+    assert_eq!(missing, 0, "frames dropped");
+    // A frame closed by the 12 ms deadline before one spotter's rays came
+    // is still published, with the others' rays; a busy shared machine
+    // makes a few (at most 0.5 % pass).
+    assert!(
+        partial * 200 <= l.len() as u64,
+        "{partial} frames closed by the deadline without every spotter"
+    );
+}
