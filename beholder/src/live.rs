@@ -416,6 +416,7 @@ struct SpotterInfo {
 struct Recording {
     writer: Writer,
     command_id: u32,
+    started: Instant,
 }
 
 struct Proc {
@@ -819,7 +820,11 @@ impl Proc {
                 }
                 tracing::info!(path = %path.display(), "recording rays");
                 self.message = Some(format!("recording rays to {}", path.display()));
-                self.recording = Some(Recording { writer, command_id });
+                self.recording = Some(Recording {
+                    writer,
+                    command_id,
+                    started: Instant::now(),
+                });
             }
             Err(e) => self.message = Some(format!("cannot record: {e}")),
         }
@@ -969,6 +974,10 @@ impl Proc {
             counters.push(Counter {
                 name: "recording_bytes".into(),
                 value: r.writer.bytes(),
+            });
+            counters.push(Counter {
+                name: "recording_ms".into(),
+                value: r.started.elapsed().as_millis() as u64,
             });
         }
         let state = format!("{:?}", self.processor.state());

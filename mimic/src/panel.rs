@@ -343,7 +343,8 @@ fn recording_status(ui: &mut egui::Ui, u: &Ui) {
         && let Some(bytes) = counter(b, "recording_bytes")
     {
         let what = b.message.as_deref().unwrap_or("recording rays");
-        ui.small(format!("{what}: {:.1} MB", bytes as f64 / 1e6));
+        let secs = counter(b, "recording_ms").unwrap_or(0) as f64 / 1000.0;
+        ui.small(format!("{what}: {secs:.0} s, {:.1} MB", bytes as f64 / 1e6));
     }
     for (id, s) in &u.view.spotters {
         if let (Some(frames), Some(st)) = (s.counter("recorded_frames"), &s.status) {

@@ -122,6 +122,19 @@ impl Drop for GroupKillOnDrop {
     }
 }
 
+/// The beholder's `[network]` table on loopback ports `base..base + 4`
+/// (spotters, commands, control, output).
+pub fn beholder_network_toml(base: u16) -> String {
+    format!(
+        "[network]\nspotters_bind = \"tcp://127.0.0.1:{}\"\ncommands_bind = \"tcp://127.0.0.1:{}\"\n\
+         control_bind = \"tcp://127.0.0.1:{}\"\noutput_bind = \"tcp://127.0.0.1:{}\"\n",
+        base,
+        base + 1,
+        base + 2,
+        base + 3
+    )
+}
+
 /// A live studio on loopback for the system tests: `beholder run` and one
 /// ray-level simulated spotter process (`--source sim-rays:`) per camera of
 /// `builtin:ringN`, every process the real binary, all killed when dropped.
@@ -176,12 +189,8 @@ impl Studio {
         std::fs::write(
             dir.path().join("beholder.toml"),
             format!(
-                "[network]\nspotters_bind = \"{}\"\ncommands_bind = \"{}\"\ncontrol_bind = \"{}\"\n\
-                 output_bind = \"{}\"\n[timing]\ntrigger_rate_hz = {rate_hz}\n{extra_beholder}",
-                port(0),
-                port(1),
-                port(2),
-                port(3)
+                "{}[timing]\ntrigger_rate_hz = {rate_hz}\n{extra_beholder}",
+                beholder_network_toml(base)
             ),
         )
         .expect("beholder config");

@@ -91,6 +91,24 @@ fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64) -> Run {
     }
 }
 
+/// At least 95 % of the frames a run of `secs` at `rate_hz` triggers, none
+/// missing, and frames closed by the 12 ms deadline before one spotter's
+/// rays came (still published, with the others' rays; a busy shared
+/// machine makes a few) at most 0.5 %.
+fn assert_frames(run: &Run, secs: f64, rate_hz: f64) {
+    let (l, missing, partial) = (&run.latencies, run.missing, run.partial);
+    assert!(
+        l.len() as f64 > secs * rate_hz * 0.95,
+        "{} frames in {secs} s",
+        l.len()
+    );
+    assert_eq!(missing, 0, "frames dropped");
+    assert!(
+        partial * 200 <= l.len() as u64,
+        "{partial} frames closed by the deadline without every spotter"
+    );
+}
+
 fn report(what: &str, run: &Run) {
     let (l, missing, partial) = (&run.latencies, run.missing, run.partial);
     println!(
@@ -120,20 +138,8 @@ fn six_spotters_at_120_hz() {
         );
         memory_ok &= *a > 0 && growth < 0.05;
     }
-    let (l, missing, partial) = (&run.latencies, run.missing, run.partial);
-    assert!(
-        l.len() as f64 > secs * 120.0 * 0.95,
-        "{} frames in {secs} s",
-        l.len()
-    );
-    assert_eq!(missing, 0, "frames dropped");
-    // A frame closed by the 12 ms deadline before one spotter's rays came
-    // is still published, with the others' rays; a busy shared machine
-    // makes a few (at most 0.5 % pass).
-    assert!(
-        partial * 200 <= l.len() as u64,
-        "{partial} frames closed by the deadline without every spotter"
-    );
+    assert_frames(&run, secs, 120.0);
+    let l = &run.latencies;
     let p99 = percentile(l, 0.99);
     assert!(p99 <= 5.0, "p99 {p99:.3} ms (target 2 ms)");
     assert!(
@@ -150,18 +156,5 @@ fn sixteen_spotters_at_240_hz() {
     let secs = seconds(20.0);
     let run = measure(17270, 16, 240.0, secs);
     report("16 spotters at 240 Hz", &run);
-    let (l, missing, partial) = (&run.latencies, run.missing, run.partial);
-    assert!(
-        l.len() as f64 > secs * 240.0 * 0.95,
-        "{} frames in {secs} s",
-        l.len()
-    );
-    assert_eq!(missing, 0, "frames dropped");
-    // A frame closed by the 12 ms deadline before one spotter's rays came
-    // is still published, with the others' rays; a busy shared machine
-    // makes a few (at most 0.5 % pass).
-    assert!(
-        partial * 200 <= l.len() as u64,
-        "{partial} frames closed by the deadline without every spotter"
-    );
+    assert_frames(&run, secs, 240.0);
 }

@@ -15,7 +15,7 @@ use mimic::scene::OrbitCamera;
 use mimikry_protocol::{DecodeLimits, Message, decode};
 use mimikry_sim::rays::{RayOptions, write_ray_recording};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::{GroupKillOnDrop, KillOnDrop, binary};
+use mimikry_system_tests::{GroupKillOnDrop, KillOnDrop, beholder_network_toml, binary};
 
 const WIDTH: u32 = 1280;
 const HEIGHT: u32 = 800;
@@ -181,18 +181,7 @@ fn live_the_mimic_switches_debug_data_on_and_draws_the_actor() {
     let dir = tempfile::tempdir().unwrap();
     let (rec, truth) = take(dir.path());
     let cfg = dir.path().join("beholder.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[network]\nspotters_bind = \"tcp://127.0.0.1:{}\"\ncommands_bind = \"tcp://127.0.0.1:{}\"\n\
-             control_bind = \"tcp://127.0.0.1:{}\"\noutput_bind = \"tcp://127.0.0.1:{}\"\n",
-            BASE,
-            BASE + 1,
-            BASE + 2,
-            BASE + 3
-        ),
-    )
-    .unwrap();
+    std::fs::write(&cfg, beholder_network_toml(BASE)).unwrap();
     let _beholder = KillOnDrop::new(
         Command::new(binary("beholder"))
             .args([

@@ -6,7 +6,7 @@ use std::process::{Command, Stdio};
 
 use mimikry_sim::rays::{RayOptions, write_ray_recording};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::{KillOnDrop, binary, python};
+use mimikry_system_tests::{KillOnDrop, beholder_network_toml, binary, python};
 
 #[test]
 fn python_client_prints_the_joints_of_a_replay() {
@@ -22,18 +22,7 @@ fn python_client_prints_the_joints_of_a_replay() {
     write_ray_recording(&rig, &motion, Some(300), &options, &rec, &truth).expect("a recording");
     let base = 17190;
     let cfg = dir.path().join("beholder.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[network]\nspotters_bind = \"tcp://127.0.0.1:{}\"\ncommands_bind = \"tcp://127.0.0.1:{}\"\n\
-             control_bind = \"tcp://127.0.0.1:{}\"\noutput_bind = \"tcp://127.0.0.1:{}\"\n",
-            base,
-            base + 1,
-            base + 2,
-            base + 3
-        ),
-    )
-    .expect("config written");
+    std::fs::write(&cfg, beholder_network_toml(base)).expect("config written");
     let _beholder = KillOnDrop::new(
         Command::new(binary("beholder"))
             .arg("run")

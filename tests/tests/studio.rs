@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use mimikry_protocol::{DecodeLimits, JOINT_NAMES, Message, TrackingState, decode};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::{KillOnDrop, binary};
+use mimikry_system_tests::{KillOnDrop, beholder_network_toml, binary};
 
 const BASE: u16 = 17230;
 /// The take's frame rate: how far the actor moves from frame to frame.
@@ -30,13 +30,8 @@ fn write_configs(dir: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
     std::fs::write(
         &beholder,
         format!(
-            "[network]\nspotters_bind = \"tcp://127.0.0.1:{}\"\ncommands_bind = \"tcp://127.0.0.1:{}\"\n\
-             control_bind = \"tcp://127.0.0.1:{}\"\noutput_bind = \"tcp://127.0.0.1:{}\"\n\
-             [timing]\ntrigger_rate_hz = {TRIGGER_HZ}\nframe_deadline_ms = 80.0\n",
-            BASE,
-            BASE + 1,
-            BASE + 2,
-            BASE + 3
+            "{}[timing]\ntrigger_rate_hz = {TRIGGER_HZ}\nframe_deadline_ms = 80.0\n",
+            beholder_network_toml(BASE)
         ),
     )
     .unwrap();

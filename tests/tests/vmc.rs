@@ -7,7 +7,7 @@ use std::process::{Command, Stdio};
 
 use mimikry_sim::rays::{RayOptions, write_ray_recording};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::{KillOnDrop, binary, python};
+use mimikry_system_tests::{KillOnDrop, beholder_network_toml, binary, python};
 
 #[test]
 fn a_vmc_receiver_gets_the_humanoid_bones_at_the_capture_rate() {
@@ -26,13 +26,8 @@ fn a_vmc_receiver_gets_the_humanoid_bones_at_the_capture_rate() {
     std::fs::write(
         &cfg,
         format!(
-            "[network]\nspotters_bind = \"tcp://127.0.0.1:{}\"\ncommands_bind = \"tcp://127.0.0.1:{}\"\n\
-             control_bind = \"tcp://127.0.0.1:{}\"\noutput_bind = \"tcp://127.0.0.1:{}\"\n\
-             [streaming]\nvmc_target = \"127.0.0.1:{vmc_port}\"\n",
-            base,
-            base + 1,
-            base + 2,
-            base + 3
+            "{}[streaming]\nvmc_target = \"127.0.0.1:{vmc_port}\"\n",
+            beholder_network_toml(base)
         ),
     )
     .expect("config written");
