@@ -115,8 +115,9 @@ fn run(cli: Cli) -> Result<()> {
         .any(|v| std::env::var_os(v).is_some_and(|s| !s.is_empty()));
     let headless = cli.headless || !display;
     let seconds = cli.seconds.or(headless.then_some(60.0));
+    // Absolute: the processes start in the run directory.
     let bin_dir = match &cli.bin_dir {
-        Some(d) => d.clone(),
+        Some(d) => std::path::absolute(d)?,
         None => std::env::current_exe()?
             .parent()
             .map(Path::to_path_buf)
@@ -228,7 +229,10 @@ fn run(cli: Cli) -> Result<()> {
         )?);
     }
     if !headless {
-        let mimic = cli.mimic.clone().unwrap_or_else(|| bin_dir.join("mimic"));
+        let mimic = match &cli.mimic {
+            Some(m) => std::path::absolute(m)?,
+            None => bin_dir.join("mimic"),
+        };
         procs.push(spawn(
             "mimic",
             &mimic,
