@@ -41,6 +41,9 @@ struct Run {
 fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64) -> Run {
     let mut studio = Studio::start(base, cameras, rate_hz, "");
     studio.calibrate_and_track();
+    // What queued up while the commands waited for their acknowledgements
+    // is seconds old: not a latency of the system.
+    while studio.next(Duration::ZERO).is_some() {}
     let settle = (secs / 2.0).min(60.0);
     let mut early: Option<Vec<(String, u64)>> = None;
     let mut latencies = Vec::new();
@@ -130,8 +133,6 @@ fn six_spotters_at_120_hz() {
     let mut run = measure(17260, 6, 120.0, secs);
     report("6 spotters at 120 Hz", &run);
     if percentile(&run.latencies, 0.99) > 5.0 {
-        // Seen once on the CI machine: one stall of 1.5 s (no frame late at
-        // the beholder, every one late at the subscriber) pushed p99 over.
         // A regression fails twice; one stall of a shared machine does not.
         println!("p99 above 5 ms: measuring once more");
         run = measure(17264, 6, 120.0, secs);
