@@ -26,6 +26,10 @@ pub struct Score {
     errors_mm: Vec<f64>,
     tracked: u64,
     mislabelled: u64,
+    mislabelled_joints: [u64; JOINT_COUNT],
+    /// Only frames with the whole actor inside this upright cylinder:
+    /// centre (world metres, x y), radius and height (metres).
+    cylinder: Option<([f64; 2], f64, f64)>,
 }
 
 /// What a [`Score`] found.
@@ -43,6 +47,8 @@ pub struct Summary {
     pub max_mm: f64,
     /// Share of tracked frames with every measured joint labelled right, 0..1.
     pub labels_right: f64,
+    /// Per joint (DESIGN.md's order), the tracked frames it was mislabelled in.
+    pub mislabelled_joints: [u64; JOINT_COUNT],
 }
 
 impl Score {
@@ -54,7 +60,17 @@ impl Score {
             errors_mm: Vec::new(),
             tracked: 0,
             mislabelled: 0,
+            mislabelled_joints: [0; JOINT_COUNT],
+            cylinder: None,
         }
+    }
+
+    /// Scores only the frames with every true joint inside the upright
+    /// cylinder of `radius_m` about `centre_m` (world x, y) up to
+    /// `height_m`: the capture volume the accuracy targets are set for.
+    pub fn within_cylinder(mut self, centre_m: [f64; 2], radius_m: f64, height_m: f64) -> Score {
+        self.cylinder = Some((centre_m, radius_m, height_m));
+        self
     }
 
     /// Takes in the joints of beholder frame `frame`; returns whether it
@@ -68,6 +84,13 @@ impl Score {
             return false;
         }
         let truth = self.motion.markers_at_frame(k);
+        if let Some((c, r, h)) = self.cylinder
+            && truth
+                .iter()
+                .any(|t| (t.x - c[0]).hypot(t.y - c[1]) > r || t.z > h)
+        {
+            return false;
+        }
         self.tracked += 1;
         let mut wrong = false;
         for (n, s) in joints.joints.iter().enumerate().take(JOINT_COUNT) {
@@ -79,7 +102,10 @@ impl Score {
             // A joint nearer another joint's truth than its own is mislabelled.
             let nearest = (0..JOINT_COUNT)
                 .min_by(|a, b| (p - truth[*a]).norm().total_cmp(&(p - truth[*b]).norm()));
-            wrong |= nearest != Some(n);
+            if nearest != Some(n) {
+                wrong = true;
+                self.mislabelled_joints[n] += 1;
+            }
         }
         self.mislabelled += u64::from(wrong);
         true
@@ -105,6 +131,7 @@ impl Score {
             } else {
                 1.0 - self.mislabelled as f64 / self.tracked as f64
             },
+            mislabelled_joints: self.mislabelled_joints,
         }
     }
 }
@@ -201,9 +228,36 @@ mod tests {
         assert!((sum.p99_mm - 2.0).abs() < 1e-6, "{sum:?}");
         assert!(sum.max_mm > 500.0, "{sum:?}");
         assert!((sum.labels_right - 0.99).abs() < 1e-9, "{sum:?}");
+        let mut hands = [0; JOINT_COUNT];
+        hands[mimikry_protocol::joint::LEFT_HAND] = 1;
+        hands[mimikry_protocol::joint::RIGHT_HAND] = 1;
+        assert_eq!(sum.mislabelled_joints, hands);
         let mut lost = joints_at(&motion, 120, 0.0, false);
         lost.state = TrackingState::Lost;
         assert!(!s.add(120, &lost));
+    }
+
+    #[test]
+    fn a_cylinder_keeps_frames_with_the_actor_outside_unscored() {
+        let motion = Motion::load("builtin:walk", None, MotionOptions::default()).unwrap();
+        let (mut inside, mut outside) = (0, 0);
+        let centre = [0.605, 0.4235];
+        let mut s = Score::new(motion.clone(), 0).within_cylinder(centre, 1.0, 2.0);
+        for k in 0..motion.natural_frames() {
+            let truth = motion.markers_at_frame(k);
+            let all_in = truth
+                .iter()
+                .all(|t| (t.x - centre[0]).hypot(t.y - centre[1]) <= 1.0 && t.z <= 2.0);
+            assert_eq!(s.add(k, &joints_at(&motion, k, 0.0, false)), all_in, "frame {k}");
+            if all_in {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+        }
+        // The walk's circle leaves the cylinder from the default placement.
+        assert!(inside > 100 && outside > 100, "{inside} inside, {outside} outside");
+        assert_eq!(s.summary().tracked_frames, inside);
     }
 
     #[test]

@@ -27,7 +27,16 @@ fn score() -> mimikry_demo::Score {
         },
     )
     .expect("the walk");
-    mimikry_demo::Score::new(motion, 30)
+    // Scored inside the studio's 2 m cylinder only (the walk's circle
+    // leaves it), as the accuracy targets are set.
+    mimikry_demo::Score::new(motion, 30).within_cylinder(
+        [
+            mimikry_geometry::STUDIO_CENTRE_M[0],
+            mimikry_geometry::STUDIO_CENTRE_M[1],
+        ],
+        1.0,
+        2.0,
+    )
 }
 
 /// Watches the joints for `window`: every frame number must follow the
@@ -54,6 +63,7 @@ fn watch_frames(
             last = Some(f);
             frames += 1;
             tracked += u64::from(j.state == TrackingState::Tracking);
+
             if strict && j.state != TrackingState::Tracking {
                 let missing: Vec<&str> = j
                     .joints
@@ -119,8 +129,10 @@ fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
     let (frames, tracked) = watch_frames(&studio, Duration::from_secs(3), &mut five, false);
     let s5 = five.summary();
     println!(
-        "five spotters: {frames} frames in 3 s, {tracked} tracked, labels right in {:.1} %",
-        s5.labels_right * 100.0
+        "five spotters: {frames} frames in 3 s, {tracked} tracked, labels right in {:.1} % \
+         (mislabelled frames per joint {:?})",
+        s5.labels_right * 100.0,
+        s5.mislabelled_joints
     );
     assert!(frames > 150, "{frames} frames in 3 s with five spotters");
 

@@ -8,11 +8,13 @@
 //! closer than a couple of pixels, and turn the centres into world rays.
 //!
 //! Written for speed: the frame is 2 MB and almost all of it is dark. Bands
-//! of 8 rows are folded into one column-wise maximum (every pixel read once,
-//! vectorised, no per-chunk reductions); a dark band is done. In a bright
-//! band only the 32-pixel chunks with a bright pixel are looked at, each row
-//! as a bit mask of bright pixels whose runs are read off with
-//! `trailing_zeros`. A [`Detector`] keeps its buffers between frames.
+//! of 8 rows are folded into one column-wise maximum and its largest value
+//! (every pixel read once, vectorised, no per-chunk reductions); a dark
+//! band is done. In a bright band only the 256-column blocks with a bright
+//! pixel are searched for the 32-pixel chunks with one, and only those are
+//! looked at, each row as a bit mask of bright pixels whose runs are read
+//! off with `trailing_zeros`. A [`Detector`] keeps its buffers between
+//! frames.
 
 #![forbid(unsafe_code)]
 
@@ -110,17 +112,21 @@ const BAND_ROWS: usize = 8;
 /// Columns looked at together inside a bright band.
 const CHUNK: usize = 32;
 
+/// Columns whose band maximum is summarised in one value.
+const BLOCK: usize = 256;
+
 /// `out[x]` = the largest of column x over the rows of `rows` (`w` bytes
-/// each). Eight rows at a time in registers, so the frame is read once and
-/// only the result is stored.
-fn column_max(rows: &[u8], w: usize, out: &mut [u8]) {
+/// each), and the largest of all. Eight rows at a time in registers, so
+/// the frame is read once and only the result is stored.
+fn column_max(rows: &[u8], w: usize, out: &mut [u8]) -> u8 {
     let out = &mut out[..w];
     let mut lines = rows.chunks_exact(w);
     if rows.len() == BAND_ROWS * w {
         let r: [&[u8]; BAND_ROWS] = std::array::from_fn(|_| lines.next().unwrap_or(&[]));
         let [r0, r1, r2, r3, r4, r5, r6, r7] = r.map(|l| &l[..w]);
+        let mut all = 0u8;
         for x in 0..w {
-            out[x] = r0[x]
+            let m = r0[x]
                 .max(r1[x])
                 .max(r2[x])
                 .max(r3[x])
@@ -128,8 +134,10 @@ fn column_max(rows: &[u8], w: usize, out: &mut [u8]) {
                 .max(r5[x])
                 .max(r6[x])
                 .max(r7[x]);
+            out[x] = m;
+            all = all.max(m);
         }
-        return;
+        return all;
     }
     out.fill(0);
     for line in lines {
@@ -137,6 +145,7 @@ fn column_max(rows: &[u8], w: usize, out: &mut [u8]) {
             *m = (*m).max(v);
         }
     }
+    max_of(out)
 }
 
 const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
@@ -194,6 +203,12 @@ fn bright_mask(chunk: &[u8], t: u8) -> u32 {
 #[derive(Debug, Default, Clone)]
 pub struct Detector {
     band_max: Vec<u8>,
+    block_max: Vec<u8>,
+    /// Measured centres: (x, y, weight, area, mean intensity).
+    found: Vec<(f64, f64, f64, u32, f32)>,
+    used: Vec<bool>,
+    by_x: Vec<(f64, usize)>,
+    group: Vec<usize>,
     bright_chunks: Vec<u32>,
     runs: Vec<Run>,
     parent: Vec<u32>,
@@ -252,17 +267,22 @@ impl Detector {
             // The band's column-wise maximum, each pixel read once; most
             // bands are dark and are done with one look at it.
             let band = &mut self.band_max[..w];
-            column_max(&frame.data[y0 * w..y1 * w], w, band);
-            if max_of(band) < t {
+            if column_max(&frame.data[y0 * w..y1 * w], w, band) < t {
                 prev_start = self.runs.len();
                 continue;
             }
-            // Chunks with a bright pixel somewhere in the band; the rows are
-            // looked at only there.
+            self.block_max.clear();
+            self.block_max.extend(band.chunks(BLOCK).map(max_of));
+            // Chunks with a bright pixel somewhere in the band, searched in
+            // the bright blocks only; the rows are looked at only there.
             self.bright_chunks.clear();
-            for (k, c) in band.chunks(CHUNK).enumerate() {
-                if any_bright(c, t) {
-                    self.bright_chunks.push(k as u32);
+            for (b, _) in self.block_max.iter().enumerate().filter(|(_, m)| **m >= t) {
+                let x0 = b * BLOCK;
+                let block = &band[x0..(x0 + BLOCK).min(w)];
+                for (k, c) in block.chunks(CHUNK).enumerate() {
+                    if any_bright(c, t) {
+                        self.bright_chunks.push((x0 / CHUNK + k) as u32);
+                    }
                 }
             }
             for y in y0..y1 {
@@ -335,10 +355,12 @@ impl Detector {
             let r = self.runs[i];
             let root = find(&mut self.parent, r.label) as usize;
             let row = &frame.data[r.y as usize * w..];
-            let sum: u64 = row[r.x0 as usize..r.x1 as usize]
-                .iter()
-                .map(|&v| u64::from(v))
-                .sum();
+            // A run is at most one row: its sum fits a u32.
+            let sum = u64::from(
+                row[r.x0 as usize..r.x1 as usize]
+                    .iter()
+                    .fold(0u32, |a, &v| a + u32::from(v)),
+            );
             let c = self.components[root].get_or_insert(Component {
                 area: 0,
                 sum: 0,
@@ -354,7 +376,8 @@ impl Detector {
             c.y_min = c.y_min.min(r.y);
             c.y_max = c.y_max.max(r.y);
         }
-        let mut found: Vec<(f64, f64, f64, u32, f32)> = Vec::new();
+        let mut found = std::mem::take(&mut self.found);
+        found.clear();
         for c in self.components.iter().flatten() {
             if c.area < cfg.min_area_px || c.area > cfg.max_area_px {
                 continue;
@@ -363,26 +386,45 @@ impl Detector {
                 found.push((x, y, weight, c.area, c.sum as f32 / c.area as f32));
             }
         }
-        // Group centres closer than the group distance (weighted means).
-        let g2 = cfg.group_distance_px * cfg.group_distance_px;
-        let mut used = vec![false; found.len()];
+        // Group centres closer than the group distance (weighted means):
+        // each centre in turn takes the later ones within the distance,
+        // found through the centres sorted by x.
+        let g = cfg.group_distance_px;
+        let mut used = std::mem::take(&mut self.used);
+        used.clear();
+        used.resize(found.len(), false);
+        let mut by_x = std::mem::take(&mut self.by_x);
+        by_x.clear();
+        by_x.extend(found.iter().enumerate().map(|(i, f)| (f.0, i)));
+        by_x.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let mut group = std::mem::take(&mut self.group);
         for i in 0..found.len() {
             if used[i] {
                 continue;
             }
-            let (mut sx, mut sy, mut sw) =
-                (found[i].0 * found[i].2, found[i].1 * found[i].2, found[i].2);
+            let (xi, yi) = (found[i].0, found[i].1);
+            let from = by_x.partition_point(|e| e.0 <= xi - g);
+            group.clear();
+            group.extend(
+                by_x[from..]
+                    .iter()
+                    .take_while(|e| e.0 < xi + g)
+                    .map(|e| e.1)
+                    .filter(|&j| {
+                        let (dx, dy) = (found[j].0 - xi, found[j].1 - yi);
+                        j > i && !used[j] && dx * dx + dy * dy < g * g
+                    }),
+            );
+            group.sort_unstable();
+            let (mut sx, mut sy, mut sw) = (xi * found[i].2, yi * found[i].2, found[i].2);
             let (mut area, mut isum) = (found[i].3, found[i].4 * found[i].3 as f32);
-            for j in i + 1..found.len() {
-                let (dx, dy) = (found[j].0 - found[i].0, found[j].1 - found[i].1);
-                if !used[j] && dx * dx + dy * dy < g2 {
-                    used[j] = true;
-                    sx += found[j].0 * found[j].2;
-                    sy += found[j].1 * found[j].2;
-                    sw += found[j].2;
-                    area += found[j].3;
-                    isum += found[j].4 * found[j].3 as f32;
-                }
+            for &j in &group {
+                used[j] = true;
+                sx += found[j].0 * found[j].2;
+                sy += found[j].1 * found[j].2;
+                sw += found[j].2;
+                area += found[j].3;
+                isum += found[j].4 * found[j].3 as f32;
             }
             self.blobs.push(Blob {
                 centre: DistortedPx {
@@ -393,6 +435,10 @@ impl Detector {
                 mean_intensity: isum / area as f32,
             });
         }
+        self.used = used;
+        self.by_x = by_x;
+        self.group = group;
+        self.found = found;
         Ok(&self.blobs)
     }
 
@@ -413,47 +459,52 @@ fn centroid(frame: &Frame<'_>, c: &Component, margin: u32) -> Option<(f64, f64, 
     let y0 = c.y_min.saturating_sub(margin);
     let x1 = (c.x_max + margin).min(w - 1);
     let y1 = (c.y_max + margin).min(h - 1);
-    let at = |x: u32, y: u32| f64::from(frame.data[(y * w + x) as usize]);
-    // Border ring statistics.
-    let (mut n, mut s, mut s2) = (0.0, 0.0, 0.0);
-    let mut ring = |v: f64| {
-        n += 1.0;
-        s += v;
-        s2 += v * v;
-    };
-    for x in x0..=x1 {
-        ring(at(x, y0));
-        ring(at(x, y1));
+    let (w, x0u, x1u) = (w as usize, x0 as usize, x1 as usize);
+    let row = |y: u32| &frame.data[y as usize * w..y as usize * w + w];
+    // Border ring statistics, in integers (at most 4 * 4096 pixels of 255^2).
+    let (mut n, mut s, mut s2) = (0u64, 0u64, 0u64);
+    for y in [y0, y1] {
+        for &v in &row(y)[x0u..=x1u] {
+            n += 1;
+            s += u64::from(v);
+            s2 += u64::from(v) * u64::from(v);
+        }
     }
     for y in y0 + 1..y1 {
-        ring(at(x0, y));
-        ring(at(x1, y));
+        let r = row(y);
+        for v in [r[x0u], r[x1u]] {
+            n += 1;
+            s += u64::from(v);
+            s2 += u64::from(v) * u64::from(v);
+        }
     }
+    let (n, s, s2) = (n as f64, s as f64, s2 as f64);
     let bg = s / n;
     let sigma = (s2 / n - bg * bg).max(0.0).sqrt();
     let floor = bg + 2.0 * sigma;
     // Weights v - floor for v > floor, summed exactly in integers:
-    // sum (v - floor) x = sum v x - floor sum x, and so on.
+    // sum (v - floor) x = sum v x - floor sum x, and so on; x counted from
+    // the box's left edge in the row loop (short, branch-free, vectorised).
     let above = floor.floor().clamp(-1.0, 255.0) as i32; // v > floor <=> v > above
     let (mut n_px, mut sv, mut sxv, mut syv, mut sxs, mut sys) =
         (0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
     for y in y0..=y1 {
-        let row = &frame.data[(y * w) as usize..(y * w + w) as usize];
-        // Branch-free, so the row vectorises.
         let (mut rn, mut rv, mut rxv, mut rxs) = (0u32, 0u32, 0u32, 0u32);
-        for (x, &v) in (x0..=x1).zip(&row[x0 as usize..=x1 as usize]) {
+        for (xr, &v) in row(y)[x0u..=x1u].iter().enumerate() {
             let keep = u32::from(i32::from(v) > above);
             let v = u32::from(v) * keep;
+            let xr = xr as u32;
             rn += keep;
             rv += v;
-            rxv += v * x;
-            rxs += x * keep;
+            rxv += v * xr;
+            rxs += xr * keep;
         }
+        let x0 = u64::from(x0);
         n_px += u64::from(rn);
         sv += u64::from(rv);
-        sxv += u64::from(rxv);
+        sxv += u64::from(rxv) + x0 * u64::from(rv);
         syv += u64::from(rv) * u64::from(y);
-        sxs += u64::from(rxs);
+        sxs += u64::from(rxs) + x0 * u64::from(rn);
         sys += u64::from(rn) * u64::from(y);
     }
     let sw = sv as f64 - floor * n_px as f64;

@@ -1,18 +1,22 @@
 //! Intersections of rays from different spotters (thesis chapter 5.3.2).
 //!
-//! Both implementations enumerate the pairs of rays (from different
-//! spotters) whose closest points lie within the pair threshold and whose
-//! midpoint lies inside the capture volume; everything after that (threeway
-//! triples, merging, twoway points, final positions) is shared code, so the
-//! two find the same points whenever they find the same pairs.
+//! - [`Method::Reference`]: the thesis's algorithm as written, the oracle of
+//!   the tests: every pair of rays from different spotters whose closest
+//!   points lie within the pair threshold inside the capture volume, then
+//!   every triple of such pairs, merged into points.
+//! - [`Method::Production`]: the same tests and thresholds, but a point is
+//!   completed from the first pair of its rays that meets (the rays near
+//!   that pair's midpoint looked up by direction), and pairs of rays that
+//!   both belong to points already are never tested; it scales with the
+//!   number of markers and cameras (see the `production` module).
 //!
-//! - [`Method::Reference`]: the thesis's O(n^2) loop over every pair of rays.
-//! - [`Method::Production`]: per camera pair, rays sorted by their epipolar
-//!   angle about the baseline; a ray of camera A is only tested against the
-//!   rays of camera B whose angle lies within a window that provably holds
-//!   every ray it can meet within the threshold inside the volume.
+//! Both share the final step (one ray per spotter, least-squares or
+//! centroid positions, twoway points from the rays no threeway point used),
+//! and both order their points by their rays.
 
 use nalgebra::{Matrix3, Point3, Unit, Vector3};
+
+mod production;
 
 /// One observed ray.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,12 +39,13 @@ pub enum PointEstimate {
     LeastSquares,
 }
 
-/// Which pair enumeration to use.
+/// Which search to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Method {
     /// The thesis's every-pair loop (the oracle).
     Reference,
-    /// Epipolar-angle windows per camera pair.
+    /// Seed and gather: epipolar-angle windows per camera pair, rays
+    /// looked up by direction.
     Production,
 }
 
@@ -112,20 +117,23 @@ pub struct Approach {
     pub midpoint: Point3<f64>,
 }
 
-/// Closest points of two rays (Graphics Gems, as in the thesis);
-/// `None` for (nearly) parallel rays.
+/// Closest points of two rays (Graphics Gems, as in the thesis, with the
+/// determinants expanded for unit directions); `None` for (nearly)
+/// parallel rays.
 pub fn approach(a: &RayObs, b: &RayObs) -> Option<Approach> {
     let d1 = a.direction.into_inner();
     let d2 = b.direction.into_inner();
-    let c = d1.cross(&d2);
-    let c2 = c.norm_squared();
+    let cos = d1.dot(&d2);
+    // |d1 x d2|^2 for unit directions.
+    let c2 = 1.0 - cos * cos;
     if c2 < 1e-14 {
         return None;
     }
     let w = b.origin_m - a.origin_m;
-    // t1 = det[o2-o1, d2, d1xd2] / |d1xd2|^2, t2 = det[o2-o1, d1, d1xd2] / |d1xd2|^2
-    let t1 = Matrix3::from_columns(&[w, d2, c]).determinant() / c2;
-    let t2 = Matrix3::from_columns(&[w, d1, c]).determinant() / c2;
+    let (w1, w2) = (w.dot(&d1), w.dot(&d2));
+    // t1 = det[w, d2, d1 x d2] / c2, t2 = det[w, d1, d1 x d2] / c2.
+    let t1 = (w1 - cos * w2) / c2;
+    let t2 = (cos * w1 - w2) / c2;
     let p1 = a.origin_m + d1 * t1;
     let p2 = b.origin_m + d2 * t2;
     Some(Approach {
@@ -201,8 +209,9 @@ fn box_span(o: &Point3<f64>, d: &Vector3<f64>, lo: &[f64; 3], hi: &[f64; 3]) -> 
                 return None;
             }
         } else {
-            let a = (lo[i] - o[i]) / d[i];
-            let b = (hi[i] - o[i]) / d[i];
+            let inv = 1.0 / d[i];
+            let a = (lo[i] - o[i]) * inv;
+            let b = (hi[i] - o[i]) * inv;
             t0 = t0.max(a.min(b));
             t1 = t1.min(a.max(b));
         }
@@ -210,110 +219,11 @@ fn box_span(o: &Point3<f64>, d: &Vector3<f64>, lo: &[f64; 3], hi: &[f64; 3]) -> 
     (t0 <= t1).then_some((t0, t1))
 }
 
-/// Epipolar enumeration: per pair of spotters, rays sorted by the angle of
-/// their epipolar half-plane about the baseline.
+/// Every pair of rays from different spotters that meets, as
+/// [`pairs_reference`] finds them (in another order), through per-spotter-pair
+/// epipolar windows.
 pub fn pairs_production(rays: &[RayObs], cfg: &IntersectConfig) -> Vec<Pair> {
-    // Group ray indices by spotter (sorted, so the output order is stable).
-    let mut by_spotter: Vec<(u16, Vec<usize>)> = Vec::new();
-    let mut order: Vec<usize> = (0..rays.len()).collect();
-    order.sort_by_key(|&i| (rays[i].spotter_id, i));
-    for i in order {
-        match by_spotter.last_mut() {
-            Some((id, v)) if *id == rays[i].spotter_id => v.push(i),
-            _ => by_spotter.push((rays[i].spotter_id, vec![i])),
-        }
-    }
-    let d = cfg.threeway_threshold_m.max(cfg.twoway_threshold_m);
-    // Midpoints inside the volume put each closest point within d/2 of it.
-    let lo = cfg.volume_min_m.map(|v| v - d);
-    let hi = cfg.volume_max_m.map(|v| v + d);
-    // Where each ray enters the (grown) volume; rays that miss it meet nothing.
-    let t_in: Vec<Option<f64>> = rays
-        .iter()
-        .map(|r| box_span(&r.origin_m, &r.direction, &lo, &hi).map(|s| s.0))
-        .collect();
-    let mut out = Vec::new();
-    let mut angles_b: Vec<(f64, usize)> = Vec::new();
-    for ia in 0..by_spotter.len() {
-        for ib in ia + 1..by_spotter.len() {
-            let (a_rays, b_rays) = (&by_spotter[ia].1, &by_spotter[ib].1);
-            // All rays of one spotter share its centre; use the first.
-            let oa = rays[a_rays[0]].origin_m;
-            let ob = rays[b_rays[0]].origin_m;
-            let base = ob - oa;
-            let same_origins = a_rays
-                .iter()
-                .all(|&i| (rays[i].origin_m - oa).norm() < 1e-9)
-                && b_rays
-                    .iter()
-                    .all(|&i| (rays[i].origin_m - ob).norm() < 1e-9);
-            if base.norm() < 1e-6 || !same_origins {
-                // Degenerate geometry: test every pair, as the reference does.
-                for &i in a_rays {
-                    for &j in b_rays {
-                        if let Some(p) = accept(rays, i, j, cfg) {
-                            out.push(p);
-                        }
-                    }
-                }
-                continue;
-            }
-            let u = base.normalize();
-            let e1 = if u.x.abs() < 0.9 {
-                Vector3::x()
-            } else {
-                Vector3::y()
-            };
-            let e1 = (e1 - u * e1.dot(&u)).normalize();
-            let e2 = u.cross(&e1);
-            let angle = |v: &Vector3<f64>| pseudo_angle(v.dot(&e1), v.dot(&e2));
-            angles_b.clear();
-            angles_b.extend(
-                b_rays
-                    .iter()
-                    .filter(|&&j| t_in[j].is_some())
-                    .map(|&j| (angle(&rays[j].direction), j)),
-            );
-            angles_b.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
-            for &i in a_rays {
-                let Some(t_enter) = t_in[i] else { continue };
-                let da = rays[i].direction.into_inner();
-                // Distance of the ray's points from the baseline grows with t.
-                let rho_min = t_enter.max(cfg.min_range_m - d) * da.cross(&u).norm();
-                let mut scan = |from: f64, to: f64| {
-                    let start = angles_b.partition_point(|x| x.0 < from);
-                    for &(ang, j) in &angles_b[start..] {
-                        if ang > to {
-                            break;
-                        }
-                        if let Some(p) = accept(rays, i, j, cfg) {
-                            out.push(p);
-                        }
-                    }
-                };
-                if rho_min <= d {
-                    scan(0.0, 4.0);
-                    continue;
-                }
-                // The window of angles within w of the ray's own, as
-                // pseudo-angles of its rotated ends (it may wrap past 0).
-                let sin_w = d / rho_min;
-                let cos_w = (1.0 - sin_w * sin_w).sqrt();
-                let (x, y) = (da.dot(&e1), da.dot(&e2));
-                let norm = x.hypot(y);
-                let (c, s) = (x / norm, y / norm);
-                let from = pseudo_angle(c * cos_w + s * sin_w, s * cos_w - c * sin_w);
-                let to = pseudo_angle(c * cos_w - s * sin_w, s * cos_w + c * sin_w);
-                if from <= to {
-                    scan(from, to);
-                } else {
-                    scan(from, 4.0);
-                    scan(0.0, to);
-                }
-            }
-        }
-    }
-    out
+    production::pairs(rays, cfg)
 }
 
 /// A stand-in for `atan2(y, x)` in [0, 4): the same order of angles
@@ -435,6 +345,38 @@ fn finish(
     clusters: Vec<Cluster>,
     cfg: &IntersectConfig,
 ) -> Intersections {
+    let (threeway, used) = finish_threeway(rays, clusters, cfg);
+    Intersections {
+        threeway,
+        twoway: twoway_points(pairs, &used, cfg),
+    }
+}
+
+/// A distance that sorts (`total_cmp`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct OrderedDistance(f64);
+
+impl Eq for OrderedDistance {}
+
+impl PartialOrd for OrderedDistance {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for OrderedDistance {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+/// The threeway points of the merged clusters (one ray per spotter,
+/// ordered by their rays), and which rays they use.
+fn finish_threeway(
+    rays: &[RayObs],
+    clusters: Vec<Cluster>,
+    cfg: &IntersectConfig,
+) -> (Vec<Point>, Vec<bool>) {
     let mut used = vec![false; rays.len()];
     let mut threeway = Vec::with_capacity(clusters.len());
     for k in clusters {
@@ -443,18 +385,18 @@ fn finish(
         ids.sort_unstable();
         ids.dedup();
         // One ray per spotter: the one passing closest to the point.
-        let dist = |i: usize| {
-            let v = centroid - rays[i].origin_m;
-            (v - rays[i].direction.into_inner() * v.dot(&rays[i].direction)).norm()
-        };
-        ids.sort_by(|&x, &y| {
-            rays[x]
-                .spotter_id
-                .cmp(&rays[y].spotter_id)
-                .then(dist(x).total_cmp(&dist(y)))
-        });
-        ids.dedup_by(|x, y| rays[*x].spotter_id == rays[*y].spotter_id);
-        ids.sort_unstable();
+        let spotter = |i: usize| rays[i].spotter_id;
+        let shared =
+            (0..ids.len()).any(|a| ids[a + 1..].iter().any(|&y| spotter(y) == spotter(ids[a])));
+        if shared {
+            let dist = |i: usize| {
+                let v = centroid - rays[i].origin_m;
+                (v - rays[i].direction.into_inner() * v.dot(&rays[i].direction)).norm()
+            };
+            ids.sort_by_cached_key(|&i| (spotter(i), OrderedDistance(dist(i))));
+            ids.dedup_by(|x, y| spotter(*x) == spotter(*y));
+            ids.sort_unstable();
+        }
         let position_m = match cfg.estimate {
             PointEstimate::Centroid => centroid,
             PointEstimate::LeastSquares => least_squares_point(rays, &ids).unwrap_or(centroid),
@@ -467,6 +409,14 @@ fn finish(
             rays: ids,
         });
     }
+    // In ray order, whatever order the clusters were made in.
+    threeway.sort_unstable_by(|x, y| x.rays.cmp(&y.rays));
+    (threeway, used)
+}
+
+/// The twoway points: pairs within the twoway threshold whose rays no
+/// threeway point used, in ray order.
+fn twoway_points(pairs: &[Pair], used: &[bool], cfg: &IntersectConfig) -> Vec<Point> {
     let mut twoway: Vec<Point> = pairs
         .iter()
         .filter(|p| p.approach.distance < cfg.twoway_threshold_m && !used[p.a] && !used[p.b])
@@ -477,7 +427,7 @@ fn finish(
         .collect();
     // In ray order, whatever order the pairs came in.
     twoway.sort_unstable_by(|x, y| x.rays.cmp(&y.rays));
-    Intersections { threeway, twoway }
+    twoway
 }
 
 /// The thesis's threeway step, straightforwardly: every triple, then each
@@ -522,177 +472,10 @@ pub fn intersections_from_pairs(
     finish(rays, pairs, clusters, cfg)
 }
 
-/// The production threeway step: the same triples and merging, but a triple
-/// whose three rays already belong to one point is not confirmed again (it
-/// adds no ray), and points are found through a grid of merge-distance
-/// cells instead of a scan. With least-squares positions the points equal
-/// the reference's; with centroids they differ by far less than the noise.
-pub fn intersections_from_pairs_fast(
-    rays: &[RayObs],
-    pairs: &[Pair],
-    cfg: &IntersectConfig,
-) -> Intersections {
-    use std::collections::HashMap;
-    let thr = cfg.threeway_threshold_m;
-    let d = cfg.merge_distance_m;
-    let n = rays.len();
-    // Every ray's intersections in one buffer (offsets per ray), sorted by t.
-    let mut offsets = vec![0usize; n + 1];
-    for p in pairs.iter().filter(|p| p.approach.distance < thr) {
-        offsets[p.a + 1] += 1;
-        offsets[p.b + 1] += 1;
-    }
-    for i in 0..n {
-        offsets[i + 1] += offsets[i];
-    }
-    let mut fill = offsets.clone();
-    let mut entries = vec![(0.0, Point3::origin(), 0usize); offsets[n]];
-    for p in pairs.iter().filter(|p| p.approach.distance < thr) {
-        entries[fill[p.a]] = (p.approach.t1, p.approach.midpoint, p.b);
-        fill[p.a] += 1;
-        entries[fill[p.b]] = (p.approach.t2, p.approach.midpoint, p.a);
-        fill[p.b] += 1;
-    }
-    for r in 0..n {
-        entries[offsets[r]..offsets[r + 1]]
-            .sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.2.cmp(&y.2)));
-    }
-    let mut clusters: Vec<Cluster> = Vec::new();
-    // Up to three clusters of each ray (more only happens with ghosts; the
-    // skip test then just skips less), and clusters by the cell of their
-    // first centroid.
-    const NONE: u32 = u32::MAX;
-    let mut of_ray: Vec<[u32; 3]> = vec![[NONE; 3]; n];
-    let mut grid: HashMap<u64, Vec<usize>, std::hash::BuildHasherDefault<CellHasher>> =
-        HashMap::default();
-    // Cells of twice the merge distance, so a centroid that drifted up to one
-    // merge distance from where its cluster was filed is still found among
-    // the 27 neighbours. A cell is packed into one u64 key.
-    let cell_size = 2.0 * d;
-    let cell = |p: &Vector3<f64>| {
-        [
-            (p.x / cell_size).floor() as i64,
-            (p.y / cell_size).floor() as i64,
-            (p.z / cell_size).floor() as i64,
-        ]
-    };
-    let key = |c: [i64; 3]| {
-        let part = |v: i64| (v.wrapping_add(1 << 20) as u64) & 0x1f_ffff;
-        (part(c[0]) << 42) | (part(c[1]) << 21) | part(c[2])
-    };
-    // Triples in the reference's order: by lowest ray, then the other two.
-    let mut local: Vec<([usize; 3], Point3<f64>, Point3<f64>)> = Vec::new();
-    let mut known: Vec<bool> = Vec::new();
-    for r in 0..n {
-        local.clear();
-        let list = &entries[offsets[r]..offsets[r + 1]];
-        // With `r` in exactly one point, its entries whose rays are in that
-        // point too pair up to triples that would be skipped below.
-        known.clear();
-        if let [k0, NONE, NONE] = of_ray[r]
-            && k0 != NONE
-        {
-            known.extend(list.iter().map(|e| of_ray[e.2].contains(&k0)));
-        }
-        candidate_triples(rays, list, &known, r, thr, |p1, p2, s1, s2| {
-            // Keep (p1, p2) in the orientation of the sorted ids.
-            if s1 < s2 {
-                local.push(([r, s1, s2], p1, p2));
-            } else {
-                local.push(([r, s2, s1], p2, p1));
-            }
-        });
-        local.sort_unstable_by_key(|c| c.0);
-        for &(ids, pa, pb) in &local {
-            let [_, s1, s2] = ids;
-            // A triple whose rays all belong to one point adds nothing.
-            if of_ray[r]
-                .iter()
-                .any(|&k| k != NONE && of_ray[s1].contains(&k) && of_ray[s2].contains(&k))
-            {
-                continue;
-            }
-            let Some(c) = confirm_triple(rays, pa, pb, s1, s2, thr) else {
-                continue;
-            };
-            let home = cell(&c.coords);
-            let mut found: Option<usize> = None;
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        let Some(ks) = grid.get(&key([home[0] + dx, home[1] + dy, home[2] + dz]))
-                        else {
-                            continue;
-                        };
-                        for &k in ks {
-                            if (clusters[k].centroid() - c.coords).norm() < d
-                                && found.is_none_or(|f| k < f)
-                            {
-                                found = Some(k);
-                            }
-                        }
-                    }
-                }
-            }
-            let k = match found {
-                Some(k) => {
-                    clusters[k].sum += c.coords;
-                    clusters[k].n += 1;
-                    clusters[k].rays.extend_from_slice(&ids);
-                    k
-                }
-                None => {
-                    clusters.push(Cluster {
-                        sum: c.coords,
-                        n: 1,
-                        rays: ids.to_vec(),
-                    });
-                    grid.entry(key(home)).or_default().push(clusters.len() - 1);
-                    clusters.len() - 1
-                }
-            };
-            let k = k as u32;
-            for i in ids {
-                let slots = &mut of_ray[i];
-                if !slots.contains(&k)
-                    && let Some(free) = slots.iter_mut().find(|x| **x == NONE)
-                {
-                    *free = k;
-                }
-            }
-        }
-    }
-    finish(rays, pairs, clusters, cfg)
-}
-
-/// Fibonacci hashing of the packed cell key: grid lookups are the hot
-/// path, and the keys come from our own arithmetic, so no DoS-resistant
-/// hash is needed.
-#[derive(Debug, Default)]
-struct CellHasher(u64);
-
-impl std::hash::Hasher for CellHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-
-    fn write(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-        }
-    }
-
-    fn write_u64(&mut self, v: u64) {
-        self.0 = (self.0 ^ v).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    }
-}
-
 /// Threeway and twoway points of one frame's rays.
 pub fn intersect(rays: &[RayObs], cfg: &IntersectConfig, method: Method) -> Intersections {
     match method {
         Method::Reference => intersections_from_pairs(rays, &pairs_reference(rays, cfg), cfg),
-        Method::Production => {
-            intersections_from_pairs_fast(rays, &pairs_production(rays, cfg), cfg)
-        }
+        Method::Production => production::intersect(rays, cfg),
     }
 }

@@ -192,7 +192,7 @@ impl Tracker {
 
     /// Whether candidate `c` fits joint `j`'s segments: to its limb parent
     /// (if the parent is unseen this frame, to its prediction, more
-    /// loosely) and to every other assigned joint it shares a learned
+    /// loosely, by at most half the segment) and to every other assigned joint it shares a learned
     /// segment with (rigid ones within the tolerance, the spine and hips
     /// within three times that).
     fn fits_segments(
@@ -202,9 +202,12 @@ impl Tracker {
         assigned: &[Option<Point3<f64>>; 13],
     ) -> bool {
         let tol = self.config.segment_tolerance_m;
+        // The parent's wide gate loosens this, but never so far that the
+        // parent's own marker (where it is predicted) would fit: a foot
+        // does not take its unseen knee's point.
         if let Some(p) = parent(j)
             && let (None, Some((len, _))) = (assigned[p], self.skeleton.length(j, p))
-            && ((c - self.predicted(p)).norm() - len).abs() > tol + self.gate(p)
+            && ((c - self.predicted(p)).norm() - len).abs() > tol + self.gate(p).min(0.5 * len)
         {
             return false;
         }

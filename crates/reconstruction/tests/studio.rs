@@ -25,6 +25,8 @@ struct Scenario {
     rays: RayOptions,
     /// Markers hidden from every camera in frames [from, to).
     hide: Option<(Vec<usize>, u64, u64)>,
+    /// A camera (index into the rig) that sees nothing in frames [from, to).
+    dead: Option<(usize, u64, u64)>,
 }
 
 impl Scenario {
@@ -59,6 +61,7 @@ impl Scenario {
                 ..RayOptions::default()
             },
             hide: None,
+            dead: None,
         }
     }
 }
@@ -120,6 +123,11 @@ fn frame_rays(
     let body = Body::from_markers(&markers);
     let mut rays = Vec::new();
     for (i, cam) in rig.cameras().iter().enumerate() {
+        if s.dead
+            .is_some_and(|(c, from, to)| c == i && (from..to).contains(&k))
+        {
+            continue;
+        }
         let mut rng = rng_for(s.rays.seed, k + 1, i);
         for d in detect(cam, &markers, &body, &s.rays, &mut rng).unwrap() {
             if let (Some(m), Some((hidden, from, to))) = (d.marker, &s.hide)
@@ -367,15 +375,69 @@ fn reacquires_after_losing_the_torso_without_a_t_pose() {
     );
 }
 
+/// Whether every ray of `p` belongs to another of `points`: a chance
+/// meeting of rays that other points already explain.
+fn explained(p: &mintersect::Point, points: &[mintersect::Point]) -> bool {
+    p.rays
+        .iter()
+        .all(|r| points.iter().any(|q| q != p && q.rays.contains(r)))
+}
+
+use mimikry_reconstruction::intersect as mintersect;
+
+#[test]
+fn labels_stay_right_when_one_camera_of_six_dies() {
+    // From frame 200 on, one camera of ring6 sees nothing (a spotter
+    // killed): a 120 degree hole in the ring, the legs often seen by two
+    // cameras only. Every camera in turn; the walk centred in the studio
+    // and from the default placement (its circle partly outside the
+    // cylinder, scored inside), the other built-in motions and the CMU
+    // clip. Measured worst: 99.58 % of frames with all labels right (single
+    // frames where a foot or knee seen by two cameras takes a chance
+    // meeting of rays), no swaps; asserted at 99.5 %.
+    let mut motions: Vec<(&str, Option<Placement>)> = vec![
+        ("builtin:walk", None),
+        ("builtin:walk", Some(Placement::default())),
+    ];
+    for m in ["builtin:wave", "builtin:squat", "builtin:turn", CMU_CLIP] {
+        motions.push((m, None));
+    }
+    for cam in 0..6 {
+        for &(motion, place) in &motions {
+            let mut s = Scenario::new(motion);
+            if let Some(p) = place {
+                s.place = p;
+            }
+            s.dead = Some((cam, 200, u64::MAX));
+            let st = run(&s);
+            let name = format!("camera {} dead, {motion} at {:?}", cam + 1, s.place);
+            println!("{name}: {}", st.summary());
+            assert!(
+                st.right_fraction() >= 0.995 && st.swaps == 0,
+                "{name}: {}",
+                st.summary()
+            );
+        }
+    }
+}
+
 #[test]
 fn production_finds_the_same_points_as_the_reference() {
-    let rig = Rig::load("builtin:ring6").unwrap();
-    for (motion, ghosts) in [
-        ("builtin:walk", 0),
-        ("builtin:squat", 2),
-        ("builtin:wave", 5),
-        (CMU_CLIP, 2),
+    // Every 3rd frame of the built-in motions and the CMU clip, with 5 %
+    // dropouts and ghosts, seen by ring6; the walk and the wave also by 12
+    // and 16 cameras. The production's points are the reference's, except
+    // that it need not report a point whose every ray belongs to other
+    // points (the reference finds those by testing every pair).
+    for (rig, motion, ghosts) in [
+        ("builtin:ring6", "builtin:walk", 0),
+        ("builtin:ring6", "builtin:squat", 2),
+        ("builtin:ring6", "builtin:wave", 5),
+        ("builtin:ring6", CMU_CLIP, 2),
+        ("builtin:ring12", "builtin:walk", 2),
+        ("builtin:ring16", "builtin:wave", 3),
     ] {
+        let rig_name = rig;
+        let rig = Rig::load(rig).unwrap();
         let mut s = Scenario::new(motion);
         s.rays.ghosts = ghosts;
         s.rays.dropout = 0.05;
@@ -388,14 +450,46 @@ fn production_finds_the_same_points_as_the_reference() {
             },
         )
         .unwrap();
-        for k in (0..400).step_by(7) {
+        let (mut frames, mut points, mut twoway, mut left_out) = (0, 0, 0, 0);
+        for k in (0..600).step_by(3) {
             let (rays, _) = frame_rays(&rig, &m, k, &s);
             let cfg = IntersectConfig::default();
             let a = intersect::intersect(&rays, &cfg, Method::Reference);
             let b = intersect::intersect(&rays, &cfg, Method::Production);
-            assert_eq!(a, b, "{motion} frame {k}");
-            assert!(!a.threeway.is_empty());
+            let only = |x: &[mintersect::Point], y: &[mintersect::Point]| {
+                x.iter()
+                    .filter(|p| !y.contains(p))
+                    .cloned()
+                    .collect::<Vec<_>>()
+            };
+            let missing = only(&a.threeway, &b.threeway);
+            let extra = only(&b.threeway, &a.threeway);
+            let unexplained: Vec<_> = missing
+                .iter()
+                .filter(|p| !explained(p, &a.threeway))
+                .collect();
+            assert!(
+                extra.is_empty() && unexplained.is_empty() && a.twoway == b.twoway,
+                "{rig_name} {motion} frame {k}: threeway only in the reference {missing:?}, \
+                 only in production {extra:?}; twoway only in the reference {:?}, only in \
+                 production {:?}",
+                only(&a.twoway, &b.twoway),
+                only(&b.twoway, &a.twoway),
+            );
+            // (The CMU clip walks out of the studio and back.)
+            frames += usize::from(!a.threeway.is_empty());
+            points += a.threeway.len();
+            twoway += a.twoway.len();
+            left_out += missing.len();
         }
+        assert!(
+            frames >= 150,
+            "{rig_name} {motion}: points in only {frames} frames"
+        );
+        println!(
+            "{rig_name} {motion}: {frames} frames with points, {points} threeway and {twoway} twoway points; \
+             left out by production: {left_out} made only of other points' rays"
+        );
     }
 }
 
