@@ -128,4 +128,23 @@ else
     do_or_say "enable the SSH server" systemctl_enable_ssh
 fi
 
+step "the spotter's runtime libraries (OpenCV 4.6: core, imgproc, features2d, calib3d)"
+missing=()
+for package in libopencv-core406 libopencv-imgproc406 libopencv-features2d406 libopencv-calib3d406; do
+    if dpkg-query --admindir="$root/var/lib/dpkg" -W -f='${Status}' "$package" 2>/dev/null \
+        | grep -q "install ok installed"; then
+        echo "   ok: $package is installed"
+    else
+        missing+=("$package")
+    fi
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+    if [ -n "$root" ]; then
+        # apt does not install into a mounted image: after the first boot.
+        echo "   on the Pi after its first boot: sudo apt-get install ${missing[*]}"
+    else
+        do_or_say "install ${missing[*]}" apt-get install -y --no-install-recommends "${missing[@]}"
+    fi
+fi
+
 step "done$( [ "$dry_run" -eq 1 ] && echo ' (dry run: nothing changed)' ); reboot for the camera and I2C settings"

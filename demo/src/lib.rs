@@ -248,7 +248,11 @@ mod tests {
             let all_in = truth
                 .iter()
                 .all(|t| (t.x - centre[0]).hypot(t.y - centre[1]) <= 1.0 && t.z <= 2.0);
-            assert_eq!(s.add(k, &joints_at(&motion, k, 0.0, false)), all_in, "frame {k}");
+            assert_eq!(
+                s.add(k, &joints_at(&motion, k, 0.0, false)),
+                all_in,
+                "frame {k}"
+            );
             if all_in {
                 inside += 1;
             } else {
@@ -256,7 +260,10 @@ mod tests {
             }
         }
         // The walk's circle leaves the cylinder from the default placement.
-        assert!(inside > 100 && outside > 100, "{inside} inside, {outside} outside");
+        assert!(
+            inside > 100 && outside > 100,
+            "{inside} inside, {outside} outside"
+        );
         assert_eq!(s.summary().tracked_frames, inside);
     }
 

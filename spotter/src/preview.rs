@@ -1,28 +1,28 @@
 //! The JPEG preview stream: a scaled-down grey or binarised copy of the frame
-//! (OpenCV's `resize` + `threshold` + `imencode`). Only made while switched
-//! on, and at most at the configured rate.
+//! (OpenCV's `resize` + `threshold`, the `image` crate's JPEG encoder). Only
+//! made while switched on, and at most at the configured rate.
 
 use mimikry_protocol::ImageMode;
-use opencv::core::{Mat, Size, Vector};
+use opencv::core::{Mat, Size};
+use opencv::imgproc;
 use opencv::prelude::*;
-use opencv::{imgcodecs, imgproc};
 
 use crate::state::PreviewSettings;
 
 /// A preview that failed to encode.
 #[derive(Debug, thiserror::Error)]
-#[error("JPEG preview: OpenCV {call}: {reason}")]
+#[error("JPEG preview: {call}: {reason}")]
 pub struct PreviewError {
     /// Which function.
     pub call: &'static str,
-    /// OpenCV's message.
+    /// Its message.
     pub reason: String,
 }
 
 fn cv<T>(call: &'static str, r: opencv::Result<T>) -> Result<T, PreviewError> {
     r.map_err(|e| PreviewError {
         call,
-        reason: e.message,
+        reason: format!("OpenCV: {}", e.message),
     })
 }
 
@@ -77,25 +77,26 @@ pub fn encode_preview(
     } else {
         small
     };
-    let mut buf = Vector::<u8>::new();
-    let params = Vector::<i32>::from_slice(&[
-        imgcodecs::IMWRITE_JPEG_QUALITY,
-        i32::from(settings.jpeg_quality.clamp(1, 100)),
-    ]);
-    let ok = cv(
-        "imencode",
-        imgcodecs::imencode(".jpg", &out, &mut buf, &params),
-    )?;
-    if !ok {
-        return Err(PreviewError {
-            call: "imencode",
-            reason: "encoder refused the image".into(),
-        });
-    }
+    let pixels = cv("Mat::data_bytes", out.data_bytes())?;
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(
+        &mut jpeg,
+        settings.jpeg_quality.clamp(1, 100),
+    )
+    .encode(
+        pixels,
+        size.width as u32,
+        size.height as u32,
+        image::ExtendedColorType::L8,
+    )
+    .map_err(|e| PreviewError {
+        call: "JPEG encoder",
+        reason: e.to_string(),
+    })?;
     Ok(Some(Preview {
         width_px: size.width as u32,
         height_px: size.height as u32,
-        jpeg: buf.to_vec(),
+        jpeg,
     }))
 }
 

@@ -347,7 +347,7 @@ impl FrameSource for SimSource {
     }
 }
 
-/// Reads an image file (PGM, PNG, JPEG, ...) as 8-bit grey.
+/// Reads an image file (PGM, PNG or JPEG) as 8-bit grey.
 pub fn read_grey_image(path: &Path) -> Result<GreyImage, SourceError> {
     let bad = |reason: String| SourceError::File {
         path: path.display().to_string(),
@@ -356,28 +356,16 @@ pub fn read_grey_image(path: &Path) -> Result<GreyImage, SourceError> {
     if !path.is_file() {
         return Err(bad("no such file".into()));
     }
-    use opencv::prelude::*;
-    let mat = opencv::imgcodecs::imread(path, opencv::imgcodecs::IMREAD_GRAYSCALE)
-        .map_err(|e| bad(e.message))?;
-    if mat.empty() {
-        return Err(bad("not an image OpenCV can read".into()));
-    }
-    let (w, h) = (mat.cols() as u32, mat.rows() as u32);
-    let data = if mat.is_continuous() {
-        mat.data_bytes().map_err(|e| bad(e.message))?.to_vec()
-    } else {
-        let mut v = Vec::with_capacity((w * h) as usize);
-        for r in 0..mat.rows() {
-            let row = mat.row(r).map_err(|e| bad(e.message))?;
-            let row = row.try_clone().map_err(|e| bad(e.message))?;
-            v.extend_from_slice(row.data_bytes().map_err(|e| bad(e.message))?);
-        }
-        v
-    };
+    let image = image::ImageReader::open(path)
+        .and_then(|r| r.with_guessed_format())
+        .map_err(|e| bad(e.to_string()))?
+        .decode()
+        .map_err(|e| bad(format!("not an image it can read: {e}")))?
+        .into_luma8();
     Ok(GreyImage {
-        width: w,
-        height: h,
-        data,
+        width: image.width(),
+        height: image.height(),
+        data: image.into_raw(),
     })
 }
 

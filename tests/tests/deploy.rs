@@ -24,9 +24,12 @@ fn bash(args: &[&str]) -> (i32, String, String) {
 
 #[test]
 fn every_script_passes_shellcheck() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = Command::new("shellcheck")
         .arg(deploy("prepare-pi.sh"))
         .arg(deploy("install.sh"))
+        // The launcher and the CI scripts, the Pi cross-build among them.
+        .args(["mimikry", ".ci/run", ".ci/test", ".ci/aarch64-spotter"].map(|f| root.join(f)))
         .output()
         .expect("shellcheck runs (apt-get install shellcheck; .ci/run does)");
     assert!(
@@ -53,6 +56,7 @@ fn preparing_a_pi_image_is_idempotent_and_the_dry_run_changes_nothing() {
         "would add pi to video",
         "would add pi to i2c",
         "would enable the SSH server",
+        "sudo apt-get install libopencv-core406 libopencv-imgproc406",
         "dry run: nothing changed",
     ] {
         assert!(out.contains(needle), "{needle:?} missing:\n{out}");

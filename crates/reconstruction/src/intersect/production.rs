@@ -148,13 +148,7 @@ fn scan_pair(
     };
     let base = gb.origin - ga.origin;
     let u = base.normalize();
-    let e1 = if u.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let e1 = (e1 - u * e1.dot(&u)).normalize();
-    let e2 = u.cross(&e1);
+    let (e1, e2) = perpendiculars(&u);
     let angle = |v: &Vector3<f64>| pseudo_angle(v.dot(&e1), v.dot(&e2));
     angles.clear();
     angles.extend(
@@ -205,6 +199,18 @@ fn scan_pair(
             f(i, window);
         }
     }
+}
+
+/// Two unit vectors that make a right-handed orthonormal frame with the
+/// unit vector `u`.
+fn perpendiculars(u: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let seed = if u.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = (seed - u * seed.dot(u)).normalize();
+    (e1, u.cross(&e1))
 }
 
 /// Up to this many rays on one side, [`scan_pair`] tests every pair.
@@ -263,13 +269,7 @@ impl<'g> Fan<'g> {
         } else {
             Vector3::z()
         };
-        let e1 = if axis.x.abs() < 0.9 {
-            Vector3::x()
-        } else {
-            Vector3::y()
-        };
-        let e1 = (e1 - axis * e1.dot(&axis)).normalize();
-        let e2 = axis.cross(&e1);
+        let (e1, e2) = perpendiculars(&axis);
         let mut projected = Vec::with_capacity(g.rays.len());
         let mut rest = Vec::new();
         let mut cos2_min = 1.0f64;
