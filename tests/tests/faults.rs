@@ -16,7 +16,10 @@ static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 const RATE_HZ: f64 = 60.0;
 
-fn score() -> mimikry_demo::Score {
+/// The walk's score; `inside` scores only frames with the actor inside the
+/// studio's 2 m cylinder (the walk's circle leaves it), where the accuracy
+/// targets are set.
+fn score(inside: bool) -> mimikry_demo::Score {
     let motion = Motion::load(
         "builtin:walk",
         None,
@@ -27,16 +30,13 @@ fn score() -> mimikry_demo::Score {
         },
     )
     .expect("the walk");
-    // Scored inside the studio's 2 m cylinder only (the walk's circle
-    // leaves it), as the accuracy targets are set.
-    mimikry_demo::Score::new(motion, 30).within_cylinder(
-        [
-            mimikry_geometry::STUDIO_CENTRE_M[0],
-            mimikry_geometry::STUDIO_CENTRE_M[1],
-        ],
-        1.0,
-        2.0,
-    )
+    let score = mimikry_demo::Score::new(motion, 30);
+    if inside {
+        let c = mimikry_geometry::STUDIO_CENTRE_M;
+        score.within_cylinder([c[0], c[1]], 1.0, 2.0)
+    } else {
+        score
+    }
 }
 
 /// Watches the joints for `window`: every frame number must follow the
@@ -63,7 +63,6 @@ fn watch_frames(
             last = Some(f);
             frames += 1;
             tracked += u64::from(j.state == TrackingState::Tracking);
-
             if strict && j.state != TrackingState::Tracking {
                 let missing: Vec<&str> = j
                     .joints
@@ -107,7 +106,7 @@ fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
         intersections: false,
         cameras: false,
     });
-    let mut before = score();
+    let mut before = score(false);
     watch_tracking(&studio, Duration::from_secs(2), &mut before);
 
     Studio::kill(&mut studio.spotters[2]);
@@ -125,7 +124,7 @@ fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
     // Five cameras: every frame is still published. With a 120 degree hole
     // in the ring the legs are seen by two cameras at most and their labels
     // can go wrong (issue 7's note has the numbers): measured, not asserted.
-    let mut five = score();
+    let mut five = score(true);
     let (frames, tracked) = watch_frames(&studio, Duration::from_secs(3), &mut five, false);
     let s5 = five.summary();
     println!(
@@ -154,7 +153,7 @@ fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
     );
     std::thread::sleep(Duration::from_secs(1));
     while studio.next(Duration::ZERO).is_some() {}
-    let mut six = score();
+    let mut six = score(false);
     watch_tracking(&studio, Duration::from_secs(3), &mut six);
     let s = six.summary();
     println!(
@@ -283,7 +282,7 @@ fn garbage_on_the_beholders_sockets_is_counted_and_tracking_goes_on() {
         }
         sent
     });
-    let mut score = score();
+    let mut score = score(false);
     let frames = watch_tracking(&studio, Duration::from_secs(6), &mut score);
     let sent = flood.join().expect("flood");
     assert!(frames > 330, "{frames} frames in 6 s under the flood");

@@ -192,9 +192,9 @@ impl Tracker {
 
     /// Whether candidate `c` fits joint `j`'s segments: to its limb parent
     /// (if the parent is unseen this frame, to its prediction, more
-    /// loosely, by at most half the segment) and to every other assigned joint it shares a learned
-    /// segment with (rigid ones within the tolerance, the spine and hips
-    /// within three times that).
+    /// loosely, by at most half the segment) and to every other assigned
+    /// joint it shares a learned segment with (rigid ones within the
+    /// tolerance, the spine and hips within three times that).
     fn fits_segments(
         &self,
         j: usize,
