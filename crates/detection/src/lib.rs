@@ -19,6 +19,7 @@
 #![forbid(unsafe_code)]
 
 use mimikry_geometry::{Camera, DistortedPx};
+use wide::{u8x16, u16x8};
 
 /// Detection settings (the thesis's values are the defaults).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -94,6 +95,8 @@ struct Run {
     x0: u32,
     x1: u32,
     label: u32,
+    /// Sum of the run's grey levels (at most one row: fits).
+    sum: u32,
 }
 
 /// Per-component sums.
@@ -148,49 +151,26 @@ fn column_max(rows: &[u8], w: usize, out: &mut [u8]) -> u8 {
     max_of(out)
 }
 
-const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
-const HIGH: u64 = 0x8080_8080_8080_8080;
-const ONES: u64 = 0x0101_0101_0101_0101;
-
-/// The high bit of every byte of `x` that is >= `t` (t >= 1), eight pixels
-/// at once in a plain u64 (SWAR; no carries cross a byte because both
-/// addends of each byte are at most 127).
-#[inline]
-fn bright_bytes(x: u64, t: u8) -> u64 {
-    let n = t - 1; // v >= t <=> v > n
-    if n >= 128 {
-        // v > n <=> the high bit is set and the low seven bits exceed n - 128.
-        ((x & LOW7) + u64::from(127 - (n - 128)) * ONES) & x & HIGH
-    } else {
-        (((x & LOW7) + u64::from(127 - n) * ONES) | x) & HIGH
-    }
-}
-
-/// Whether any pixel of `chunk` is >= `t` (t >= 1).
+/// Whether any pixel of `chunk` is >= `t`.
 fn any_bright(chunk: &[u8], t: u8) -> bool {
-    let mut words = chunk.chunks_exact(8);
-    let mut acc = 0u64;
-    for word in &mut words {
-        let mut b = [0u8; 8];
-        b.copy_from_slice(word);
-        acc |= bright_bytes(u64::from_le_bytes(b), t);
-    }
-    acc != 0 || words.remainder().iter().any(|&v| v >= t)
+    let (lanes, rest) = chunk.as_chunks::<16>();
+    let m = lanes
+        .iter()
+        .fold(u8x16::ZERO, |m, &lane| m.max(u8x16::new(lane)));
+    m.reduce_max() >= t || rest.iter().any(|&v| v >= t)
 }
 
-/// Bit i set where `chunk[i] >= t` (t >= 1; up to 32 pixels).
+/// Bit i set where `chunk[i] >= t` (up to 32 pixels): 16 pixels compared
+/// at once and their high bits gathered (pmaxub / pcmpeqb / pmovmskb on
+/// x86, NEON on the Pi).
 fn bright_mask(chunk: &[u8], t: u8) -> u32 {
-    if let Ok(full) = <&[u8; 32]>::try_from(chunk) {
-        let mut m = 0u32;
-        for (k, word) in full.chunks_exact(8).enumerate() {
-            let mut b = [0u8; 8];
-            b.copy_from_slice(word);
-            let hi = bright_bytes(u64::from_le_bytes(b), t);
-            // Gather the eight high bits into one byte.
-            let bits = ((hi >> 7).wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32;
-            m |= bits << (8 * k);
-        }
-        m
+    if let ([low, high], []) = chunk.as_chunks::<16>() {
+        let tv = u8x16::splat(t);
+        let half = |h: &[u8; 16]| {
+            let v = u8x16::new(*h);
+            v.max(tv).simd_eq(v).to_bitmask()
+        };
+        half(low) | (half(high) << 16)
     } else {
         chunk
             .iter()
@@ -297,7 +277,7 @@ impl Detector {
                         && last_end != x
                     {
                         // The next chunk is dark in the whole band.
-                        self.push_run(y as u32, x0 as u32, last_end as u32);
+                        self.push_run(row, y as u32, x0 as u32, last_end as u32);
                         open = None;
                     }
                     let n = chunk.len();
@@ -315,7 +295,7 @@ impl Detector {
                         let j = candidates.trailing_zeros();
                         match open {
                             Some(x0) => {
-                                self.push_run(y as u32, x0 as u32, (x + j as usize) as u32);
+                                self.push_run(row, y as u32, x0 as u32, (x + j as usize) as u32);
                                 open = None;
                             }
                             None => open = Some(x + j as usize),
@@ -325,7 +305,7 @@ impl Detector {
                     last_end = x + n;
                 }
                 if let Some(x0) = open {
-                    self.push_run(y as u32, x0 as u32, last_end as u32);
+                    self.push_run(row, y as u32, x0 as u32, last_end as u32);
                 }
                 // Join with the previous row's runs (8-connected: columns
                 // overlapping with one pixel of slack).
@@ -354,13 +334,7 @@ impl Detector {
         for i in 0..self.runs.len() {
             let r = self.runs[i];
             let root = find(&mut self.parent, r.label) as usize;
-            let row = &frame.data[r.y as usize * w..];
-            // A run is at most one row: its sum fits a u32.
-            let sum = u64::from(
-                row[r.x0 as usize..r.x1 as usize]
-                    .iter()
-                    .fold(0u32, |a, &v| a + u32::from(v)),
-            );
+            let sum = u64::from(r.sum);
             let c = self.components[root].get_or_insert(Component {
                 area: 0,
                 sum: 0,
@@ -442,10 +416,20 @@ impl Detector {
         Ok(&self.blobs)
     }
 
-    fn push_run(&mut self, y: u32, x0: u32, x1: u32) {
+    /// A new run of `row` (row `y`), summed while the row is in cache.
+    fn push_run(&mut self, row: &[u8], y: u32, x0: u32, x1: u32) {
         let label = self.parent.len() as u32;
         self.parent.push(label);
-        self.runs.push(Run { y, x0, x1, label });
+        let sum = row[x0 as usize..x1 as usize]
+            .iter()
+            .fold(0u32, |a, &v| a + u32::from(v));
+        self.runs.push(Run {
+            y,
+            x0,
+            x1,
+            label,
+            sum,
+        });
     }
 }
 
@@ -454,63 +438,154 @@ impl Detector {
 /// border; weights = grey level above background + 2 noise sigmas. Returns
 /// (x, y, total weight).
 fn centroid(frame: &Frame<'_>, c: &Component, margin: u32) -> Option<(f64, f64, f64)> {
-    let (w, h) = (frame.width, frame.height);
-    let x0 = c.x_min.saturating_sub(margin);
-    let y0 = c.y_min.saturating_sub(margin);
-    let x1 = (c.x_max + margin).min(w - 1);
-    let y1 = (c.y_max + margin).min(h - 1);
-    let (w, x0u, x1u) = (w as usize, x0 as usize, x1 as usize);
+    let b = PixelBox {
+        x0: c.x_min.saturating_sub(margin),
+        y0: c.y_min.saturating_sub(margin),
+        x1: (c.x_max + margin).min(frame.width - 1),
+        y1: (c.y_max + margin).min(frame.height - 1),
+    };
+    let floor = background_floor(frame, &b);
+    // Weights v - floor for v > floor, summed exactly in integers:
+    // sum (v - floor) x = sum v x - floor sum x, and so on.
+    let above = floor.floor().clamp(-1.0, 255.0) as i32; // v > floor <=> v > above
+    let m = if above == 255 {
+        Moments::default()
+    } else {
+        moments(frame, &b, (above + 1) as u8)
+    };
+    let sw = m.v as f64 - floor * m.n as f64;
+    let sx = m.xv as f64 - floor * m.x as f64;
+    let sy = m.yv as f64 - floor * m.y as f64;
+    (sw > 0.0).then(|| (sx / sw, sy / sw, sw))
+}
+
+/// A pixel box, inclusive bounds.
+#[derive(Debug, Clone, Copy)]
+struct PixelBox {
+    x0: u32,
+    y0: u32,
+    x1: u32,
+    y1: u32,
+}
+
+/// Background + 2 sigmas of the box's border ring.
+fn background_floor(frame: &Frame<'_>, b: &PixelBox) -> f64 {
+    let w = frame.width as usize;
+    let (x0, x1) = (b.x0 as usize, b.x1 as usize);
     let row = |y: u32| &frame.data[y as usize * w..y as usize * w + w];
-    // Border ring statistics, in integers (at most 4 * 4096 pixels of 255^2).
-    let (mut n, mut s, mut s2) = (0u64, 0u64, 0u64);
-    for y in [y0, y1] {
-        for &v in &row(y)[x0u..=x1u] {
-            n += 1;
-            s += u64::from(v);
-            s2 += u64::from(v) * u64::from(v);
+    // In u32: at most 4 * 4096 pixels of 255^2.
+    let (mut n, mut s, mut s2) = (0u32, 0u32, 0u32);
+    for y in [b.y0, b.y1] {
+        for &v in &row(y)[x0..=x1] {
+            let v = u32::from(v);
+            s += v;
+            s2 += v * v;
         }
+        n += (x1 - x0 + 1) as u32;
     }
-    for y in y0 + 1..y1 {
+    for y in b.y0 + 1..b.y1 {
         let r = row(y);
-        for v in [r[x0u], r[x1u]] {
-            n += 1;
-            s += u64::from(v);
-            s2 += u64::from(v) * u64::from(v);
+        for v in [r[x0], r[x1]] {
+            let v = u32::from(v);
+            s += v;
+            s2 += v * v;
         }
+        n += 2;
     }
-    let (n, s, s2) = (n as f64, s as f64, s2 as f64);
+    let (n, s, s2) = (f64::from(n), f64::from(s), f64::from(s2));
     let bg = s / n;
     let sigma = (s2 / n - bg * bg).max(0.0).sqrt();
-    let floor = bg + 2.0 * sigma;
-    // Weights v - floor for v > floor, summed exactly in integers:
-    // sum (v - floor) x = sum v x - floor sum x, and so on; x counted from
-    // the box's left edge in the row loop (short, branch-free, vectorised).
-    let above = floor.floor().clamp(-1.0, 255.0) as i32; // v > floor <=> v > above
-    let (mut n_px, mut sv, mut sxv, mut syv, mut sxs, mut sys) =
-        (0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
-    for y in y0..=y1 {
-        let (mut rn, mut rv, mut rxv, mut rxs) = (0u32, 0u32, 0u32, 0u32);
-        for (xr, &v) in row(y)[x0u..=x1u].iter().enumerate() {
-            let keep = u32::from(i32::from(v) > above);
-            let v = u32::from(v) * keep;
-            let xr = xr as u32;
-            rn += keep;
-            rv += v;
-            rxv += v * xr;
-            rxs += xr * keep;
-        }
-        let x0 = u64::from(x0);
-        n_px += u64::from(rn);
-        sv += u64::from(rv);
-        sxv += u64::from(rxv) + x0 * u64::from(rv);
-        syv += u64::from(rv) * u64::from(y);
-        sxs += u64::from(rxs) + x0 * u64::from(rn);
-        sys += u64::from(rn) * u64::from(y);
+    bg + 2.0 * sigma
+}
+
+/// Sums over the pixels `v >= lo` of a box: count, sum v, and both
+/// coordinates plain and weighted by v (pixel coordinates of the frame).
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+struct Moments {
+    n: u64,
+    v: u64,
+    x: u64,
+    y: u64,
+    xv: u64,
+    yv: u64,
+}
+
+/// Columns summed together in [`moments`].
+const STRIP: usize = 16;
+
+/// [`Moments`] of a box, 16 columns at a time: column sums and counts in
+/// u16 / u8 lanes over the rows, row sums of the same lanes; coordinates
+/// applied per row and once per column at the end. Boxes taller than 255
+/// rows (lanes could overflow) or frames narrower than a strip take
+/// [`moments_plain`].
+fn moments(frame: &Frame<'_>, b: &PixelBox, lo: u8) -> Moments {
+    let w = frame.width as usize;
+    if b.y1 - b.y0 >= 255 || w < STRIP {
+        return moments_plain(frame, b, lo);
     }
-    let sw = sv as f64 - floor * n_px as f64;
-    let sx = sxv as f64 - floor * sxs as f64;
-    let sy = syv as f64 - floor * sys as f64;
-    (sw > 0.0).then(|| (sx / sw, sy / sw, sw))
+    let lo = u8x16::splat(lo);
+    let one = u8x16::splat(1);
+    let mut m = Moments::default();
+    let mut sx = b.x0 as usize;
+    while sx <= b.x1 as usize {
+        let end = (sx + STRIP - 1).min(b.x1 as usize); // last column of this strip
+        // The window stays inside the row; columns outside sx..=end are masked.
+        let ws = sx.min(w - STRIP);
+        let mut inside = [0u8; STRIP];
+        inside[sx - ws..=end - ws].fill(0xff);
+        let inside = u8x16::new(inside);
+        let (mut cn, mut cv_low, mut cv_high) = (u8x16::ZERO, u16x8::ZERO, u16x8::ZERO);
+        for y in b.y0 as usize..=b.y1 as usize {
+            let Some(&win) = frame.data[y * w + ws..].first_chunk::<STRIP>() else {
+                return moments_plain(frame, b, lo.to_array()[0]);
+            };
+            let v = u8x16::new(win);
+            let keep = v.max(lo).simd_eq(v) & inside;
+            let (kept, ones) = (v & keep, keep & one);
+            cn += ones;
+            let (low, high) = (u16x8::from_u8x16_low(kept), u16x8::from_u8x16_high(kept));
+            cv_low += low;
+            cv_high += high;
+            let rv = (low + high).reduce_add(); // <= 16 * 255
+            let rn = (u16x8::from_u8x16_low(ones) + u16x8::from_u8x16_high(ones)).reduce_add();
+            m.y += u64::from(rn) * y as u64;
+            m.yv += u64::from(rv) * y as u64;
+        }
+        let (cn, cv_low, cv_high) = (cn.to_array(), cv_low.to_array(), cv_high.to_array());
+        for i in 0..STRIP {
+            let x = (ws + i) as u64;
+            let v = if i < 8 { cv_low[i] } else { cv_high[i - 8] };
+            let (n, v) = (u64::from(cn[i]), u64::from(v));
+            m.n += n;
+            m.v += v;
+            m.x += x * n;
+            m.xv += x * v;
+        }
+        sx = end + 1;
+    }
+    m
+}
+
+/// [`Moments`] pixel by pixel.
+fn moments_plain(frame: &Frame<'_>, b: &PixelBox, lo: u8) -> Moments {
+    let w = frame.width as usize;
+    let mut m = Moments::default();
+    for y in b.y0..=b.y1 {
+        let row = &frame.data[y as usize * w..];
+        for x in b.x0..=b.x1 {
+            let v = row[x as usize];
+            if v >= lo {
+                let v = u64::from(v);
+                m.n += 1;
+                m.v += v;
+                m.x += u64::from(x);
+                m.y += u64::from(y);
+                m.xv += v * u64::from(x);
+                m.yv += v * u64::from(y);
+            }
+        }
+    }
+    m
 }
 
 /// World rays through the blobs' centres (for the Rays message). Blobs whose
@@ -536,21 +611,51 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_word_wise_bright_mask_equals_the_plain_one() {
+    fn the_lane_wise_bright_mask_equals_the_plain_one() {
         let mut chunk = [0u8; 32];
-        for t in 1..=255u8 {
+        for t in 0..=255u8 {
             for seed in 0..8u32 {
                 for (i, c) in chunk.iter_mut().enumerate() {
                     *c = ((i as u32 * 37 + seed * 101 + u32::from(t) * 7) % 256) as u8;
                 }
                 chunk[(seed as usize * 5) % 32] = t;
-                chunk[(seed as usize * 11 + 3) % 32] = t - 1;
+                chunk[(seed as usize * 11 + 3) % 32] = t.saturating_sub(1);
                 let plain = chunk
                     .iter()
                     .enumerate()
                     .fold(0u32, |m, (i, &v)| m | (u32::from(v >= t) << i));
                 assert_eq!(bright_mask(&chunk, t), plain, "t {t} seed {seed}");
             }
+        }
+    }
+
+    proptest::proptest! {
+        /// The strip-wise sums equal the pixel-by-pixel ones for any box
+        /// (also at the right edge, on frames narrower than a strip and on
+        /// boxes taller than the lanes allow).
+        #[test]
+        fn strip_moments_equal_the_plain_ones(
+            w in 1u32..80,
+            h in 1u32..300,
+            seed in 0u64..u64::MAX,
+            corners in proptest::array::uniform4(0.0f64..1.0),
+            lo in 0u8..=255,
+        ) {
+            let mut state = seed | 1;
+            let data: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state >> 56) as u8
+                })
+                .collect();
+            let frame = Frame { width: w, height: h, data: &data };
+            let at = |f: f64, n: u32| ((f * f64::from(n)) as u32).min(n - 1);
+            let (xa, xb) = (at(corners[0], w), at(corners[1], w));
+            let (ya, yb) = (at(corners[2], h), at(corners[3], h));
+            let b = PixelBox { x0: xa.min(xb), x1: xa.max(xb), y0: ya.min(yb), y1: ya.max(yb) };
+            proptest::prop_assert_eq!(moments(&frame, &b, lo), moments_plain(&frame, &b, lo));
         }
     }
 
