@@ -25,6 +25,7 @@ pub struct Score {
     skip_after_loop: u64,
     errors_mm: Vec<f64>,
     tracked: u64,
+    untracked: u64,
     mislabelled: u64,
     mislabelled_joints: [u64; JOINT_COUNT],
     /// Only frames with the whole actor inside this upright cylinder:
@@ -37,6 +38,9 @@ pub struct Score {
 pub struct Summary {
     /// Tracked frames scored.
     pub tracked_frames: u64,
+    /// Frames that would have been scored but were not tracked (a gap in
+    /// the labels).
+    pub untracked_frames: u64,
     /// Measured joints scored.
     pub samples: usize,
     /// Root mean square error, millimetres.
@@ -59,6 +63,7 @@ impl Score {
             skip_after_loop,
             errors_mm: Vec::new(),
             tracked: 0,
+            untracked: 0,
             mislabelled: 0,
             mislabelled_joints: [0; JOINT_COUNT],
             cylinder: None,
@@ -76,9 +81,6 @@ impl Score {
     /// Takes in the joints of beholder frame `frame`; returns whether it
     /// was scored.
     pub fn add(&mut self, frame: u64, joints: &Joints) -> bool {
-        if joints.state != TrackingState::Tracking {
-            return false;
-        }
         let k = frame % self.motion.natural_frames().max(1);
         if k < self.skip_after_loop {
             return false;
@@ -89,6 +91,10 @@ impl Score {
                 .iter()
                 .any(|t| (t.x - c[0]).hypot(t.y - c[1]) > r || t.z > h)
         {
+            return false;
+        }
+        if joints.state != TrackingState::Tracking {
+            self.untracked += 1;
             return false;
         }
         self.tracked += 1;
@@ -122,6 +128,7 @@ impl Score {
         };
         Summary {
             tracked_frames: self.tracked,
+            untracked_frames: self.untracked,
             samples: e.len(),
             rms_mm: rms,
             p99_mm: percentile(&e, 0.99),
@@ -234,7 +241,8 @@ mod tests {
         assert_eq!(sum.mislabelled_joints, hands);
         let mut lost = joints_at(&motion, 120, 0.0, false);
         lost.state = TrackingState::Lost;
-        assert!(!s.add(120, &lost));
+        assert!(!s.add(period * 3 + 120, &lost));
+        assert_eq!(s.summary().untracked_frames, 1);
     }
 
     #[test]

@@ -88,6 +88,12 @@ impl Link {
         })
     }
 
+    /// The next thing the network thread received, if one is waiting (what
+    /// live mode's `receive` system drains every frame).
+    pub fn try_recv(&self) -> Option<Inbound> {
+        self.channels.lock().ok()?.from_net.try_recv().ok()
+    }
+
     /// A link whose far end is the caller (tests: no thread, no sockets).
     pub fn detached() -> (Link, SyncSender<Inbound>, Receiver<Outbound>) {
         let (to_net, net_rx) = sync_channel::<Outbound>(64);

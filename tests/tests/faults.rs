@@ -1,7 +1,8 @@
 //! Faults, each asserted, on a live studio of six ray-level spotters at
 //! 60 Hz (every process the real binary): a spotter killed and restarted,
-//! the beholder killed and restarted, garbage on the beholder's sockets, a
-//! recording cut by `kill -9`.
+//! the beholder killed and restarted, the mimic's connection dropped and
+//! made again beside a subscriber that never reads, garbage on the
+//! beholder's sockets, a recording cut by `kill -9`.
 
 use std::time::{Duration, Instant};
 
@@ -121,19 +122,34 @@ fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
         offline <= Duration::from_millis(1000),
         "offline after {offline:?}"
     );
-    // Five cameras: every frame is still published. With a 120 degree hole
-    // in the ring the legs are seen by two cameras at most and their labels
-    // can go wrong (issue 7's note has the numbers): measured, not asserted.
+    // Five cameras: every frame is still published and, while the actor is
+    // in the capture volume, tracked with the labels right. With a 120
+    // degree hole in the ring the legs are often seen by two cameras only;
+    // offline (`labels_stay_right_when_one_camera_of_six_dies`) the worst
+    // camera and walk phase keep 99.58 % of frames right, so that is the
+    // bound here too.
     let mut five = score(true);
-    let (frames, tracked) = watch_frames(&studio, Duration::from_secs(3), &mut five, false);
+    let (frames, tracked) = watch_frames(&studio, Duration::from_secs(6), &mut five, false);
     let s5 = five.summary();
     println!(
-        "five spotters: {frames} frames in 3 s, {tracked} tracked, labels right in {:.1} % \
-         (mislabelled frames per joint {:?})",
+        "five spotters: {frames} frames in 6 s, {tracked} tracked, {} in the volume not tracked, \
+         labels right in {:.2} % (mislabelled frames per joint {:?})",
+        s5.untracked_frames,
         s5.labels_right * 100.0,
         s5.mislabelled_joints
     );
-    assert!(frames > 150, "{frames} frames in 3 s with five spotters");
+    assert!(frames > 300, "{frames} frames in 6 s with five spotters");
+    assert!(
+        s5.untracked_frames == 0 && s5.tracked_frames > 0,
+        "five spotters: {} frames in the volume not tracked, {} tracked",
+        s5.untracked_frames,
+        s5.tracked_frames
+    );
+    assert!(
+        s5.labels_right >= 0.995,
+        "five spotters: labels right {:.2} %",
+        s5.labels_right * 100.0
+    );
 
     let restarted = Instant::now();
     studio.start_spotter(3, true);
@@ -322,6 +338,70 @@ fn bad_messages(studio: &Studio) -> u64 {
         }
     });
     n
+}
+
+#[test]
+fn a_reconnecting_mimic_and_a_subscriber_that_never_reads_leave_the_frame_rate_alone() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let studio = Studio::start(17320, 6, RATE_HZ, "");
+    studio.calibrate_and_track();
+    // What queued up while calibrating is not part of the rate.
+    while studio.next(Duration::ZERO).is_some() {}
+    let mut before = score(false);
+    let alone = watch_tracking(&studio, Duration::from_secs(3), &mut before);
+
+    // A subscriber that never reads, with a small queue that is full at once.
+    let ctx = zmq::Context::new();
+    let stalled = ctx.socket(zmq::SUB).expect("a SUB socket");
+    stalled.set_subscribe(b"").expect("subscribe");
+    stalled.set_rcvhwm(10).expect("high-water mark");
+    stalled.connect(&studio.port(3)).expect("connect");
+    // The mimic's own network link (the thread and sockets of its live
+    // mode), connected, dropped and connected again, three times.
+    let (control, output) = (studio.port(2), studio.port(3));
+    let mimic = std::thread::spawn(move || {
+        let mut received = Vec::new();
+        for _ in 0..3 {
+            let link = mimic::link::Link::start(&control, &output).expect("the mimic's link");
+            let start = Instant::now();
+            let mut joints = 0u64;
+            while start.elapsed() < Duration::from_millis(1500) {
+                match link.try_recv() {
+                    Some(mimic::view::Inbound::Message { envelope, .. })
+                        if matches!(envelope.message, Message::Joints(_)) =>
+                    {
+                        joints += 1;
+                    }
+                    Some(_) => {}
+                    None => std::thread::sleep(Duration::from_millis(5)),
+                }
+            }
+            drop(link);
+            received.push(joints);
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        received
+    });
+    let mut during = score(false);
+    let beside = watch_tracking(&studio, Duration::from_secs(6), &mut during);
+    let received = mimic.join().expect("the mimic's thread");
+    let (rate_alone, rate_beside) = (alone as f64 / 3.0, beside as f64 / 6.0);
+    println!(
+        "frames/s alone {rate_alone:.1}, beside a stalled subscriber and a reconnecting mimic \
+         {rate_beside:.1}; the mimic received {received:?} Joints in its 1.5 s connections"
+    );
+    // Every frame followed the last (watch_tracking checks) and was tracked.
+    assert!(
+        rate_beside >= 0.97 * RATE_HZ && rate_beside >= 0.97 * rate_alone,
+        "frame rate {rate_beside:.1}/s beside the slow clients, {rate_alone:.1}/s alone"
+    );
+    assert!(
+        received.iter().all(|&n| n as f64 >= 0.8 * 1.5 * RATE_HZ),
+        "the mimic received {received:?} Joints per connection"
+    );
+    drop(stalled);
 }
 
 #[test]

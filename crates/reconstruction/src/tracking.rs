@@ -309,13 +309,14 @@ impl Tracker {
     }
 
     /// Rough anatomy for joints searched with a wide gate: feet below their
-    /// knee, knees below the chest.
+    /// knee, knees below the hip (as [`plausible`] holds a whole pose to; a
+    /// chance meeting of rays at hip height is no knee).
     fn plausible(&self, j: usize, c: &Point3<f64>) -> bool {
         let above = |other: usize| self.positions[other].z;
         match j {
             LEFT_FOOT => c.z < above(LEFT_KNEE) + 0.10,
             RIGHT_FOOT => c.z < above(RIGHT_KNEE) + 0.10,
-            LEFT_KNEE | RIGHT_KNEE => c.z < above(CHEST),
+            LEFT_KNEE | RIGHT_KNEE => c.z < above(HIP),
             _ => true,
         }
     }
@@ -632,4 +633,64 @@ pub fn reacquire(
         }
     }
     best.map(|(_, a)| a.map(|i| i.map(|i| points[i])))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Standing, facing +y, metres.
+    fn standing() -> [Point3<f64>; 13] {
+        let mut p = [Point3::origin(); 13];
+        p[HEAD] = Point3::new(0.0, 0.0, 1.75);
+        p[CHEST] = Point3::new(0.0, 0.08, 1.40);
+        p[HIP] = Point3::new(0.0, 0.0, 0.95);
+        p[LEFT_SHOULDER] = Point3::new(-0.20, 0.0, 1.45);
+        p[LEFT_ELBOW] = Point3::new(-0.25, 0.0, 1.15);
+        p[LEFT_HAND] = Point3::new(-0.28, 0.0, 0.90);
+        p[RIGHT_SHOULDER] = Point3::new(0.20, 0.0, 1.45);
+        p[RIGHT_ELBOW] = Point3::new(0.25, 0.0, 1.15);
+        p[RIGHT_HAND] = Point3::new(0.28, 0.0, 0.90);
+        p[LEFT_KNEE] = Point3::new(-0.10, 0.02, 0.50);
+        p[LEFT_FOOT] = Point3::new(-0.10, 0.0, 0.08);
+        p[RIGHT_KNEE] = Point3::new(0.10, 0.02, 0.50);
+        p[RIGHT_FOOT] = Point3::new(0.10, 0.0, 0.08);
+        p
+    }
+
+    fn tracker() -> Tracker {
+        let pose = standing();
+        Tracker::new(TrackConfig::default(), Skeleton::from_pose(&pose), pose)
+    }
+
+    fn without(pose: &[Point3<f64>; 13], gone: &[usize]) -> Vec<Point3<f64>> {
+        (0..13)
+            .filter(|j| !gone.contains(j))
+            .map(|j| pose[j])
+            .collect()
+    }
+
+    #[test]
+    fn an_unseen_knee_does_not_take_a_chance_meeting_at_hip_height() {
+        let mut t = tracker();
+        let pose = standing();
+        for _ in 0..8 {
+            let step = t.step(&without(&pose, &[RIGHT_KNEE]), &[]);
+            assert!(!step.measured[RIGHT_KNEE]);
+        }
+        // Hip and foot unseen this frame, a ghost beside the hip at the
+        // thigh's length from the knee's last place.
+        let mut points = without(&pose, &[RIGHT_KNEE, HIP, RIGHT_FOOT]);
+        points.push(Point3::new(0.30, 0.25, 1.0));
+        let step = t.step(&points, &[]);
+        assert!(
+            !step.measured[RIGHT_KNEE],
+            "{:?}",
+            step.positions[RIGHT_KNEE]
+        );
+        // Its own marker back: taken.
+        let step = t.step(&standing(), &[]);
+        assert!(step.measured[RIGHT_KNEE]);
+        assert!((step.positions[RIGHT_KNEE] - pose[RIGHT_KNEE]).norm() < 1e-9);
+    }
 }

@@ -387,36 +387,49 @@ use mimikry_reconstruction::intersect as mintersect;
 
 #[test]
 fn labels_stay_right_when_one_camera_of_six_dies() {
-    // From frame 200 on, one camera of ring6 sees nothing (a spotter
-    // killed): a 120 degree hole in the ring, the legs often seen by two
-    // cameras only. Every camera in turn; the walk centred in the studio
-    // and from the default placement (its circle partly outside the
-    // cylinder, scored inside), the other built-in motions and the CMU
-    // clip. Measured worst: 99.58 % of frames with all labels right (single
-    // frames where a foot or knee seen by two cameras takes a chance
-    // meeting of rays), no swaps; asserted at 99.5 %.
-    let mut motions: Vec<(&str, Option<Placement>)> = vec![
-        ("builtin:walk", None),
-        ("builtin:walk", Some(Placement::default())),
-    ];
+    // One camera of ring6 sees nothing (a spotter killed) from frame 200 on,
+    // or for the walk also from frame 100, as the actor starts walking: a
+    // 120 degree hole in the ring, the legs often seen by two cameras only.
+    // Every camera in turn; the walk centred in the studio and from the
+    // default placement (its circle partly outside the cylinder, scored
+    // inside), the other built-in motions and the CMU clip. Measured worst:
+    // 99.58 % of frames with all labels right (single frames where a foot
+    // seen by two cameras takes a chance meeting of rays), no swaps, every
+    // frame in the cylinder tracked; asserted at 99.5 %.
+    let mut cases: Vec<(&str, Option<Placement>, u64)> = Vec::new();
+    for from in [100, 200] {
+        cases.push(("builtin:walk", None, from));
+        cases.push(("builtin:walk", Some(Placement::default()), from));
+    }
     for m in ["builtin:wave", "builtin:squat", "builtin:turn", CMU_CLIP] {
-        motions.push((m, None));
+        cases.push((m, None, 200));
     }
     for cam in 0..6 {
-        for &(motion, place) in &motions {
+        for &(motion, place, from) in &cases {
             let mut s = Scenario::new(motion);
             if let Some(p) = place {
                 s.place = p;
             }
-            s.dead = Some((cam, 200, u64::MAX));
+            s.dead = Some((cam, from, u64::MAX));
             let st = run(&s);
-            let name = format!("camera {} dead, {motion} at {:?}", cam + 1, s.place);
+            let name = format!(
+                "camera {} dead from frame {from}, {motion} at {:?}",
+                cam + 1,
+                s.place
+            );
             println!("{name}: {}", st.summary());
             assert!(
                 st.right_fraction() >= 0.995 && st.swaps == 0,
                 "{name}: {}",
                 st.summary()
             );
+            let matched = st.matched_at.unwrap_or(0);
+            let gaps = st
+                .log
+                .iter()
+                .filter(|l| l.0 > matched && l.4 && l.1 != TrackingState::Tracking)
+                .count();
+            assert_eq!(gaps, 0, "{name}: frames in the cylinder not tracked");
         }
     }
 }
