@@ -88,15 +88,12 @@ pub struct Blob {
     pub mean_intensity: f32,
 }
 
-/// A run of bright pixels in one row: columns `x0..x1`.
+/// A run of bright pixels in one row: columns `x0..x1`, and its label.
 #[derive(Debug, Clone, Copy)]
 struct Run {
-    y: u32,
     x0: u32,
     x1: u32,
     label: u32,
-    /// Sum of the run's grey levels (at most one row: fits).
-    sum: u32,
 }
 
 /// Per-component sums.
@@ -114,9 +111,6 @@ struct Component {
 const BAND_ROWS: usize = 8;
 /// Columns looked at together inside a bright band.
 const CHUNK: usize = 32;
-
-/// Columns whose band maximum is summarised in one value.
-const BLOCK: usize = 256;
 
 /// `out[x]` = the largest of column x over the rows of `rows` (`w` bytes
 /// each), and the largest of all. Eight rows at a time in registers, so
@@ -151,15 +145,6 @@ fn column_max(rows: &[u8], w: usize, out: &mut [u8]) -> u8 {
     max_of(out)
 }
 
-/// Whether any pixel of `chunk` is >= `t`.
-fn any_bright(chunk: &[u8], t: u8) -> bool {
-    let (lanes, rest) = chunk.as_chunks::<16>();
-    let m = lanes
-        .iter()
-        .fold(u8x16::ZERO, |m, &lane| m.max(u8x16::new(lane)));
-    m.reduce_max() >= t || rest.iter().any(|&v| v >= t)
-}
-
 /// Bit i set where `chunk[i] >= t` (up to 32 pixels): 16 pixels compared
 /// at once and their high bits gathered (pmaxub / pcmpeqb / pmovmskb on
 /// x86, NEON on the Pi).
@@ -183,16 +168,18 @@ fn bright_mask(chunk: &[u8], t: u8) -> u32 {
 #[derive(Debug, Default, Clone)]
 pub struct Detector {
     band_max: Vec<u8>,
-    block_max: Vec<u8>,
     /// Measured centres: (x, y, weight, area, mean intensity).
     found: Vec<(f64, f64, f64, u32, f32)>,
     used: Vec<bool>,
     by_x: Vec<(f64, usize)>,
     group: Vec<usize>,
     bright_chunks: Vec<u32>,
-    runs: Vec<Run>,
+    /// The previous row's runs and this row's, left to right.
+    prev_runs: Vec<Run>,
+    row_runs: Vec<Run>,
+    /// Union-find over the labels; a root's sums are its component's.
     parent: Vec<u32>,
-    components: Vec<Option<Component>>,
+    components: Vec<Component>,
     blobs: Vec<Blob>,
 }
 
@@ -236,11 +223,11 @@ impl Detector {
                 len: frame.data.len(),
             });
         }
-        self.runs.clear();
+        self.prev_runs.clear();
         self.parent.clear();
+        self.components.clear();
         self.blobs.clear();
         let t = cfg.threshold.max(1);
-        let mut prev_start = 0usize; // runs of the previous row: prev_start..row_start
         self.band_max.resize(w, 0);
         for y0 in (0..h).step_by(BAND_ROWS) {
             let y1 = (y0 + BAND_ROWS).min(h);
@@ -248,26 +235,33 @@ impl Detector {
             // bands are dark and are done with one look at it.
             let band = &mut self.band_max[..w];
             if column_max(&frame.data[y0 * w..y1 * w], w, band) < t {
-                prev_start = self.runs.len();
+                self.prev_runs.clear();
                 continue;
             }
-            self.block_max.clear();
-            self.block_max.extend(band.chunks(BLOCK).map(max_of));
-            // Chunks with a bright pixel somewhere in the band, searched in
-            // the bright blocks only; the rows are looked at only there.
+            // Chunks with a bright pixel somewhere in the band: the rows are
+            // looked at only there.
             self.bright_chunks.clear();
-            for (b, _) in self.block_max.iter().enumerate().filter(|(_, m)| **m >= t) {
-                let x0 = b * BLOCK;
-                let block = &band[x0..(x0 + BLOCK).min(w)];
-                for (k, c) in block.chunks(CHUNK).enumerate() {
-                    if any_bright(c, t) {
-                        self.bright_chunks.push((x0 / CHUNK + k) as u32);
-                    }
+            let tv = u8x16::splat(t);
+            let (lanes, rest) = band.as_chunks::<16>();
+            let mut pairs = lanes.chunks_exact(2); // CHUNK = 32 columns
+            for (k, pair) in (&mut pairs).enumerate() {
+                let m = pair.iter().fold(u8x16::ZERO, |m, &l| m.max(u8x16::new(l)));
+                if m.max(tv).simd_eq(m).to_bitmask() != 0 {
+                    self.bright_chunks.push(k as u32);
                 }
+            }
+            if pairs
+                .remainder()
+                .iter()
+                .flatten()
+                .chain(rest)
+                .any(|&v| v >= t)
+            {
+                self.bright_chunks.push((w / CHUNK) as u32);
             }
             for y in y0..y1 {
                 let row = &frame.data[y * w..(y + 1) * w];
-                let row_start = self.runs.len();
+                self.row_runs.clear();
                 let mut open: Option<usize> = None;
                 let mut last_end = 0usize;
                 for i in 0..self.bright_chunks.len() {
@@ -277,7 +271,7 @@ impl Detector {
                         && last_end != x
                     {
                         // The next chunk is dark in the whole band.
-                        self.push_run(row, y as u32, x0 as u32, last_end as u32);
+                        self.add_run(row, y as u32, x0 as u32, last_end as u32);
                         open = None;
                     }
                     let n = chunk.len();
@@ -295,7 +289,7 @@ impl Detector {
                         let j = candidates.trailing_zeros();
                         match open {
                             Some(x0) => {
-                                self.push_run(row, y as u32, x0 as u32, (x + j as usize) as u32);
+                                self.add_run(row, y as u32, x0 as u32, (x + j as usize) as u32);
                                 open = None;
                             }
                             None => open = Some(x + j as usize),
@@ -305,54 +299,21 @@ impl Detector {
                     last_end = x + n;
                 }
                 if let Some(x0) = open {
-                    self.push_run(row, y as u32, x0 as u32, last_end as u32);
+                    self.add_run(row, y as u32, x0 as u32, last_end as u32);
                 }
-                // Join with the previous row's runs (8-connected: columns
-                // overlapping with one pixel of slack).
-                let mut p = prev_start;
-                for c in row_start..self.runs.len() {
-                    let (cx0, cx1) = (self.runs[c].x0, self.runs[c].x1);
-                    while p < row_start && self.runs[p].x1 < cx0 {
-                        p += 1;
-                    }
-                    let mut q = p;
-                    while q < row_start && self.runs[q].x0 <= cx1 {
-                        let a = find(&mut self.parent, self.runs[c].label);
-                        let b = find(&mut self.parent, self.runs[q].label);
-                        if a != b {
-                            self.parent[a.max(b) as usize] = a.min(b);
-                        }
-                        q += 1;
-                    }
-                }
-                prev_start = row_start;
+                std::mem::swap(&mut self.prev_runs, &mut self.row_runs);
             }
-        }
-        // Sum each component over its runs.
-        self.components.clear();
-        self.components.resize(self.parent.len(), None);
-        for i in 0..self.runs.len() {
-            let r = self.runs[i];
-            let root = find(&mut self.parent, r.label) as usize;
-            let sum = u64::from(r.sum);
-            let c = self.components[root].get_or_insert(Component {
-                area: 0,
-                sum: 0,
-                x_min: r.x0,
-                x_max: r.x1 - 1,
-                y_min: r.y,
-                y_max: r.y,
-            });
-            c.area += r.x1 - r.x0;
-            c.sum += sum;
-            c.x_min = c.x_min.min(r.x0);
-            c.x_max = c.x_max.max(r.x1 - 1);
-            c.y_min = c.y_min.min(r.y);
-            c.y_max = c.y_max.max(r.y);
         }
         let mut found = std::mem::take(&mut self.found);
         found.clear();
-        for c in self.components.iter().flatten() {
+        // The roots' components (a merged label's sums moved to its root).
+        let roots = self.parent.iter().enumerate();
+        for (c, _) in self
+            .components
+            .iter()
+            .zip(roots)
+            .filter(|(_, (l, p))| **p as usize == *l)
+        {
             if c.area < cfg.min_area_px || c.area > cfg.max_area_px {
                 continue;
             }
@@ -416,20 +377,70 @@ impl Detector {
         Ok(&self.blobs)
     }
 
-    /// A new run of `row` (row `y`), summed while the row is in cache.
-    fn push_run(&mut self, row: &[u8], y: u32, x0: u32, x1: u32) {
-        let label = self.parent.len() as u32;
-        self.parent.push(label);
+    /// A new run `x0..x1` of `row` (row `y`), summed while the row is in
+    /// cache and joined at once with the previous row's runs it touches
+    /// (8-connected: columns overlapping with one pixel of slack). A run
+    /// below exactly one run, the usual case, only adds to that label.
+    fn add_run(&mut self, row: &[u8], y: u32, x0: u32, x1: u32) {
         let sum = row[x0 as usize..x1 as usize]
             .iter()
-            .fold(0u32, |a, &v| a + u32::from(v));
-        self.runs.push(Run {
-            y,
-            x0,
-            x1,
-            label,
-            sum,
-        });
+            .fold(0u64, |a, &v| a + u64::from(v));
+        let mut label: Option<u32> = None;
+        // The previous row's runs are sorted by column.
+        let skip = self.prev_runs.iter().take_while(|r| r.x1 < x0).count();
+        for k in skip..self.prev_runs.len() {
+            let r = self.prev_runs[k];
+            if r.x0 > x1 {
+                break;
+            }
+            let root = find(&mut self.parent, r.label);
+            match label {
+                None => label = Some(root),
+                Some(l) if l != root => label = Some(self.union(l, root)),
+                Some(_) => {}
+            }
+        }
+        let label = match label {
+            Some(l) => {
+                let c = &mut self.components[l as usize];
+                c.area += x1 - x0;
+                c.sum += sum;
+                c.x_min = c.x_min.min(x0);
+                c.x_max = c.x_max.max(x1 - 1);
+                c.y_max = y; // rows come in order
+                l
+            }
+            None => {
+                let l = self.parent.len() as u32;
+                self.parent.push(l);
+                self.components.push(Component {
+                    area: x1 - x0,
+                    sum,
+                    x_min: x0,
+                    x_max: x1 - 1,
+                    y_min: y,
+                    y_max: y,
+                });
+                l
+            }
+        };
+        self.row_runs.push(Run { x0, x1, label });
+    }
+
+    /// Joins the components of roots `a` and `b` under the smaller label
+    /// (the one first met in raster order); returns it.
+    fn union(&mut self, a: u32, b: u32) -> u32 {
+        let (keep, gone) = (a.min(b), a.max(b));
+        self.parent[gone as usize] = keep;
+        let g = self.components[gone as usize];
+        let c = &mut self.components[keep as usize];
+        c.area += g.area;
+        c.sum += g.sum;
+        c.x_min = c.x_min.min(g.x_min);
+        c.x_max = c.x_max.max(g.x_max);
+        c.y_min = c.y_min.min(g.y_min);
+        c.y_max = c.y_max.max(g.y_max);
+        keep
     }
 }
 
@@ -510,56 +521,81 @@ struct Moments {
     yv: u64,
 }
 
-/// Columns summed together in [`moments`].
-const STRIP: usize = 16;
+/// [`Moments`] of a box: strips of one 16-lane vector for narrow boxes,
+/// of two (32 columns) otherwise; see [`moments_in_strips`].
+fn moments(frame: &Frame<'_>, b: &PixelBox, lo: u8) -> Moments {
+    if b.x1 - b.x0 < 16 {
+        moments_in_strips::<1>(frame, b, lo)
+    } else {
+        moments_in_strips::<2>(frame, b, lo)
+    }
+}
 
-/// [`Moments`] of a box, 16 columns at a time: column sums and counts in
-/// u16 / u8 lanes over the rows, row sums of the same lanes; coordinates
+/// [`Moments`] of a box, `16 L` columns at a time: column sums and counts
+/// in u16 / u8 lanes over the rows, row sums of the same lanes; coordinates
 /// applied per row and once per column at the end. Boxes taller than 255
 /// rows (lanes could overflow) or frames narrower than a strip take
 /// [`moments_plain`].
-fn moments(frame: &Frame<'_>, b: &PixelBox, lo: u8) -> Moments {
+fn moments_in_strips<const L: usize>(frame: &Frame<'_>, b: &PixelBox, lo: u8) -> Moments {
     let w = frame.width as usize;
-    if b.y1 - b.y0 >= 255 || w < STRIP {
+    let strip = 16 * L;
+    if b.y1 - b.y0 >= 255 || w < strip {
         return moments_plain(frame, b, lo);
     }
-    let lo = u8x16::splat(lo);
+    let lo_v = u8x16::splat(lo);
     let one = u8x16::splat(1);
     let mut m = Moments::default();
     let mut sx = b.x0 as usize;
     while sx <= b.x1 as usize {
-        let end = (sx + STRIP - 1).min(b.x1 as usize); // last column of this strip
+        let end = (sx + strip - 1).min(b.x1 as usize); // last column of this strip
         // The window stays inside the row; columns outside sx..=end are masked.
-        let ws = sx.min(w - STRIP);
-        let mut inside = [0u8; STRIP];
-        inside[sx - ws..=end - ws].fill(0xff);
-        let inside = u8x16::new(inside);
-        let (mut cn, mut cv_low, mut cv_high) = (u8x16::ZERO, u16x8::ZERO, u16x8::ZERO);
+        let ws = sx.min(w - strip);
+        let inside: [u8x16; L] = std::array::from_fn(|l| {
+            u8x16::new(std::array::from_fn(|i| {
+                if (sx..=end).contains(&(ws + 16 * l + i)) {
+                    0xff
+                } else {
+                    0
+                }
+            }))
+        });
+        let mut cn = [u8x16::ZERO; L];
+        let (mut cv_low, mut cv_high) = ([u16x8::ZERO; L], [u16x8::ZERO; L]);
         for y in b.y0 as usize..=b.y1 as usize {
-            let Some(&win) = frame.data[y * w + ws..].first_chunk::<STRIP>() else {
-                return moments_plain(frame, b, lo.to_array()[0]);
-            };
-            let v = u8x16::new(win);
-            let keep = v.max(lo).simd_eq(v) & inside;
-            let (kept, ones) = (v & keep, keep & one);
-            cn += ones;
-            let (low, high) = (u16x8::from_u8x16_low(kept), u16x8::from_u8x16_high(kept));
-            cv_low += low;
-            cv_high += high;
-            let rv = (low + high).reduce_add(); // <= 16 * 255
-            let rn = (u16x8::from_u8x16_low(ones) + u16x8::from_u8x16_high(ones)).reduce_add();
-            m.y += u64::from(rn) * y as u64;
-            m.yv += u64::from(rv) * y as u64;
+            let row = &frame.data[y * w + ws..];
+            let (mut rv, mut rn) = (u16x8::ZERO, u16x8::ZERO); // <= 2 L * 255 a lane
+            for l in 0..L {
+                let Some(&win) = row[16 * l..].first_chunk::<16>() else {
+                    return moments_plain(frame, b, lo);
+                };
+                let v = u8x16::new(win);
+                let keep = v.max(lo_v).simd_eq(v) & inside[l];
+                let (kept, ones) = (v & keep, keep & one);
+                cn[l] += ones;
+                let (low, high) = (u16x8::from_u8x16_low(kept), u16x8::from_u8x16_high(kept));
+                cv_low[l] += low;
+                cv_high[l] += high;
+                rv += low + high;
+                rn += u16x8::from_u8x16_low(ones) + u16x8::from_u8x16_high(ones);
+            }
+            m.y += u64::from(rn.reduce_add()) * y as u64;
+            m.yv += u64::from(rv.reduce_add()) * y as u64;
         }
-        let (cn, cv_low, cv_high) = (cn.to_array(), cv_low.to_array(), cv_high.to_array());
-        for i in 0..STRIP {
-            let x = (ws + i) as u64;
-            let v = if i < 8 { cv_low[i] } else { cv_high[i - 8] };
-            let (n, v) = (u64::from(cn[i]), u64::from(v));
-            m.n += n;
-            m.v += v;
-            m.x += x * n;
-            m.xv += x * v;
+        for l in 0..L {
+            let (cn, low, high) = (
+                cn[l].to_array(),
+                cv_low[l].to_array(),
+                cv_high[l].to_array(),
+            );
+            for i in 0..16 {
+                let x = (ws + 16 * l + i) as u64;
+                let v = if i < 8 { low[i] } else { high[i - 8] };
+                let (n, v) = (u64::from(cn[i]), u64::from(v));
+                m.n += n;
+                m.v += v;
+                m.x += x * n;
+                m.xv += x * v;
+            }
         }
         sx = end + 1;
     }
