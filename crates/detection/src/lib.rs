@@ -484,13 +484,13 @@ fn background_floor(frame: &Frame<'_>, b: &PixelBox) -> f64 {
     let w = frame.width as usize;
     let (x0, x1) = (b.x0 as usize, b.x1 as usize);
     let row = |y: u32| &frame.data[y as usize * w..y as usize * w + w];
-    // In u32: at most 4 * 4096 pixels of 255^2.
-    let (mut n, mut s, mut s2) = (0u32, 0u32, 0u32);
+    // Counts and sums in u32 (below 2^32 / 255 pixels), squares in u64.
+    let (mut n, mut s, mut s2) = (0u32, 0u32, 0u64);
     for y in [b.y0, b.y1] {
         for &v in &row(y)[x0..=x1] {
             let v = u32::from(v);
             s += v;
-            s2 += v * v;
+            s2 += u64::from(v * v);
         }
         n += (x1 - x0 + 1) as u32;
     }
@@ -499,11 +499,11 @@ fn background_floor(frame: &Frame<'_>, b: &PixelBox) -> f64 {
         for v in [r[x0], r[x1]] {
             let v = u32::from(v);
             s += v;
-            s2 += v * v;
+            s2 += u64::from(v * v);
         }
         n += 2;
     }
-    let (n, s, s2) = (f64::from(n), f64::from(s), f64::from(s2));
+    let (n, s, s2) = (f64::from(n), f64::from(s), s2 as f64);
     let bg = s / n;
     let sigma = (s2 / n - bg * bg).max(0.0).sqrt();
     bg + 2.0 * sigma
