@@ -126,8 +126,8 @@ fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
     // in the capture volume, tracked with the labels right. With a 120
     // degree hole in the ring the legs are often seen by two cameras only;
     // offline (`labels_stay_right_when_one_camera_of_six_dies`) the worst
-    // camera and walk phase keep 99.58 % of frames right, so that is the
-    // bound here too.
+    // camera and walk phase keep 99.58 % of frames right, and 99.5 % is
+    // asserted there and here.
     let mut five = score(true);
     let (frames, tracked) = watch_frames(&studio, Duration::from_secs(6), &mut five, false);
     let s5 = five.summary();
