@@ -10,11 +10,11 @@
 //! Written for speed: the frame is 2 MB and almost all of it is dark. Bands
 //! of 8 rows are folded into one column-wise maximum and its largest value
 //! (every pixel read once, vectorised, no per-chunk reductions); a dark
-//! band is done. In a bright band only the 256-column blocks with a bright
-//! pixel are searched for the 32-pixel chunks with one, and only those are
-//! looked at, each row as a bit mask of bright pixels whose runs are read
-//! off with `trailing_zeros`. A [`Detector`] keeps its buffers between
-//! frames.
+//! band is done. In a bright band only the 32-pixel chunks with a bright
+//! pixel are looked at, each row as a bit mask of bright pixels (16 lanes
+//! at a time through `wide`) whose runs are read off with `trailing_zeros`
+//! and joined to the previous row's at once; each component's sums live at
+//! its union-find root. A [`Detector`] keeps its buffers between frames.
 
 #![forbid(unsafe_code)]
 
