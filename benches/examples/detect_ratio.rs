@@ -22,7 +22,7 @@ fn main() {
     let cfg = DetectConfig::default();
     let mut detector = Detector::new();
     let per_round = 100;
-    let (mut ratios, mut detect_s) = (Vec::new(), Vec::new());
+    let (mut ratios, mut detect_s, mut floor_s) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..400 {
         let start = Instant::now();
         for _ in 0..per_round {
@@ -37,13 +37,16 @@ fn main() {
         let tf = start.elapsed().as_secs_f64() / f64::from(per_round);
         ratios.push(td / tf);
         detect_s.push(td);
+        floor_s.push(tf);
     }
     ratios.sort_by(f64::total_cmp);
     detect_s.sort_by(f64::total_cmp);
+    floor_s.sort_by(f64::total_cmp);
     let q = |v: &[f64], f: f64| v[((v.len() - 1) as f64 * f) as usize];
     println!(
-        "{markers} markers: detect median {:.1} us; detect / floor p25 {:.3}, median {:.3}, p75 {:.3}",
+        "{markers} markers: detect median {:.1} us, floor {:.1} us; detect / floor p25 {:.3}, median {:.3}, p75 {:.3}",
         q(&detect_s, 0.5) * 1e6,
+        q(&floor_s, 0.5) * 1e6,
         q(&ratios, 0.25),
         q(&ratios, 0.5),
         q(&ratios, 0.75)

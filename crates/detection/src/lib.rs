@@ -7,14 +7,15 @@
 //! blurred edges below the threshold count too), group centres that lie
 //! closer than a couple of pixels, and turn the centres into world rays.
 //!
-//! Written for speed: the frame is 2 MB and almost all of it is dark. Bands
-//! of 8 rows are folded into one column-wise maximum and its largest value
-//! (every pixel read once, vectorised, no per-chunk reductions); a dark
-//! band is done. In a bright band only the 32-pixel chunks with a bright
-//! pixel are looked at, each row as a bit mask of bright pixels (16 lanes
-//! at a time through `wide`) whose runs are read off with `trailing_zeros`
-//! and joined to the previous row's at once; each component's sums live at
-//! its union-find root. A [`Detector`] keeps its buffers between frames.
+//! Written for speed: the frame is 2 MB and almost all of it is dark. It is
+//! read once, front to back, in blocks of 256 bytes whose largest value is
+//! folded in 16-lane vectors (through `wide`: SSE2 on x86, NEON on the Pi)
+//! exactly as the read floor does; a dark block costs nothing more. Only a
+//! bright block is looked at again, while it is in L1: its bright pixels as
+//! 64-bit masks, whose runs are read off with `trailing_zeros` and joined
+//! to the previous row's at once; each component's sums live at its
+//! union-find root, and a finished component is measured while its rows are
+//! still in cache. A [`Detector`] keeps its buffers between frames.
 
 #![forbid(unsafe_code)]
 
@@ -107,76 +108,89 @@ struct Component {
     y_max: u32,
 }
 
-/// Rows whose column-wise maximum is taken together.
-const BAND_ROWS: usize = 8;
-/// Columns looked at together inside a bright band.
-const CHUNK: usize = 32;
-
-/// `out[x]` = the largest of column x over the rows of `rows` (`w` bytes
-/// each), and the largest of all. Eight rows at a time in registers, so
-/// the frame is read once and only the result is stored.
-fn column_max(rows: &[u8], w: usize, out: &mut [u8]) -> u8 {
-    let out = &mut out[..w];
-    let mut lines = rows.chunks_exact(w);
-    if rows.len() == BAND_ROWS * w {
-        let r: [&[u8]; BAND_ROWS] = std::array::from_fn(|_| lines.next().unwrap_or(&[]));
-        let [r0, r1, r2, r3, r4, r5, r6, r7] = r.map(|l| &l[..w]);
-        let mut all = 0u8;
-        for x in 0..w {
-            let m = r0[x]
-                .max(r1[x])
-                .max(r2[x])
-                .max(r3[x])
-                .max(r4[x])
-                .max(r5[x])
-                .max(r6[x])
-                .max(r7[x]);
-            out[x] = m;
-            all = all.max(m);
-        }
-        return all;
+impl Component {
+    /// Adds `other`'s pixels (a run, or a component being merged).
+    fn absorb(&mut self, other: &Component) {
+        self.area += other.area;
+        self.sum += other.sum;
+        self.x_min = self.x_min.min(other.x_min);
+        self.x_max = self.x_max.max(other.x_max);
+        self.y_min = self.y_min.min(other.y_min);
+        self.y_max = self.y_max.max(other.y_max);
     }
-    out.fill(0);
-    for line in lines {
-        for (m, &v) in out.iter_mut().zip(line) {
-            *m = (*m).max(v);
-        }
-    }
-    max_of(out)
 }
 
-/// Bit i set where `chunk[i] >= t` (up to 32 pixels): 16 pixels compared
+/// Bytes of the frame whose largest value is looked at together.
+const BLOCK: usize = 256;
+/// Columns of one bright-pixel mask.
+const WORD: usize = 64;
+
+/// The largest value of each lane over a block's 16-byte pieces.
+#[inline(always)]
+fn lane_max<const N: usize>(block: &[u8; N]) -> u8x16 {
+    let (lanes, _) = block.as_chunks::<16>();
+    let mut m = u8x16::ZERO;
+    for l in lanes {
+        m = m.max(u8x16::new(*l));
+    }
+    m
+}
+
+/// Some lane of `m` at or above the threshold `tv`.
+#[inline(always)]
+fn any_bright(m: u8x16, tv: u8x16) -> bool {
+    m.max(tv).simd_eq(m).to_bitmask() != 0
+}
+
+/// Bit i set where `chunk[i] >= t` (up to 64 pixels): 16 pixels compared
 /// at once and their high bits gathered (pmaxub / pcmpeqb / pmovmskb on
-/// x86, NEON on the Pi).
-fn bright_mask(chunk: &[u8], t: u8) -> u32 {
-    if let ([low, high], []) = chunk.as_chunks::<16>() {
+/// x86, NEON on the Pi); a dark word costs one test.
+fn bright_mask(chunk: &[u8], t: u8) -> u64 {
+    if let Some(word) = chunk.first_chunk::<WORD>()
+        && chunk.len() == WORD
+    {
         let tv = u8x16::splat(t);
-        let half = |h: &[u8; 16]| {
-            let v = u8x16::new(*h);
-            v.max(tv).simd_eq(v).to_bitmask()
-        };
-        half(low) | (half(high) << 16)
+        if !any_bright(lane_max(word), tv) {
+            return 0;
+        }
+        let (lanes, _) = word.as_chunks::<16>();
+        lanes.iter().enumerate().fold(0u64, |m, (i, l)| {
+            let v = u8x16::new(*l);
+            m | (u64::from(v.max(tv).simd_eq(v).to_bitmask()) << (16 * i))
+        })
     } else {
         chunk
             .iter()
+            .take(WORD)
             .enumerate()
-            .fold(0u32, |m, (i, &v)| m | (u32::from(v >= t) << i))
+            .fold(0u64, |m, (i, &v)| m | (u64::from(v >= t) << i))
     }
 }
 
 /// A reusable detector (keeps its buffers between frames).
 #[derive(Debug, Default, Clone)]
 pub struct Detector {
-    band_max: Vec<u8>,
-    /// Measured centres: (x, y, weight, area, mean intensity).
-    found: Vec<(f64, f64, f64, u32, f32)>,
+    /// Measured centres: (x, y, weight, area, mean intensity, label).
+    found: Vec<(f64, f64, f64, u32, f32, u32)>,
+    /// Labels whose component is not measured yet, the first row at which
+    /// one of them may be finished, and how many rows after its last one
+    /// a component is (its box's margin read, no run below it).
+    pending: Vec<u32>,
+    next_due: u32,
+    due_after: u32,
     used: Vec<bool>,
     by_x: Vec<(f64, usize)>,
     group: Vec<usize>,
-    bright_chunks: Vec<u32>,
-    /// The previous row's runs and this row's, left to right.
+    /// The row being scanned (`None` before the first bright pixel), its
+    /// open run's first column and where its last mask ended.
+    row: Option<u32>,
+    open: Option<u32>,
+    last_end: u32,
+    /// The previous row's runs and this row's, left to right, and the
+    /// first of the previous row's that the next run can touch.
     prev_runs: Vec<Run>,
     row_runs: Vec<Run>,
+    prev_from: usize,
     /// Union-find over the labels; a root's sums are its component's.
     parent: Vec<u32>,
     components: Vec<Component>,
@@ -192,15 +206,22 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
     x
 }
 
-/// The largest grey level of a slice (vectorises to wide max operations).
-fn max_of(bytes: &[u8]) -> u8 {
-    bytes.iter().fold(0u8, |m, &b| m.max(b))
-}
-
 /// The floor of any detector: one pass that reads every pixel (returns the
-/// brightest grey level).
+/// brightest grey level). As fast as reading can be made here: 64 bytes a
+/// step into four 16-lane maxima (a plain fold's speed moves by 25 %
+/// with where its loop lands in memory; this one's does not).
 pub fn read_floor(frame: &Frame<'_>) -> u8 {
-    frame.data.chunks(4096).map(max_of).max().unwrap_or(0)
+    let (steps, rest) = frame.data.as_chunks::<64>();
+    let mut acc = [u8x16::ZERO; 4];
+    for step in steps {
+        let (lanes, _) = step.as_chunks::<16>();
+        for (a, l) in acc.iter_mut().zip(lanes) {
+            *a = a.max(u8x16::new(*l));
+        }
+    }
+    let m = acc[0].max(acc[1]).max(acc[2].max(acc[3]));
+    let lanes = m.to_array().into_iter().max().unwrap_or(0);
+    rest.iter().fold(lanes, |m, &v| m.max(v))
 }
 
 impl Detector {
@@ -224,103 +245,34 @@ impl Detector {
             });
         }
         self.prev_runs.clear();
+        self.row_runs.clear();
         self.parent.clear();
         self.components.clear();
+        self.pending.clear();
+        self.found.clear();
         self.blobs.clear();
+        (self.row, self.open, self.last_end, self.prev_from) = (None, None, 0, 0);
+        self.due_after = cfg.margin_px.max(1) + 1;
+        self.next_due = u32::MAX;
         let t = cfg.threshold.max(1);
-        self.band_max.resize(w, 0);
-        for y0 in (0..h).step_by(BAND_ROWS) {
-            let y1 = (y0 + BAND_ROWS).min(h);
-            // The band's column-wise maximum, each pixel read once; most
-            // bands are dark and are done with one look at it.
-            let band = &mut self.band_max[..w];
-            if column_max(&frame.data[y0 * w..y1 * w], w, band) < t {
-                self.prev_runs.clear();
-                continue;
-            }
-            // Chunks with a bright pixel somewhere in the band: the rows are
-            // looked at only there.
-            self.bright_chunks.clear();
-            let tv = u8x16::splat(t);
-            let (lanes, rest) = band.as_chunks::<16>();
-            let mut pairs = lanes.chunks_exact(2); // CHUNK = 32 columns
-            for (k, pair) in (&mut pairs).enumerate() {
-                let m = pair.iter().fold(u8x16::ZERO, |m, &l| m.max(u8x16::new(l)));
-                if m.max(tv).simd_eq(m).to_bitmask() != 0 {
-                    self.bright_chunks.push(k as u32);
-                }
-            }
-            if pairs
-                .remainder()
-                .iter()
-                .flatten()
-                .chain(rest)
-                .any(|&v| v >= t)
-            {
-                self.bright_chunks.push((w / CHUNK) as u32);
-            }
-            for y in y0..y1 {
-                let row = &frame.data[y * w..(y + 1) * w];
-                self.row_runs.clear();
-                let mut open: Option<usize> = None;
-                let mut last_end = 0usize;
-                for i in 0..self.bright_chunks.len() {
-                    let x = self.bright_chunks[i] as usize * CHUNK;
-                    let chunk = &row[x..(x + CHUNK).min(w)];
-                    if let Some(x0) = open
-                        && last_end != x
-                    {
-                        // The next chunk is dark in the whole band.
-                        self.add_run(row, y as u32, x0 as u32, last_end as u32);
-                        open = None;
-                    }
-                    let n = chunk.len();
-                    let mask = bright_mask(chunk, t);
-                    let valid = if n == 32 { u32::MAX } else { (1u32 << n) - 1 };
-                    let mut from = 0u32;
-                    loop {
-                        let candidates = match open {
-                            Some(_) => !mask & valid,
-                            None => mask,
-                        } & (u32::MAX << from);
-                        if candidates == 0 {
-                            break;
-                        }
-                        let j = candidates.trailing_zeros();
-                        match open {
-                            Some(x0) => {
-                                self.add_run(row, y as u32, x0 as u32, (x + j as usize) as u32);
-                                open = None;
-                            }
-                            None => open = Some(x + j as usize),
-                        }
-                        from = j;
-                    }
-                    last_end = x + n;
-                }
-                if let Some(x0) = open {
-                    self.add_run(row, y as u32, x0 as u32, last_end as u32);
-                }
-                std::mem::swap(&mut self.prev_runs, &mut self.row_runs);
+        let tv = u8x16::splat(t);
+        // Every pixel read once, block by block as the floor does; only a
+        // bright block is looked at again.
+        let (blocks, tail) = frame.data.as_chunks::<BLOCK>();
+        for (k, block) in blocks.iter().enumerate() {
+            if any_bright(lane_max(block), tv) {
+                self.bright_span(frame, k * BLOCK, (k + 1) * BLOCK, t, cfg);
             }
         }
+        if tail.iter().any(|&v| v >= t) {
+            let start = blocks.len() * BLOCK;
+            self.bright_span(frame, start, start + tail.len(), t, cfg);
+        }
+        self.end_row(frame);
+        self.measure_finished(frame, cfg, None);
         let mut found = std::mem::take(&mut self.found);
-        found.clear();
-        // The roots' components (a merged label's sums moved to its root).
-        let roots = self.parent.iter().enumerate();
-        for (c, _) in self
-            .components
-            .iter()
-            .zip(roots)
-            .filter(|(_, (l, p))| **p as usize == *l)
-        {
-            if c.area < cfg.min_area_px || c.area > cfg.max_area_px {
-                continue;
-            }
-            if let Some((x, y, weight)) = centroid(frame, c, cfg.margin_px) {
-                found.push((x, y, weight, c.area, c.sum as f32 / c.area as f32));
-            }
-        }
+        // In raster order of the components' first pixels, as found.
+        found.sort_unstable_by_key(|f| f.5);
         // Group centres closer than the group distance (weighted means):
         // each centre in turn takes the later ones within the distance,
         // found through the centres sorted by x.
@@ -377,6 +329,136 @@ impl Detector {
         Ok(&self.blobs)
     }
 
+    /// The bright block of the frame's bytes `start..end`, row by row:
+    /// its bright pixels as masks of up to 64 columns, their runs joined
+    /// to the previous row's.
+    #[cold]
+    #[inline(never)]
+    fn bright_span(
+        &mut self,
+        frame: &Frame<'_>,
+        start: usize,
+        end: usize,
+        t: u8,
+        cfg: &DetectConfig,
+    ) {
+        let w = frame.width as usize;
+        let mut at = start;
+        while at < end {
+            let y = at / w;
+            let row_start = y * w;
+            let stop = (row_start + w).min(end) - row_start;
+            self.enter_row(frame, y as u32, cfg);
+            let row = &frame.data[row_start..row_start + w];
+            let mut x = at - row_start;
+            while x < stop {
+                let n = (stop - x).min(WORD);
+                let mask = bright_mask(&row[x..x + n], t);
+                if mask != 0 {
+                    self.take_runs(row, y as u32, x as u32, n as u32, mask);
+                }
+                x += n;
+            }
+            at = row_start + stop;
+        }
+    }
+
+    /// Moves the scan to row `y`: the row before is finished, and so are
+    /// the components it did not reach.
+    fn enter_row(&mut self, frame: &Frame<'_>, y: u32, cfg: &DetectConfig) {
+        match self.row {
+            Some(r) if r == y => return,
+            Some(r) => {
+                self.end_row(frame);
+                if r + 1 != y {
+                    // A row without bright pixels between.
+                    self.prev_runs.clear();
+                }
+            }
+            None => {}
+        }
+        self.row = Some(y);
+        if y >= self.next_due {
+            self.measure_finished(frame, cfg, Some(y));
+        }
+    }
+
+    /// Closes the row being scanned: its open run ends, its runs become
+    /// the previous row's.
+    fn end_row(&mut self, frame: &Frame<'_>) {
+        let Some(y) = self.row else { return };
+        if let Some(x0) = self.open.take() {
+            let w = frame.width as usize;
+            let row = &frame.data[y as usize * w..(y as usize + 1) * w];
+            self.add_run(row, y, x0, self.last_end);
+        }
+        std::mem::swap(&mut self.prev_runs, &mut self.row_runs);
+        self.row_runs.clear();
+        self.prev_from = 0;
+    }
+
+    /// The runs of one mask: bit i is column `x + i` of row `y`, `n`
+    /// columns valid. A run open from the mask before goes on only if
+    /// that mask ended right here.
+    fn take_runs(&mut self, row: &[u8], y: u32, x: u32, n: u32, mask: u64) {
+        if let Some(x0) = self.open
+            && self.last_end != x
+        {
+            self.add_run(row, y, x0, self.last_end);
+            self.open = None;
+        }
+        let valid = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+        let mut from = 0u32;
+        loop {
+            let candidates = match self.open {
+                Some(_) => !mask & valid,
+                None => mask,
+            } & (u64::MAX << from);
+            if candidates == 0 {
+                break;
+            }
+            let j = candidates.trailing_zeros();
+            match self.open {
+                Some(x0) => {
+                    self.add_run(row, y, x0, x + j);
+                    self.open = None;
+                }
+                None => self.open = Some(x + j),
+            }
+            from = j;
+        }
+        self.last_end = x + n;
+    }
+
+    /// Measures the pending components that are finished and whose box has
+    /// been read (rows before `read_to`, or all with `None`), while their
+    /// rows are still in cache; merged labels are dropped.
+    fn measure_finished(&mut self, frame: &Frame<'_>, cfg: &DetectConfig, read_to: Option<u32>) {
+        let mut pending = std::mem::take(&mut self.pending);
+        self.next_due = u32::MAX;
+        pending.retain(|&l| {
+            if self.parent[l as usize] != l {
+                return false;
+            }
+            let c = &self.components[l as usize];
+            let due = c.y_max + self.due_after;
+            if let Some(end) = read_to
+                && due > end
+            {
+                self.next_due = self.next_due.min(due);
+                return true;
+            }
+            if (cfg.min_area_px..=cfg.max_area_px).contains(&c.area)
+                && let Some((x, y, weight)) = centroid(frame, c, cfg.margin_px)
+            {
+                let mean = c.sum as f32 / c.area as f32;
+                self.found.push((x, y, weight, c.area, mean, l));
+            }
+            false
+        });
+        self.pending = pending;
+    }
+
     /// A new run `x0..x1` of `row` (row `y`), summed while the row is in
     /// cache and joined at once with the previous row's runs it touches
     /// (8-connected: columns overlapping with one pixel of slack). A run
@@ -386,9 +468,16 @@ impl Detector {
             .iter()
             .fold(0u64, |a, &v| a + u64::from(v));
         let mut label: Option<u32> = None;
-        // The previous row's runs are sorted by column.
-        let skip = self.prev_runs.iter().take_while(|r| r.x1 < x0).count();
-        for k in skip..self.prev_runs.len() {
+        // The previous row's runs are sorted by column, and so are this
+        // row's: the ones left of this run are left of the next one too.
+        while self
+            .prev_runs
+            .get(self.prev_from)
+            .is_some_and(|r| r.x1 < x0)
+        {
+            self.prev_from += 1;
+        }
+        for k in self.prev_from..self.prev_runs.len() {
             let r = self.prev_runs[k];
             if r.x0 > x1 {
                 break;
@@ -400,27 +489,25 @@ impl Detector {
                 Some(_) => {}
             }
         }
+        let run = Component {
+            area: x1 - x0,
+            sum,
+            x_min: x0,
+            x_max: x1 - 1,
+            y_min: y,
+            y_max: y,
+        };
         let label = match label {
             Some(l) => {
-                let c = &mut self.components[l as usize];
-                c.area += x1 - x0;
-                c.sum += sum;
-                c.x_min = c.x_min.min(x0);
-                c.x_max = c.x_max.max(x1 - 1);
-                c.y_max = y; // rows come in order
+                self.components[l as usize].absorb(&run);
                 l
             }
             None => {
                 let l = self.parent.len() as u32;
                 self.parent.push(l);
-                self.components.push(Component {
-                    area: x1 - x0,
-                    sum,
-                    x_min: x0,
-                    x_max: x1 - 1,
-                    y_min: y,
-                    y_max: y,
-                });
+                self.pending.push(l);
+                self.next_due = self.next_due.min(y + self.due_after);
+                self.components.push(run);
                 l
             }
         };
@@ -433,13 +520,7 @@ impl Detector {
         let (keep, gone) = (a.min(b), a.max(b));
         self.parent[gone as usize] = keep;
         let g = self.components[gone as usize];
-        let c = &mut self.components[keep as usize];
-        c.area += g.area;
-        c.sum += g.sum;
-        c.x_min = c.x_min.min(g.x_min);
-        c.x_max = c.x_max.max(g.x_max);
-        c.y_min = c.y_min.min(g.y_min);
-        c.y_max = c.y_max.max(g.y_max);
+        self.components[keep as usize].absorb(&g);
         keep
     }
 }
@@ -648,20 +729,31 @@ mod tests {
 
     #[test]
     fn the_lane_wise_bright_mask_equals_the_plain_one() {
-        let mut chunk = [0u8; 32];
+        let mut chunk = [0u8; 64];
         for t in 0..=255u8 {
             for seed in 0..8u32 {
                 for (i, c) in chunk.iter_mut().enumerate() {
                     *c = ((i as u32 * 37 + seed * 101 + u32::from(t) * 7) % 256) as u8;
                 }
-                chunk[(seed as usize * 5) % 32] = t;
-                chunk[(seed as usize * 11 + 3) % 32] = t.saturating_sub(1);
-                let plain = chunk
-                    .iter()
-                    .enumerate()
-                    .fold(0u32, |m, (i, &v)| m | (u32::from(v >= t) << i));
-                assert_eq!(bright_mask(&chunk, t), plain, "t {t} seed {seed}");
+                chunk[(seed as usize * 5) % 64] = t;
+                chunk[(seed as usize * 11 + 3) % 64] = t.saturating_sub(1);
+                for n in [64, 63, 17, 1] {
+                    let plain = chunk[..n]
+                        .iter()
+                        .enumerate()
+                        .fold(0u64, |m, (i, &v)| m | (u64::from(v >= t) << i));
+                    assert_eq!(
+                        bright_mask(&chunk[..n], t),
+                        plain,
+                        "t {t} seed {seed} n {n}"
+                    );
+                }
             }
+            // A word dark but for its last pixel.
+            let mut dark = [t.saturating_sub(1); 64];
+            assert_eq!(bright_mask(&dark, t), u64::from(t == 0) * u64::MAX);
+            dark[63] = t;
+            assert_eq!(bright_mask(&dark, t) >> 63, 1);
         }
     }
 
@@ -692,6 +784,102 @@ mod tests {
             let (ya, yb) = (at(corners[2], h), at(corners[3], h));
             let b = PixelBox { x0: xa.min(xb), x1: xa.max(xb), y0: ya.min(yb), y1: ya.max(yb) };
             proptest::prop_assert_eq!(moments(&frame, &b, lo), moments_plain(&frame, &b, lo));
+        }
+    }
+
+    /// The blobs by a plain flood fill of the 8-connected bright pixels,
+    /// in raster order of each component's first pixel, measured by the
+    /// same centroid (no grouping).
+    fn flood_fill_blobs(frame: &Frame<'_>, cfg: &DetectConfig) -> Vec<Blob> {
+        let (w, h) = (frame.width as i64, frame.height as i64);
+        let t = cfg.threshold.max(1);
+        let mut seen = vec![false; frame.data.len()];
+        let mut blobs = Vec::new();
+        for start in 0..frame.data.len() {
+            if seen[start] || frame.data[start] < t {
+                continue;
+            }
+            seen[start] = true;
+            let mut stack = vec![start];
+            let (sx, sy) = ((start as i64 % w) as u32, (start as i64 / w) as u32);
+            let mut c = Component {
+                area: 0,
+                sum: 0,
+                x_min: sx,
+                x_max: sx,
+                y_min: sy,
+                y_max: sy,
+            };
+            while let Some(i) = stack.pop() {
+                let (x, y) = (i as i64 % w, i as i64 / w);
+                c.absorb(&Component {
+                    area: 1,
+                    sum: u64::from(frame.data[i]),
+                    x_min: x as u32,
+                    x_max: x as u32,
+                    y_min: y as u32,
+                    y_max: y as u32,
+                });
+                for (dx, dy) in (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (dx, dy))) {
+                    let (nx, ny) = (x + dx, y + dy);
+                    let j = (ny * w + nx) as usize;
+                    if (0..w).contains(&nx)
+                        && (0..h).contains(&ny)
+                        && !seen[j]
+                        && frame.data[j] >= t
+                    {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+            if (cfg.min_area_px..=cfg.max_area_px).contains(&c.area)
+                && let Some((x, y, _)) = centroid(frame, &c, cfg.margin_px)
+            {
+                blobs.push(Blob {
+                    centre: DistortedPx { x, y },
+                    area_px: c.area,
+                    mean_intensity: c.sum as f32 / c.area as f32,
+                });
+            }
+        }
+        blobs
+    }
+
+    proptest::proptest! {
+        /// The block-wise scan finds exactly the flood fill's components,
+        /// wherever blocks and masks cut rows (any width, blobs at the
+        /// frame's edges and across block boundaries).
+        #[test]
+        fn the_scan_finds_the_flood_fills_components(
+            w in 1u32..700,
+            h in 1u32..24,
+            seeds in proptest::collection::vec((0.0f64..1.0, 0.0f64..1.0, 0u32..9, 160u8..=255), 0..30),
+            noise_seed in 0u64..u64::MAX,
+        ) {
+            let mut data = vec![0u8; (w * h) as usize];
+            let mut state = noise_seed | 1;
+            for v in data.iter_mut() {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                *v = (state >> 60) as u8 * 8; // dark noise, at most 120
+            }
+            for (fx, fy, r, v) in seeds {
+                let (cx, cy) = ((fx * f64::from(w)) as i64, (fy * f64::from(h)) as i64);
+                let r = i64::from(r);
+                for y in (cy - r).max(0)..(cy + r + 1).min(i64::from(h)) {
+                    for x in (cx - r).max(0)..(cx + r + 1).min(i64::from(w)) {
+                        if (x - cx).pow(2) + (y - cy).pow(2) <= r * r {
+                            data[(y * i64::from(w) + x) as usize] = v;
+                        }
+                    }
+                }
+            }
+            let frame = Frame { width: w, height: h, data: &data };
+            let cfg = DetectConfig { group_distance_px: 0.0, max_area_px: 60, ..DetectConfig::default() };
+            let found = Detector::new().detect(&frame, &cfg).unwrap().to_vec();
+            proptest::prop_assert_eq!(found, flood_fill_blobs(&frame, &cfg));
         }
     }
 
@@ -776,6 +964,25 @@ mod tests {
             .to_vec();
         assert_eq!(blobs.len(), 2);
         assert!(blobs.iter().any(|b| b.area_px == 42));
+    }
+
+    #[test]
+    fn a_dark_row_between_separates_blobs_in_the_same_columns() {
+        // Rows 2 and 4 are each inside one block of their own; row 3 is in
+        // no bright block at all, so the scan never enters it.
+        let data = frame(1000, 6, &[(500, 2, 200), (500, 4, 200)]);
+        let f = Frame {
+            width: 1000,
+            height: 6,
+            data: &data,
+        };
+        let cfg = DetectConfig {
+            group_distance_px: 0.0,
+            ..DetectConfig::default()
+        };
+        let blobs = Detector::new().detect(&f, &cfg).unwrap().to_vec();
+        assert_eq!(blobs.len(), 2, "{blobs:?}");
+        assert!(blobs.iter().all(|b| b.area_px == 1));
     }
 
     #[test]
