@@ -122,6 +122,8 @@ impl Component {
 
 /// Bytes of the frame whose largest value is looked at together.
 const BLOCK: usize = 256;
+/// Rows scanned at least between two looks for finished components.
+const LOOK_ROWS: u32 = 16;
 /// Columns of one bright-pixel mask.
 const WORD: usize = 64;
 
@@ -173,11 +175,13 @@ pub struct Detector {
     /// Measured centres: (x, y, weight, area, mean intensity, label).
     found: Vec<(f64, f64, f64, u32, f32, u32)>,
     /// Labels whose component is not measured yet, the first row at which
-    /// one of them may be finished, and how many rows after its last one
-    /// a component is (its box's margin read, no run below it).
+    /// one of them may be finished, how many rows after its last one a
+    /// component is (its box's margin read, no run below it), and the
+    /// first row at which the pending ones are looked at again.
     pending: Vec<u32>,
     next_due: u32,
     due_after: u32,
+    next_look: u32,
     used: Vec<bool>,
     by_x: Vec<(f64, usize)>,
     group: Vec<usize>,
@@ -253,7 +257,7 @@ impl Detector {
         self.blobs.clear();
         (self.row, self.open, self.last_end, self.prev_from) = (None, None, 0, 0);
         self.due_after = cfg.margin_px.max(1) + 1;
-        self.next_due = u32::MAX;
+        (self.next_due, self.next_look) = (u32::MAX, 0);
         let t = cfg.threshold.max(1);
         let tv = u8x16::splat(t);
         // Every pixel read once, block by block as the floor does; only a
@@ -378,8 +382,11 @@ impl Detector {
             None => {}
         }
         self.row = Some(y);
-        if y >= self.next_due {
+        if y >= self.next_due && y >= self.next_look {
             self.measure_finished(frame, cfg, Some(y));
+            // In batches: a look at the pending ones costs more than the
+            // rows they wait in cache.
+            self.next_look = y + LOOK_ROWS;
         }
     }
 
