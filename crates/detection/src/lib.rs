@@ -20,7 +20,7 @@
 #![forbid(unsafe_code)]
 
 use mimikry_geometry::{Camera, DistortedPx};
-use wide::{u8x16, u16x8};
+use wide::{i16x8, u8x16, u16x8};
 
 /// Detection settings (the thesis's values are the defaults).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -575,11 +575,9 @@ fn background_floor(frame: &Frame<'_>, b: &PixelBox) -> f64 {
     // Counts and sums in u32 (below 2^32 / 255 pixels), squares in u64.
     let (mut n, mut s, mut s2) = (0u32, 0u32, 0u64);
     for y in [b.y0, b.y1] {
-        for &v in &row(y)[x0..=x1] {
-            let v = u32::from(v);
-            s += v;
-            s2 += u64::from(v * v);
-        }
+        let (rs, rs2) = row_sums(row(y), x0, x1);
+        s += rs;
+        s2 += rs2;
         n += (x1 - x0 + 1) as u32;
     }
     for y in b.y0 + 1..b.y1 {
@@ -595,6 +593,55 @@ fn background_floor(frame: &Frame<'_>, b: &PixelBox) -> f64 {
     let bg = s / n;
     let sigma = (s2 / n - bg * bg).max(0.0).sqrt();
     bg + 2.0 * sigma
+}
+
+/// Lanes `lo..=hi` set (any bounds; those outside 0..16 are left out).
+fn lanes_in(lo: isize, hi: isize) -> u8x16 {
+    // Lanes from `a` on: a window into 16 zeros then 16 ones.
+    const RAMP: [u8; 32] = {
+        let mut r = [0u8; 32];
+        let mut i = 16;
+        while i < 32 {
+            r[i] = 0xff;
+            i += 1;
+        }
+        r
+    };
+    let from = |a: isize| {
+        let a = a.clamp(0, 16) as usize;
+        RAMP[16 - a..]
+            .first_chunk::<16>()
+            .map_or(u8x16::ZERO, |&l| u8x16::new(l))
+    };
+    from(lo) & !from(hi + 1)
+}
+
+/// Sum and sum of squares of `row[x0..=x1]`, 16 lanes at a time (the
+/// squares through `pmaddwd`).
+fn row_sums(row: &[u8], x0: usize, x1: usize) -> (u32, u64) {
+    let w = row.len();
+    let (mut s, mut s2) = (0u32, 0u64);
+    let mut sx = x0;
+    while sx <= x1 {
+        let end = (sx + 15).min(x1);
+        // The window stays inside the row; columns outside sx..=end are masked.
+        let ws = sx.min(w.saturating_sub(16));
+        let Some(&win) = row[ws..].first_chunk::<16>() else {
+            for &v in &row[sx..=x1] {
+                s += u32::from(v);
+                s2 += u64::from(u32::from(v) * u32::from(v));
+            }
+            break;
+        };
+        let v = u8x16::new(win) & lanes_in((sx - ws) as isize, (end - ws) as isize);
+        let (low, high) = (i16x8::from_u8x16_low(v), i16x8::from_u8x16_high(v));
+        let squares = low.dot(low) + high.dot(high); // <= 4 * 255^2 a lane
+        let sums = (low + high).dot(i16x8::splat(1));
+        s += sums.to_array().iter().sum::<i32>() as u32;
+        s2 += squares.to_array().iter().sum::<i32>() as u64;
+        sx = end + 1;
+    }
+    (s, s2)
 }
 
 /// Sums over the pixels `v >= lo` of a box: count, sum v, and both
@@ -639,13 +686,8 @@ fn moments_in_strips<const L: usize>(frame: &Frame<'_>, b: &PixelBox, lo: u8) ->
         // The window stays inside the row; columns outside sx..=end are masked.
         let ws = sx.min(w - strip);
         let inside: [u8x16; L] = std::array::from_fn(|l| {
-            u8x16::new(std::array::from_fn(|i| {
-                if (sx..=end).contains(&(ws + 16 * l + i)) {
-                    0xff
-                } else {
-                    0
-                }
-            }))
+            let first = (ws + 16 * l) as isize;
+            lanes_in(sx as isize - first, end as isize - first)
         });
         let mut cn = [u8x16::ZERO; L];
         let (mut cv_low, mut cv_high) = ([u16x8::ZERO; L], [u16x8::ZERO; L]);
@@ -761,6 +803,33 @@ mod tests {
             assert_eq!(bright_mask(&dark, t), u64::from(t == 0) * u64::MAX);
             dark[63] = t;
             assert_eq!(bright_mask(&dark, t) >> 63, 1);
+        }
+    }
+
+    #[test]
+    fn lane_ranges_and_row_sums_equal_the_plain_ones() {
+        for lo in -3..20isize {
+            for hi in -3..20isize {
+                let plain: [u8; 16] = std::array::from_fn(|i| {
+                    if (lo..=hi).contains(&(i as isize)) {
+                        0xff
+                    } else {
+                        0
+                    }
+                });
+                assert_eq!(lanes_in(lo, hi).to_array(), plain, "{lo}..={hi}");
+            }
+        }
+        let row: Vec<u8> = (0..70u32).map(|i| (i * 97 % 256) as u8).collect();
+        for w in [1, 15, 16, 17, 40, 70] {
+            for x0 in 0..w {
+                for x1 in x0..w {
+                    let plain = row[x0..=x1].iter().fold((0u32, 0u64), |(s, s2), &v| {
+                        (s + u32::from(v), s2 + u64::from(v) * u64::from(v))
+                    });
+                    assert_eq!(row_sums(&row[..w], x0, x1), plain, "w {w} {x0}..={x1}");
+                }
+            }
         }
     }
 
