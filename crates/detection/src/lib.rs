@@ -212,8 +212,8 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 
 /// The floor of any detector: one pass that reads every pixel (returns the
 /// brightest grey level). As fast as reading can be made here: 64 bytes a
-/// step into four 16-lane maxima (a plain fold's speed moves by 25 %
-/// with where its loop lands in memory; this one's does not).
+/// step into four 16-lane maxima (a plain fold took 35 or 50 us on the
+/// bench machine depending on where its loop landed; this one does not).
 pub fn read_floor(frame: &Frame<'_>) -> u8 {
     let (steps, rest) = frame.data.as_chunks::<64>();
     let mut acc = [u8x16::ZERO; 4];
