@@ -1,12 +1,16 @@
 //! The detector against the floor on a noisy shared machine: both run in
 //! alternating rounds of 100 frames on the same bench frame, and the
 //! median of the per-round ratios is printed (it moves far less than two
-//! separate criterion runs). Run with
+//! separate criterion runs). For comparison it also times OpenCV's plain
+//! threshold pass over the same frame (read every pixel, write a binary
+//! image), the reference pass the spotter issue measured. Run with
 //! `cargo run --release -p mimikry-benches --example detect_ratio [MARKERS]`.
 
 use std::time::Instant;
 
 use mimikry_detection::{DetectConfig, Detector, Frame, read_floor};
+use opencv::core::Mat;
+use opencv::imgproc;
 
 fn main() {
     let markers: usize = std::env::args()
@@ -39,6 +43,7 @@ fn main() {
         detect_s.push(td);
         floor_s.push(tf);
     }
+    let threshold_s = opencv_threshold_pass(&image, cfg.threshold, per_round);
     ratios.sort_by(f64::total_cmp);
     detect_s.sort_by(f64::total_cmp);
     floor_s.sort_by(f64::total_cmp);
@@ -51,4 +56,42 @@ fn main() {
         q(&ratios, 0.5),
         q(&ratios, 0.75)
     );
+    match threshold_s {
+        Ok(t) => println!(
+            "{markers} markers: OpenCV threshold pass median {:.1} us; detect / threshold pass {:.3}",
+            t * 1e6,
+            q(&detect_s, 0.5) / t
+        ),
+        Err(e) => eprintln!("OpenCV threshold pass unavailable: {e}"),
+    }
+}
+
+/// The median time of OpenCV's `threshold` (binary, at the detector's
+/// threshold) over the frame, in rounds of `per_round` calls, seconds.
+fn opencv_threshold_pass(
+    image: &mimikry_sim::render::GreyImage,
+    threshold: u8,
+    per_round: u32,
+) -> opencv::Result<f64> {
+    // One thread, as the detector and the floor run (OpenCV would split
+    // the pass over every core).
+    opencv::core::set_num_threads(1)?;
+    let src = Mat::new_rows_cols_with_data(image.height as i32, image.width as i32, &image.data)?;
+    let mut bin = Mat::default();
+    let mut times = Vec::new();
+    for _ in 0..100 {
+        let start = Instant::now();
+        for _ in 0..per_round {
+            imgproc::threshold(
+                std::hint::black_box(&src),
+                &mut bin,
+                f64::from(threshold) - 1.0,
+                255.0,
+                imgproc::THRESH_BINARY,
+            )?;
+        }
+        times.push(start.elapsed().as_secs_f64() / f64::from(per_round));
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(times[times.len() / 2])
 }

@@ -20,7 +20,7 @@
 #![forbid(unsafe_code)]
 
 use mimikry_geometry::{Camera, DistortedPx};
-use wide::{i16x8, u8x16, u16x8};
+use wide::{i16x8, i32x4, u8x16};
 
 /// Detection settings (the thesis's values are the defaults).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -666,66 +666,99 @@ fn moments(frame: &Frame<'_>, b: &PixelBox, lo: u8) -> Moments {
     }
 }
 
-/// [`Moments`] of a box, `16 L` columns at a time: column sums and counts
-/// in u16 / u8 lanes over the rows, row sums of the same lanes; coordinates
-/// applied per row and once per column at the end. Boxes taller than 255
-/// rows (lanes could overflow) or frames narrower than a strip take
-/// [`moments_plain`].
+/// Rows summed in lanes at most before they are reduced: the running sums
+/// of the per-column counts stay below 256 (22 * 23 / 2 = 253) and those of
+/// the column sums below 65 536 (253 * 255).
+const CHUNK_ROWS: u32 = 22;
+
+/// Lane numbers, for sums weighted by column through `pmaddwd`.
+const LANE: [i16x8; 2] = [
+    i16x8::new([0, 1, 2, 3, 4, 5, 6, 7]),
+    i16x8::new([8, 9, 10, 11, 12, 13, 14, 15]),
+];
+
+/// The sum of the four lanes.
+fn lane_sum(v: i32x4) -> i64 {
+    v.to_array().into_iter().map(i64::from).sum()
+}
+
+/// [`Moments`] of a box, `16 L` columns at a time and up to
+/// [`CHUNK_ROWS`] rows: per column the count and sum of the kept pixels,
+/// and the running sums of both over the rows, which give the moments in
+/// y without a reduction per row (sum over rows of dy r = rows sum r - sum
+/// of the running sums). Columns outside the box are dropped once, at the
+/// end, and the sums weighted by column through `pmaddwd`. Frames narrower
+/// than a strip take [`moments_plain`].
 fn moments_in_strips<const L: usize>(frame: &Frame<'_>, b: &PixelBox, lo: u8) -> Moments {
     let w = frame.width as usize;
     let strip = 16 * L;
-    if b.y1 - b.y0 >= 255 || w < strip {
+    if w < strip {
         return moments_plain(frame, b, lo);
     }
     let lo_v = u8x16::splat(lo);
-    let one = u8x16::splat(1);
+    let ones = i16x8::splat(1);
     let mut m = Moments::default();
     let mut sx = b.x0 as usize;
     while sx <= b.x1 as usize {
         let end = (sx + strip - 1).min(b.x1 as usize); // last column of this strip
-        // The window stays inside the row; columns outside sx..=end are masked.
+        // The window stays inside the row; columns outside sx..=end are dropped.
         let ws = sx.min(w - strip);
         let inside: [u8x16; L] = std::array::from_fn(|l| {
             let first = (ws + 16 * l) as isize;
             lanes_in(sx as isize - first, end as isize - first)
         });
-        let mut cn = [u8x16::ZERO; L];
-        let (mut cv_low, mut cv_high) = ([u16x8::ZERO; L], [u16x8::ZERO; L]);
-        for y in b.y0 as usize..=b.y1 as usize {
-            let row = &frame.data[y * w + ws..];
-            let (mut rv, mut rn) = (u16x8::ZERO, u16x8::ZERO); // <= 2 L * 255 a lane
-            for l in 0..L {
-                let Some(&win) = row[16 * l..].first_chunk::<16>() else {
+        let mut y0 = b.y0;
+        while y0 <= b.y1 {
+            let y1 = (y0 + CHUNK_ROWS - 1).min(b.y1);
+            let (mut cn, mut run_n) = ([u8x16::ZERO; L], [u8x16::ZERO; L]);
+            // Column sums <= 22 * 255 fit i16; their running sums are u16
+            // in i16 lanes (wrapping adds, read back as u16).
+            let (mut cv, mut run_v) = ([[i16x8::ZERO; 2]; L], [[i16x8::ZERO; 2]; L]);
+            for y in y0..=y1 {
+                let at = y as usize * w + ws;
+                let Some(row) = frame.data.get(at..at + strip) else {
                     return moments_plain(frame, b, lo);
                 };
-                let v = u8x16::new(win);
-                let keep = v.max(lo_v).simd_eq(v) & inside[l];
-                let (kept, ones) = (v & keep, keep & one);
-                cn[l] += ones;
-                let (low, high) = (u16x8::from_u8x16_low(kept), u16x8::from_u8x16_high(kept));
-                cv_low[l] += low;
-                cv_high[l] += high;
-                rv += low + high;
-                rn += u16x8::from_u8x16_low(ones) + u16x8::from_u8x16_high(ones);
+                let (lanes, _) = row.as_chunks::<16>();
+                for l in 0..L {
+                    let v = u8x16::new(lanes[l]);
+                    let keep = v.max(lo_v).simd_eq(v);
+                    cn[l] -= keep; // keep is 0xff, -1, where v >= lo
+                    run_n[l] += cn[l];
+                    let kept = v & keep;
+                    cv[l][0] += i16x8::from_u8x16_low(kept);
+                    cv[l][1] += i16x8::from_u8x16_high(kept);
+                    run_v[l][0] += cv[l][0];
+                    run_v[l][1] += cv[l][1];
+                }
             }
-            m.y += u64::from(rn.reduce_add()) * y as u64;
-            m.yv += u64::from(rv.reduce_add()) * y as u64;
-        }
-        for l in 0..L {
-            let (cn, low, high) = (
-                cn[l].to_array(),
-                cv_low[l].to_array(),
-                cv_high[l].to_array(),
-            );
-            for i in 0..16 {
-                let x = (ws + 16 * l + i) as u64;
-                let v = if i < 8 { low[i] } else { high[i - 8] };
-                let (n, v) = (u64::from(cn[i]), u64::from(v));
+            let rows = u64::from(y1 - y0 + 1);
+            for l in 0..L {
+                let keep = inside[l];
+                let (c, rc) = (cn[l] & keep, run_n[l] & keep);
+                let halves = [i16x8::from_u8x16_low(keep), i16x8::from_u8x16_high(keep)]
+                    .map(|k| k.simd_eq(i16x8::splat(0xff)));
+                let c = [i16x8::from_u8x16_low(c), i16x8::from_u8x16_high(c)];
+                let rc = i16x8::from_u8x16_low(rc) + i16x8::from_u8x16_high(rc);
+                let v = [cv[l][0] & halves[0], cv[l][1] & halves[1]];
+                let rv = [run_v[l][0] & halves[0], run_v[l][1] & halves[1]];
+                let first = (ws + 16 * l) as u64;
+                let n = lane_sum((c[0] + c[1]).dot(ones)) as u64;
+                let sum = lane_sum(v[0].dot(ones) + v[1].dot(ones)) as u64;
+                let run_n = lane_sum(rc.dot(ones)) as u64;
+                let run_v: u64 = rv
+                    .iter()
+                    .flat_map(|h| h.to_array())
+                    .map(|x| u64::from(x as u16))
+                    .sum();
                 m.n += n;
-                m.v += v;
-                m.x += x * n;
-                m.xv += x * v;
+                m.v += sum;
+                m.x += first * n + lane_sum(c[0].dot(LANE[0]) + c[1].dot(LANE[1])) as u64;
+                m.xv += first * sum + lane_sum(v[0].dot(LANE[0]) + v[1].dot(LANE[1])) as u64;
+                m.y += u64::from(y0) * n + rows * n - run_n;
+                m.yv += u64::from(y0) * sum + rows * sum - run_v;
             }
+            y0 = y1 + 1;
         }
         sx = end + 1;
     }
