@@ -637,8 +637,8 @@ fn row_sums(row: &[u8], x0: usize, x1: usize) -> (u32, u64) {
         let (low, high) = (i16x8::from_u8x16_low(v), i16x8::from_u8x16_high(v));
         let squares = low.dot(low) + high.dot(high); // <= 4 * 255^2 a lane
         let sums = (low + high).dot(i16x8::splat(1));
-        s += sums.to_array().iter().sum::<i32>() as u32;
-        s2 += squares.to_array().iter().sum::<i32>() as u64;
+        s += lane_sum(sums) as u32;
+        s2 += lane_sum(squares) as u64;
         sx = end + 1;
     }
     (s, s2)
