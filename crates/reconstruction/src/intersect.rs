@@ -159,19 +159,30 @@ fn inside(p: &Point3<f64>, cfg: &IntersectConfig) -> bool {
     (0..3).all(|i| p[i] >= cfg.volume_min_m[i] && p[i] <= cfg.volume_max_m[i])
 }
 
+/// Whether the lines of two rays may pass within `d` of each other: the
+/// cheap test before [`approach`], from the lines' distance
+/// |w . (d1 x d2)| / |d1 x d2| with a little slack for rounding; (nearly)
+/// parallel lines always pass it.
+fn lines_within(a: &RayObs, b: &RayObs, d: f64) -> bool {
+    let c = a.direction.cross(&b.direction);
+    let c2 = c.norm_squared();
+    let wc = (b.origin_m - a.origin_m).dot(&c);
+    let slack = d * 1.001;
+    c2 < 1e-14 || wc * wc <= slack * slack * c2
+}
+
+/// Squared distance of `p` from the line of `ray` (both ways along it).
+fn line_distance_squared(ray: &RayObs, p: &Point3<f64>) -> f64 {
+    let v = p - ray.origin_m;
+    (v - ray.direction.into_inner() * v.dot(&ray.direction)).norm_squared()
+}
+
 fn accept(rays: &[RayObs], i: usize, j: usize, cfg: &IntersectConfig) -> Option<Pair> {
     // Always lower index first, so `t1` belongs to `Pair::a`.
     let (i, j) = (i.min(j), i.max(j));
     let limit = cfg.threeway_threshold_m.max(cfg.twoway_threshold_m);
-    // Cheap rejection first: the lines' distance is |w . (d1 x d2)| / |d1 x d2|.
-    let c = rays[i].direction.cross(&rays[j].direction);
-    let c2 = c.norm_squared();
-    if c2 >= 1e-14 {
-        let wc = (rays[j].origin_m - rays[i].origin_m).dot(&c);
-        let slack = limit * 1.001;
-        if wc * wc > slack * slack * c2 {
-            return None;
-        }
+    if !lines_within(&rays[i], &rays[j], limit) {
+        return None;
     }
     let ap = approach(&rays[i], &rays[j])?;
     (ap.t1 > cfg.min_range_m
@@ -389,10 +400,7 @@ fn finish_threeway(
         let shared =
             (0..ids.len()).any(|a| ids[a + 1..].iter().any(|&y| spotter(y) == spotter(ids[a])));
         if shared {
-            let dist = |i: usize| {
-                let v = centroid - rays[i].origin_m;
-                (v - rays[i].direction.into_inner() * v.dot(&rays[i].direction)).norm()
-            };
+            let dist = |i: usize| line_distance_squared(&rays[i], &centroid);
             ids.sort_by_cached_key(|&i| (spotter(i), OrderedDistance(dist(i))));
             ids.dedup_by(|x, y| spotter(*x) == spotter(*y));
             ids.sort_unstable();

@@ -35,7 +35,7 @@ use nalgebra::{Point3, Vector3};
 
 use super::{
     Approach, Cluster, IntersectConfig, Intersections, Pair, RayObs, accept, approach, box_span,
-    finish_threeway, inside, pseudo_angle, twoway_points,
+    finish_threeway, inside, line_distance_squared, lines_within, pseudo_angle, twoway_points,
 };
 
 /// One spotter's rays.
@@ -215,15 +215,6 @@ fn perpendiculars(u: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
 
 /// Up to this many rays on one side, [`scan_pair`] tests every pair.
 const FEW: usize = 8;
-
-/// Whether the lines of two rays pass within `d` of each other (the
-/// cheap test `accept` starts with; parallel lines always do).
-fn lines_within(a: &RayObs, b: &RayObs, d: f64) -> bool {
-    let c = a.direction.cross(&b.direction);
-    let wc = (b.origin_m - a.origin_m).dot(&c);
-    let slack = d * 1.001;
-    wc * wc <= slack * slack * c.norm_squared()
-}
 
 /// Buffers [`scan_pair`] reuses.
 #[derive(Debug, Default)]
@@ -590,15 +581,9 @@ impl Search<'_, '_> {
         for fan in &self.fans {
             fan.near(&ab.midpoint, radius, &mut self.near);
         }
-        let m = ab.midpoint;
         let r2 = radius * radius;
-        self.near.retain(|&x| {
-            let v = m - rays[x].origin_m;
-            x != i
-                && x != j
-                && (v - rays[x].direction.into_inner() * v.dot(&rays[x].direction)).norm_squared()
-                    <= r2
-        });
+        self.near
+            .retain(|&x| x != i && x != j && line_distance_squared(&rays[x], &ab.midpoint) <= r2);
         self.members.clear();
         self.members.extend([i, j]);
         self.joined.clear();
