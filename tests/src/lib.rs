@@ -122,6 +122,33 @@ impl Drop for GroupKillOnDrop {
     }
 }
 
+/// Tests of one file that must not run beside each other (they measure
+/// timing): `static SERIAL: Serial = Serial::new();`, then
+/// `let _one = SERIAL.lock();` in each. A test that failed while holding
+/// it does not fail the ones after it.
+#[derive(Debug)]
+pub struct Serial(std::sync::Mutex<()>);
+
+impl Serial {
+    /// An unlocked one.
+    pub const fn new() -> Serial {
+        Serial(std::sync::Mutex::new(()))
+    }
+
+    /// Waits for the tests before to finish; held until dropped.
+    pub fn lock(&self) -> std::sync::MutexGuard<'_, ()> {
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+impl Default for Serial {
+    fn default() -> Serial {
+        Serial::new()
+    }
+}
+
 /// The beholder's `[network]` table on loopback ports `base..base + 4`
 /// (spotters, commands, control, output).
 pub fn beholder_network_toml(base: u16) -> String {

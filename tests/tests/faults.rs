@@ -10,10 +10,10 @@ use mimikry_protocol::{
     CommandAction, DaemonKind, Envelope, Message, MessageKind, RecordingKind, TrackingState, encode,
 };
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::{Studio, counter};
+use mimikry_system_tests::{Serial, Studio, counter};
 
 /// The tests measure timing: one at a time.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+static SERIAL: Serial = Serial::new();
 
 const RATE_HZ: f64 = 60.0;
 
@@ -97,9 +97,7 @@ fn spotter_online(r: &mimikry_system_tests::Received, id: u16, online: u64) -> b
 
 #[test]
 fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
-    let _one = SERIAL
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL.lock();
     let mut studio = Studio::start(17280, 6, RATE_HZ, "");
     studio.calibrate_and_track();
     studio.send(CommandAction::DebugData {
@@ -187,9 +185,7 @@ fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
 
 #[test]
 fn a_killed_and_restarted_beholder_finds_its_spotters_again() {
-    let _one = SERIAL
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL.lock();
     let mut studio = Studio::start(17290, 6, RATE_HZ, "");
     studio.calibrate_and_track();
     Studio::kill(&mut studio.beholder);
@@ -229,9 +225,7 @@ fn a_killed_and_restarted_beholder_finds_its_spotters_again() {
 
 #[test]
 fn garbage_on_the_beholders_sockets_is_counted_and_tracking_goes_on() {
-    let _one = SERIAL
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL.lock();
     let studio = Studio::start(17300, 6, RATE_HZ, "");
     studio.calibrate_and_track();
     let bad_before = bad_messages(&studio);
@@ -342,9 +336,7 @@ fn bad_messages(studio: &Studio) -> u64 {
 
 #[test]
 fn a_reconnecting_mimic_and_a_subscriber_that_never_reads_leave_the_frame_rate_alone() {
-    let _one = SERIAL
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL.lock();
     let studio = Studio::start(17320, 6, RATE_HZ, "");
     studio.calibrate_and_track();
     // What queued up while calibrating is not part of the rate.
@@ -406,9 +398,7 @@ fn a_reconnecting_mimic_and_a_subscriber_that_never_reads_leave_the_frame_rate_a
 
 #[test]
 fn a_recording_cut_by_kill_minus_9_is_readable_up_to_the_kill() {
-    let _one = SERIAL
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL.lock();
     let mut studio = Studio::start(
         17310,
         6,

@@ -12,10 +12,10 @@ use std::time::{Duration, Instant};
 
 use mimikry_demo::percentile;
 use mimikry_protocol::{DaemonKind, Message, TrackingState};
-use mimikry_system_tests::{Studio, counter};
+use mimikry_system_tests::{Serial, Studio, counter};
 
 /// The tests measure timing: one at a time.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+static SERIAL: Serial = Serial::new();
 
 fn seconds(default: f64) -> f64 {
     std::env::var("MIMIKRY_LATENCY_SECONDS")
@@ -126,9 +126,7 @@ fn report(what: &str, run: &Run) {
 
 #[test]
 fn six_spotters_at_120_hz() {
-    let _one = SERIAL
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL.lock();
     let secs = seconds(120.0);
     let mut run = measure(17260, 6, 120.0, secs);
     report("6 spotters at 120 Hz", &run);
@@ -159,9 +157,7 @@ fn six_spotters_at_120_hz() {
 
 #[test]
 fn sixteen_spotters_at_240_hz() {
-    let _one = SERIAL
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL.lock();
     let secs = seconds(20.0);
     let run = measure(17270, 16, 240.0, secs);
     report("16 spotters at 240 Hz", &run);
