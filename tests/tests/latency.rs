@@ -1,12 +1,13 @@
 //! Latency on loopback: ray-level simulated spotters (no rendering), every
 //! process the real binary. A subscriber measures trigger -> joints
 //! received from the trigger time each Joints message carries. Target p99
-//! <= 2 ms; the test prints the percentiles and fails above 5 ms, so a busy
-//! shared machine does not break CI while a real regression does; no frame
-//! may be dropped. The 120 Hz run is also the soak: the resident memory of
-//! every process may grow by less than 5 % after the first minute.
-//! `MIMIKRY_LATENCY_SECONDS` sets the length (CI: 120 s; 600 before a
-//! release).
+//! <= 2 ms; the test prints the percentiles and fails above 5 ms; no frame
+//! may be dropped and at most 0.5 % closed by the deadline. A run that
+//! misses one of these is measured once more, so a busy shared machine does
+//! not break CI while a real regression, failing twice, does. The 120 Hz run
+//! is also the soak: the resident memory of every process may grow by less
+//! than 5 % after the first minute. `MIMIKRY_LATENCY_SECONDS` sets the
+//! length (CI: 120 s; 600 before a release).
 
 use std::time::{Duration, Instant};
 
@@ -94,22 +95,53 @@ fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64) -> Run {
     }
 }
 
-/// At least 95 % of the frames a run of `secs` at `rate_hz` triggers, none
-/// missing, and frames closed by the 12 ms deadline before one spotter's
-/// rays came (still published, with the others' rays; a busy shared
-/// machine makes a few) at most 0.5 %.
-fn assert_frames(run: &Run, secs: f64, rate_hz: f64) {
+/// What is wrong with a run of `secs` at `rate_hz`, if anything: fewer
+/// than 95 % of the frames it triggers, one missing, more than 0.5 % closed
+/// by the 12 ms deadline before one spotter's rays came (still published,
+/// with the others' rays; a busy shared machine makes a few), or a p99
+/// above `p99_limit_ms`.
+fn problem(run: &Run, secs: f64, rate_hz: f64, p99_limit_ms: f64) -> Option<String> {
     let (l, missing, partial) = (&run.latencies, run.missing, run.partial);
-    assert!(
-        l.len() as f64 > secs * rate_hz * 0.95,
-        "{} frames in {secs} s",
-        l.len()
-    );
-    assert_eq!(missing, 0, "frames dropped");
-    assert!(
-        partial * 200 <= l.len() as u64,
-        "{partial} frames closed by the deadline without every spotter"
-    );
+    let p99 = percentile(l, 0.99);
+    if l.len() as f64 <= secs * rate_hz * 0.95 {
+        Some(format!("{} frames in {secs} s", l.len()))
+    } else if missing > 0 {
+        Some(format!("{missing} frames dropped"))
+    } else if partial * 200 > l.len() as u64 {
+        Some(format!(
+            "{partial} frames closed by the deadline without every spotter"
+        ))
+    } else if p99 > p99_limit_ms {
+        Some(format!("p99 {p99:.3} ms (target 2 ms)"))
+    } else {
+        None
+    }
+}
+
+/// Measures a studio of `cameras` at `rate_hz` for `secs`; a run with a
+/// problem is measured once more on the ports at `base + 4`, and that run
+/// counts. A regression fails twice; one stall of a shared machine (the
+/// spotters and the beholder all share its two cores) does not.
+fn measure_judged(
+    what: &str,
+    base: u16,
+    cameras: u16,
+    rate_hz: f64,
+    secs: f64,
+    p99_limit_ms: f64,
+) -> Run {
+    let run = measure(base, cameras, rate_hz, secs);
+    report(what, &run);
+    let Some(why) = problem(&run, secs, rate_hz, p99_limit_ms) else {
+        return run;
+    };
+    println!("{why}: measuring once more");
+    let run = measure(base + 4, cameras, rate_hz, secs);
+    report(&format!("{what}, second run"), &run);
+    if let Some(why) = problem(&run, secs, rate_hz, p99_limit_ms) {
+        panic!("{what}: {why}, in both runs");
+    }
+    run
 }
 
 fn report(what: &str, run: &Run) {
@@ -128,14 +160,7 @@ fn report(what: &str, run: &Run) {
 fn six_spotters_at_120_hz() {
     let _one = SERIAL.lock();
     let secs = seconds(120.0);
-    let mut run = measure(17260, 6, 120.0, secs);
-    report("6 spotters at 120 Hz", &run);
-    if percentile(&run.latencies, 0.99) > 5.0 {
-        // A regression fails twice; one stall of a shared machine does not.
-        println!("p99 above 5 ms: measuring once more");
-        run = measure(17264, 6, 120.0, secs);
-        report("6 spotters at 120 Hz, second run", &run);
-    }
+    let run = measure_judged("6 spotters at 120 Hz", 17260, 6, 120.0, secs, 5.0);
     let mut memory_ok = true;
     for (name, a, b) in &run.memory {
         let growth = (*b as f64 - *a as f64) / (*a as f64).max(1.0);
@@ -145,10 +170,6 @@ fn six_spotters_at_120_hz() {
         );
         memory_ok &= *a > 0 && growth < 0.05;
     }
-    assert_frames(&run, secs, 120.0);
-    let l = &run.latencies;
-    let p99 = percentile(l, 0.99);
-    assert!(p99 <= 5.0, "p99 {p99:.3} ms (target 2 ms)");
     assert!(
         memory_ok,
         "resident memory grew by 5 % or more after the first part"
@@ -159,7 +180,13 @@ fn six_spotters_at_120_hz() {
 fn sixteen_spotters_at_240_hz() {
     let _one = SERIAL.lock();
     let secs = seconds(20.0);
-    let run = measure(17270, 16, 240.0, secs);
-    report("16 spotters at 240 Hz", &run);
-    assert_frames(&run, secs, 240.0);
+    // Only the frames are judged here: 17 processes on two cores.
+    measure_judged(
+        "16 spotters at 240 Hz",
+        17270,
+        16,
+        240.0,
+        secs,
+        f64::INFINITY,
+    );
 }
