@@ -11,6 +11,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use mimikry_demo::percentile;
 use mimikry_protocol::{DecodeLimits, JOINT_NAMES, Message, TrackingState, decode};
 use mimikry_sim::{Motion, MotionOptions};
 use mimikry_system_tests::{KillOnDrop, beholder_network_toml, binary};
@@ -70,10 +71,6 @@ fn send(args: &[&str]) -> String {
         String::from_utf8_lossy(&out.stderr)
     );
     stdout
-}
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
 #[test]
