@@ -88,3 +88,18 @@ pub fn blob_frame(markers: usize, noisy: bool) -> mimikry_sim::render::GreyImage
     )
     .0
 }
+
+/// Bytes a ring of frame copies spans at least: more than any core's
+/// last-level cache (32 MiB on the bench machine), so frames visited in
+/// turn are each read from memory.
+pub const FRESH_RING_BYTES: usize = 256 << 20;
+
+/// Copies of `data` spanning at least [`FRESH_RING_BYTES`]. Visited in
+/// turn, every pass reads a frame that is not in any cache, as the spotter
+/// does: each frame is new from the camera (on the Pi, 512 KiB of L2 and
+/// no L3, no 2 MB frame stays in cache anyway). Passes over one frame
+/// again and again read it from the cache instead.
+pub fn fresh_ring(data: &[u8]) -> Vec<Vec<u8>> {
+    let copies = FRESH_RING_BYTES.div_ceil(data.len().max(1));
+    vec![data.to_vec(); copies]
+}
