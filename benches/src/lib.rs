@@ -89,9 +89,9 @@ pub fn blob_frame(markers: usize, noisy: bool) -> mimikry_sim::render::GreyImage
     .0
 }
 
-/// Bytes a ring of frame copies spans at least: more than any core's
-/// last-level cache (32 MiB on the bench machine), so frames visited in
-/// turn are each read from memory.
+/// Bytes a ring of frame copies spans at least: eight times the bench
+/// machine's last-level cache (32 MiB of L3), so frames visited in turn
+/// are each read from memory.
 pub const FRESH_RING_BYTES: usize = 256 << 20;
 
 /// Copies of `data` spanning at least [`FRESH_RING_BYTES`]. Visited in
