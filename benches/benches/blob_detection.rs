@@ -14,6 +14,7 @@ use criterion::measurement::WallTime;
 use criterion::{
     BenchmarkGroup, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main,
 };
+use mimikry_benches::next_in_turn;
 use mimikry_detection::{DetectConfig, Detector, Frame, read_floor};
 use opencv::core::{KeyPoint, Mat, Ptr, Vector, no_array};
 use opencv::features2d::{SimpleBlobDetector, SimpleBlobDetector_Params};
@@ -31,13 +32,6 @@ fn thesis_simple_blob_detector() -> opencv::Result<Ptr<SimpleBlobDetector>> {
     p.min_area = 1.0;
     p.max_area = 500.0;
     SimpleBlobDetector::create(p)
-}
-
-/// The next of `n` items, in turn.
-fn next(i: &mut usize, n: usize) -> usize {
-    let at = *i;
-    *i = if at + 1 == n { 0 } else { at + 1 };
-    at
 }
 
 /// The three functions on `buffers` (each one `width` x `height` frame),
@@ -62,7 +56,7 @@ fn bench_frames(
     let mut i = 0;
     group.bench_function(BenchmarkId::new("mimikry", id), |b| {
         b.iter(|| {
-            let f = &frames[next(&mut i, frames.len())];
+            let f = &frames[next_in_turn(&mut i, frames.len())];
             detector
                 .detect(std::hint::black_box(f), &cfg)
                 .map(|blobs| blobs.len())
@@ -77,7 +71,7 @@ fn bench_frames(
             let mut keypoints = Vector::<KeyPoint>::new();
             group.bench_function(BenchmarkId::new("opencv_simple_blob_detector", id), |b| {
                 b.iter(|| {
-                    let mat = &mats[next(&mut i, mats.len())];
+                    let mat = &mats[next_in_turn(&mut i, mats.len())];
                     sbd.detect(std::hint::black_box(mat), &mut keypoints, &no_array())
                         .map(|()| keypoints.len())
                 });
@@ -86,7 +80,11 @@ fn bench_frames(
         (Err(e), _) | (_, Err(e)) => eprintln!("OpenCV unavailable: {e}"),
     }
     group.bench_function(BenchmarkId::new("read_floor", id), |b| {
-        b.iter(|| read_floor(std::hint::black_box(&frames[next(&mut i, frames.len())])));
+        b.iter(|| {
+            read_floor(std::hint::black_box(
+                &frames[next_in_turn(&mut i, frames.len())],
+            ))
+        });
     });
 }
 

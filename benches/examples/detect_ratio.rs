@@ -11,6 +11,7 @@
 
 use std::time::Instant;
 
+use mimikry_benches::next_in_turn;
 use mimikry_detection::{DetectConfig, Detector, Frame, read_floor};
 use opencv::core::Mat;
 use opencv::imgproc;
@@ -43,16 +44,14 @@ fn main() {
         for _ in 0..400 {
             let start = Instant::now();
             for _ in 0..per_round {
-                let f = &frames[i % frames.len()];
-                i += 1;
+                let f = &frames[next_in_turn(&mut i, frames.len())];
                 let blobs = detector.detect(std::hint::black_box(f), &cfg);
                 std::hint::black_box(blobs.map(|b| b.len()).unwrap_or(0));
             }
             let td = start.elapsed().as_secs_f64() / f64::from(per_round);
             let start = Instant::now();
             for _ in 0..per_round {
-                let f = &frames[i % frames.len()];
-                i += 1;
+                let f = &frames[next_in_turn(&mut i, frames.len())];
                 std::hint::black_box(read_floor(std::hint::black_box(f)));
             }
             let tf = start.elapsed().as_secs_f64() / f64::from(per_round);
@@ -107,13 +106,12 @@ fn opencv_threshold_pass(
         let start = Instant::now();
         for _ in 0..per_round {
             imgproc::threshold(
-                std::hint::black_box(&srcs[i % srcs.len()]),
+                std::hint::black_box(&srcs[next_in_turn(&mut i, srcs.len())]),
                 &mut bin,
                 f64::from(threshold) - 1.0,
                 255.0,
                 imgproc::THRESH_BINARY,
             )?;
-            i += 1;
         }
         times.push(start.elapsed().as_secs_f64() / f64::from(per_round));
     }

@@ -103,3 +103,23 @@ pub fn fresh_ring(data: &[u8]) -> Vec<Vec<u8>> {
     let copies = FRESH_RING_BYTES.div_ceil(data.len().max(1));
     vec![data.to_vec(); copies]
 }
+
+/// The index of the next of `n` items visited in turn (0, 1, .., n - 1,
+/// 0, ..), advancing `i`.
+pub fn next_in_turn(i: &mut usize, n: usize) -> usize {
+    let at = *i;
+    *i = if at + 1 >= n { 0 } else { at + 1 };
+    at
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn items_are_visited_in_turn() {
+        let mut i = 0;
+        let seen: Vec<usize> = (0..7).map(|_| super::next_in_turn(&mut i, 3)).collect();
+        assert_eq!(seen, [0, 1, 2, 0, 1, 2, 0]);
+        let mut j = 0;
+        assert_eq!([0, 0].map(|_| super::next_in_turn(&mut j, 1)), [0, 0]);
+    }
+}
