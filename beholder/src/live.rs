@@ -516,7 +516,8 @@ impl Proc {
         start: Instant,
         match_now: bool,
     ) -> Proc {
-        let mut processor = Processor::new(cfg.processing, Method::Production);
+        let mut processor = Processor::new(cfg.processing, Method::Production)
+            .with_frame_rate_hz(cfg.timing.trigger_rate_hz);
         if match_now {
             processor.start_matching();
         }

@@ -20,7 +20,7 @@ use nalgebra::Point3;
 
 pub use intersect::{IntersectConfig, Intersections, Method, Point, PointEstimate, RayObs};
 pub use matching::{MatchConfig, MatchFailure};
-pub use tracking::{Skeleton, TrackConfig, Tracker};
+pub use tracking::{Skeleton, TrackConfig, TrackMethod, Tracker};
 
 /// Joint indices by name (DESIGN.md's order).
 pub use mimikry_protocol::joint;
@@ -61,6 +61,7 @@ pub struct Processor {
     state: TrackingState,
     tracker: Option<Tracker>,
     last: [Option<Point3<f64>>; 13],
+    frame_period_s: f64,
 }
 
 impl Processor {
@@ -72,7 +73,17 @@ impl Processor {
             state: TrackingState::Idle,
             tracker: None,
             last: [None; 13],
+            frame_period_s: 1.0 / 60.0,
         }
+    }
+
+    /// Frames come at `rate_hz` (default 60 Hz): the trackers' motion
+    /// models work in seconds.
+    pub fn with_frame_rate_hz(mut self, rate_hz: f64) -> Processor {
+        if rate_hz.is_finite() && rate_hz > 0.0 {
+            self.frame_period_s = 1.0 / rate_hz;
+        }
+        self
     }
 
     /// The current state.
@@ -93,7 +104,7 @@ impl Processor {
 
     /// The learned skeleton, once matched.
     pub fn skeleton(&self) -> Option<&Skeleton> {
-        self.tracker.as_ref().map(|t| &t.skeleton)
+        self.tracker.as_ref().map(Tracker::skeleton)
     }
 
     /// Re-acquires the labels from `three` with the learned skeleton;
@@ -101,7 +112,7 @@ impl Processor {
     fn reacquire(&mut self, three: &[Point3<f64>]) -> Option<[bool; 13]> {
         let tolerance = self.config.tracking.segment_tolerance_m;
         let t = self.tracker.as_mut()?;
-        let pose = tracking::reacquire(three, &t.skeleton, tolerance)?;
+        let pose = tracking::reacquire(three, t.skeleton(), tolerance)?;
         t.resume(pose);
         let mut measured = [false; 13];
         for j in 0..13 {
@@ -121,7 +132,6 @@ impl Processor {
             .iter()
             .map(|p| p.position_m)
             .collect();
-        let two: Vec<Point3<f64>> = intersections.twoway.iter().map(|p| p.position_m).collect();
         let mut measured = [false; 13];
         let mut match_failure = None;
         match self.state {
@@ -133,6 +143,7 @@ impl Processor {
                         self.config.tracking,
                         Skeleton::from_pose(&pose),
                         pose,
+                        self.frame_period_s,
                     ));
                     self.last = pose.map(Some);
                     measured = [true; 13];
@@ -142,14 +153,14 @@ impl Processor {
             },
             TrackingState::Tracking => {
                 if let Some(t) = &mut self.tracker {
-                    let mut step = t.step(&three, &two);
+                    let mut step = t.step(&intersections);
                     // A second opinion twice a second: where every joint is
                     // seen and the skeleton fits another assignment, it wins
                     // (labels gone wrong while the actor was half out of
                     // view are put right).
                     if frame.is_multiple_of(30) && three.len() >= 13 {
                         let tolerance = self.config.tracking.segment_tolerance_m;
-                        if let Some(pose) = tracking::reacquire(&three, &t.skeleton, tolerance)
+                        if let Some(pose) = tracking::reacquire(&three, t.skeleton(), tolerance)
                             && pose.iter().all(|p| p.is_some())
                             && !t.agrees_with_pose(&pose)
                         {
@@ -186,7 +197,7 @@ impl Processor {
                 ) {
                     // A T-pose works as well, if it is the same actor.
                     let pose = ids.map(|i| three[i]);
-                    if tracking::plausible(&pose.map(Some), &t.skeleton, tolerance) {
+                    if tracking::plausible(&pose.map(Some), t.skeleton(), tolerance) {
                         t.resume(pose.map(Some));
                         self.last = pose.map(Some);
                         measured = [true; 13];

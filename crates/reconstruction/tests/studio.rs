@@ -10,23 +10,30 @@
 use mimikry_geometry::Rig;
 use mimikry_protocol::TrackingState;
 use mimikry_reconstruction::intersect::{self, IntersectConfig, Method, PointEstimate};
-use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, joint};
+use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, TrackMethod, joint};
 use mimikry_sim::occlusion::Body;
 use mimikry_sim::rays::{RayOptions, detect, rng_for};
 use mimikry_sim::{Motion, MotionOptions, Placement};
 
 const CMU_CLIP: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
+/// A real boxing take (100 Hz, hands up to 8 m/s), the Biovision skeleton.
+const BOXING_CLIP: &str = "/usr/share/assimp/models/BVH/Boxing_Toes.bvh";
 
+#[derive(Clone)]
 struct Scenario {
     motion: &'static str,
     place: Placement,
     scale: f64,
+    /// Output frame rate, frames per second.
+    fps: f64,
     frames: Option<u64>,
     rays: RayOptions,
     /// Markers hidden from every camera in frames [from, to).
     hide: Option<(Vec<usize>, u64, u64)>,
     /// A camera (index into the rig) that sees nothing in frames [from, to).
     dead: Option<(usize, u64, u64)>,
+    /// The processor's configuration (the tracker among it).
+    config: ProcessorConfig,
 }
 
 impl Scenario {
@@ -55,6 +62,7 @@ impl Scenario {
             motion,
             place,
             scale: 1.0,
+            fps: 60.0,
             frames: None,
             rays: RayOptions {
                 noise_px: 0.2,
@@ -62,6 +70,7 @@ impl Scenario {
             },
             hide: None,
             dead: None,
+            config: ProcessorConfig::default(),
         }
     }
 }
@@ -96,6 +105,28 @@ impl Stats {
     }
     fn right_fraction(&self) -> f64 {
         self.all_right as f64 / self.tracked.max(1) as f64
+    }
+    /// The first frames (in the cylinder) with a wrong measured label or
+    /// not tracking, each with its wrong joints (index:error mm) and the
+    /// joints not measured: the place to start reading a failure.
+    fn first_wrong_frames(&self, count: usize) -> String {
+        let mut lines = Vec::new();
+        for (k, state, measured, errs, inside) in &self.log {
+            let wrong: Vec<String> = (0..13)
+                .filter(|&j| measured[j] && errs[j] > 0.03)
+                .map(|j| format!("{j}:{:.0}", errs[j] * 1e3))
+                .collect();
+            if *inside && (!wrong.is_empty() || *state != TrackingState::Tracking) {
+                let unseen: Vec<usize> = (0..13).filter(|&j| !measured[j]).collect();
+                lines.push(format!(
+                    "{k} {state:?} wrong {wrong:?} unmeasured {unseen:?}"
+                ));
+                if lines.len() == count {
+                    break;
+                }
+            }
+        }
+        lines.join("; ")
     }
     fn summary(&self) -> String {
         format!(
@@ -151,11 +182,12 @@ fn run(s: &Scenario) -> Stats {
     let options = MotionOptions {
         place: s.place,
         scale: s.scale,
-        ..MotionOptions::default()
+        fps: s.fps,
+        tpose_frames: s.fps.round() as u32,
     };
     let motion = Motion::load(s.motion, None, options).unwrap();
     let frames = s.frames.unwrap_or_else(|| motion.natural_frames());
-    let mut p = Processor::new(ProcessorConfig::default(), Method::Production);
+    let mut p = Processor::new(s.config, Method::Production).with_frame_rate_hz(s.fps);
     p.start_matching();
     let mut st = Stats::default();
     for k in 0..frames {
@@ -260,6 +292,61 @@ fn builtin_motions_meet_the_accuracy_targets() {
 #[test]
 fn cmu_clip_meets_the_accuracy_targets() {
     assert_accuracy("cmu 01_01", &run(&Scenario::new(CMU_CLIP)));
+}
+
+#[test]
+fn boxing_clip_at_100_and_60_hz() {
+    // The CMU boxing take (hands up to 8 m/s), not used to develop the
+    // tracker's first version, at its own 100 Hz and resampled to 60 Hz.
+    // Scored over every frame in the cylinder (a tracker that gives up is
+    // not let off): labels all right in a frame, left/right swaps.
+    // Measured (deterministic, any machine): predictive 83.6 % at 100 Hz
+    // and 93.2 % at 60 Hz, every frame tracked; the thesis's nearest
+    // neighbour beside it 24.0 % and 82.7 % (it loses the actor).
+    // Asserted: predictive at 80 % or more, tracking 95 % of the frames,
+    // and ahead of the nearest neighbour. The target (99.9 %, no swaps)
+    // is not reached: at 100 Hz the share swings between about 25 % and
+    // 93 % with small changes of the tracker's constants (a wrong
+    // assignment in the long spells where chest and hip are hidden
+    // together is not always undone), so this test also guards the
+    // constants.
+    for fps in [100.0, 60.0] {
+        let mut s = Scenario::new(BOXING_CLIP);
+        s.fps = fps;
+        let name = format!("boxing at {fps} Hz");
+        let mut nearest = s.clone();
+        nearest.config.tracking.method = TrackMethod::Nearest;
+        let reference = run(&nearest);
+        println!(
+            "{name} (nearest neighbour, reference): {}",
+            reference.summary()
+        );
+        let st = run(&s);
+        println!("{name} (predictive): {}", st.summary());
+        let right_of_all = |st: &Stats| st.all_right as f64 / st.frames.max(1) as f64;
+        println!(
+            "{name}: labels right in {:.4} of all frames (nearest neighbour {:.4})",
+            right_of_all(&st),
+            right_of_all(&reference)
+        );
+        assert!(
+            st.matched_at.is_some_and(|k| k < 2 * fps as u64),
+            "{name}: matching did not succeed in the T-pose: {}",
+            st.summary()
+        );
+        assert!(
+            st.tracked as f64 >= 0.95 * st.frames as f64,
+            "{name}: lost tracking: {}",
+            st.summary()
+        );
+        assert!(
+            right_of_all(&st) >= 0.80 && right_of_all(&st) > right_of_all(&reference),
+            "{name}: labels right in {:.4} of all frames (nearest neighbour {:.4}); first wrong frames: {}",
+            right_of_all(&st),
+            right_of_all(&reference),
+            st.first_wrong_frames(12)
+        );
+    }
 }
 
 #[test]
@@ -420,8 +507,9 @@ fn labels_stay_right_when_one_camera_of_six_dies() {
             println!("{name}: {}", st.summary());
             assert!(
                 st.right_fraction() >= 0.995 && st.swaps == 0,
-                "{name}: {}",
-                st.summary()
+                "{name}: {}; first wrong frames: {}",
+                st.summary(),
+                st.first_wrong_frames(12)
             );
             let matched = st.matched_at.unwrap_or(0);
             let gaps = st

@@ -12,6 +12,11 @@ use mimikry_protocol::JOINT_NAMES;
 /// The marker map shipped for the CMU skeleton (`builtin:cmu`).
 pub const CMU_MARKER_MAP: &str = include_str!("../marker-maps/cmu.toml");
 
+/// The marker map shipped for the classic Biovision skeleton
+/// (`builtin:biovision`: Hips, Ab, Chest, ...Collar, ...Wrist, ...Ankle;
+/// assimp-testmodels' `Boxing_Toes.bvh`).
+pub const BIOVISION_MARKER_MAP: &str = include_str!("../marker-maps/biovision.toml");
+
 /// One marker's place on the skeleton.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -36,10 +41,12 @@ pub struct MarkerMap {
 }
 
 impl MarkerMap {
-    /// Loads `builtin:cmu` or a TOML file.
+    /// Loads `builtin:cmu`, `builtin:biovision` or a TOML file.
     pub fn load(source: &str) -> Result<MarkerMap, SimError> {
         let (name, text) = if source == "builtin:cmu" {
             (source.to_string(), CMU_MARKER_MAP.to_string())
+        } else if source == "builtin:biovision" {
+            (source.to_string(), BIOVISION_MARKER_MAP.to_string())
         } else {
             let text = std::fs::read_to_string(source).map_err(|e| SimError::Input {
                 what: format!("marker map {source}"),
@@ -124,9 +131,9 @@ impl BvhClip {
             what: what.clone(),
             reason,
         };
-        let file = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
+        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
         let bvh =
-            bvh_anim::from_reader(std::io::BufReader::new(file)).map_err(|e| bad(e.to_string()))?;
+            bvh_anim::from_str(&with_true_frame_count(&text)).map_err(|e| bad(e.to_string()))?;
         let mut joints = Vec::new();
         for j in bvh.joints() {
             let d = j.data();
@@ -374,6 +381,31 @@ impl BvhClip {
     }
 }
 
+/// The clip's text with its `Frames:` header set to the number of motion
+/// rows that follow `Frame Time:`, as other readers take it (assimp's
+/// `Boxing_Toes.bvh` says 3069 and has 3070 rows, which `bvh_anim` refuses).
+fn with_true_frame_count(text: &str) -> std::borrow::Cow<'_, str> {
+    let Some(time_at) = text.find("Frame Time:") else {
+        return text.into();
+    };
+    let rows = text[time_at..]
+        .lines()
+        .skip(1)
+        .filter(|l| !l.trim().is_empty())
+        .count();
+    let Some(frames_at) = text[..time_at].rfind("Frames:") else {
+        return text.into();
+    };
+    let line_end = text[frames_at..]
+        .find('\n')
+        .map_or(text.len(), |i| frames_at + i);
+    let declared = text[frames_at + "Frames:".len()..line_end].trim();
+    if declared.parse::<usize>() == Ok(rows) {
+        return text.into();
+    }
+    format!("{}Frames: {rows}{}", &text[..frames_at], &text[line_end..]).into()
+}
+
 impl SkeletonPose {
     /// Blend: slerp of every local rotation, lerp of the root translation.
     pub fn blend(&self, other: &SkeletonPose, w: f64) -> SkeletonPose {
@@ -385,6 +417,42 @@ impl SkeletonPose {
                 .zip(&other.rotations)
                 .map(|(a, b)| a.slerp(b, w))
                 .collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CLIP: &str = "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\nFrames: FRAMES\nFrame Time: 0.01\n0 0 0\n1 0 0\n2 0 0\n";
+
+    #[test]
+    fn frames_header_follows_the_rows_that_are_there() {
+        for declared in ["2", "3", "4"] {
+            let text = CLIP.replace("FRAMES", declared);
+            let fixed = with_true_frame_count(&text);
+            assert!(fixed.contains("Frames: 3\n"), "{declared}: {fixed}");
+            let bvh = bvh_anim::from_str(&fixed).unwrap();
+            assert_eq!(bvh.frames().len(), 3);
+        }
+    }
+
+    #[test]
+    fn a_right_header_is_left_alone() {
+        let text = CLIP.replace("FRAMES", "3");
+        assert!(matches!(
+            with_true_frame_count(&text),
+            std::borrow::Cow::Borrowed(_)
+        ));
+        let no_motion = "HIERARCHY\nROOT Hips\n{\n}\n";
+        assert_eq!(with_true_frame_count(no_motion), no_motion);
+    }
+
+    #[test]
+    fn builtin_marker_maps_parse() {
+        for name in ["builtin:cmu", "builtin:biovision"] {
+            MarkerMap::load(name).unwrap_or_else(|e| panic!("{name}: {e}"));
         }
     }
 }

@@ -46,9 +46,10 @@ struct MotionArgs {
     rig: String,
     #[arg(long, help = MOTION_HELP)]
     motion: String,
-    /// Marker map for BVH clips: builtin:cmu or a TOML file.
-    #[arg(long, default_value = "builtin:cmu")]
-    marker_map: String,
+    /// Marker map for BVH clips: builtin:cmu, builtin:biovision or a TOML
+    /// file (default: the built-in map whose joints the clip has).
+    #[arg(long)]
+    marker_map: Option<String>,
     /// Frames to write (default: the whole motion with its T-pose lead-in).
     #[arg(long)]
     frames: Option<u64>,
@@ -78,7 +79,7 @@ impl MotionArgs {
             place: self.place.unwrap_or_default(),
             scale: self.scale,
         };
-        let motion = Motion::load(&self.motion, Some(&self.marker_map), options)?;
+        let motion = Motion::load(&self.motion, self.marker_map.as_deref(), options)?;
         Ok((rig, motion))
     }
 }

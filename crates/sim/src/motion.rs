@@ -119,8 +119,9 @@ impl Motion {
             .collect()
     }
 
-    /// Loads `builtin:NAME`, a `.bvh` clip (with `marker_map`, default
-    /// `builtin:cmu`) or a joints `.csv` file.
+    /// Loads `builtin:NAME`, a `.bvh` clip (with `marker_map`, by default
+    /// `builtin:cmu` or `builtin:biovision`, whichever the clip's joints
+    /// fit) or a joints `.csv` file.
     pub fn load(
         spec: &str,
         marker_map: Option<&str>,
@@ -158,8 +159,18 @@ impl Motion {
                 })?;
             Source::Procedural(p)
         } else if spec.to_ascii_lowercase().ends_with(".bvh") {
-            let map = MarkerMap::load(marker_map.unwrap_or("builtin:cmu"))?;
-            Source::Bvh(Box::new(BvhClip::load(Path::new(spec), &map)?))
+            let clip = match marker_map {
+                Some(map) => BvhClip::load(Path::new(spec), &MarkerMap::load(map)?)?,
+                // The built-in map whose joints the clip has; the CMU
+                // map's error if neither fits.
+                None => BvhClip::load(Path::new(spec), &MarkerMap::load("builtin:cmu")?).or_else(
+                    |cmu_error| {
+                        BvhClip::load(Path::new(spec), &MarkerMap::load("builtin:biovision")?)
+                            .map_err(|_| cmu_error)
+                    },
+                )?,
+            };
+            Source::Bvh(Box::new(clip))
         } else if spec.to_ascii_lowercase().ends_with(".csv") {
             let rows = read_joints_csv(Path::new(spec))?;
             let mut filled: Vec<(f64, Markers)> = Vec::with_capacity(rows.len());

@@ -1,0 +1,373 @@
+//! The thesis's tracking (chapter 5.3.4), kept as the reference the
+//! predictive tracker is measured against.
+//!
+//! Nearest neighbour from a constant-velocity prediction, all joints at
+//! once (nearest pairs first, so a joint unseen for a while cannot take a
+//! point another joint explains better), each limb joint held to the
+//! learned length of its segment +- 5 cm, threeway candidates first and
+//! twoway as a fallback, the last known position when nothing fits; a
+//! limb that reappears after being hidden is found again by its segment
+//! length from its parent joint; a point one twin of a left/right pair took
+//! while the other went without, but nearer the other's prediction, is left
+//! unassigned rather than swapped, and the shoulders are checked against
+//! the chest.
+
+use nalgebra::{Point3, Vector3};
+
+use super::pose::{plausible, uncross_shoulders};
+use super::{SEGMENTS, Skeleton, TrackConfig, TrackStep, is_torso, limb_parent as parent};
+use crate::joint::*;
+
+/// Tracking state of the 13 joints.
+#[derive(Debug, Clone)]
+pub struct NearestTracker {
+    config: TrackConfig,
+    /// Learned lengths.
+    pub skeleton: Skeleton,
+    positions: [Point3<f64>; 13],
+    velocity: [Vector3<f64>; 13],
+    missing: [u32; 13],
+    torso_missing: u32,
+    implausible: u32,
+}
+
+impl NearestTracker {
+    /// Starts tracking from a matched (or re-acquired) pose.
+    pub fn new(config: TrackConfig, skeleton: Skeleton, pose: [Point3<f64>; 13]) -> NearestTracker {
+        NearestTracker {
+            config,
+            skeleton,
+            positions: pose,
+            velocity: [Vector3::zeros(); 13],
+            missing: [0; 13],
+            torso_missing: 0,
+            implausible: 0,
+        }
+    }
+
+    /// Continues after re-acquisition, keeping the learned skeleton.
+    pub fn resume(&mut self, pose: [Option<Point3<f64>>; 13]) {
+        for (j, known) in pose.iter().enumerate() {
+            if let Some(p) = *known {
+                self.positions[j] = p;
+                self.missing[j] = 0;
+            } else {
+                self.missing[j] = self.missing[j].max(1);
+            }
+            self.velocity[j] = Vector3::zeros();
+        }
+        self.torso_missing = 0;
+        self.implausible = 0;
+    }
+
+    /// Last known positions.
+    pub fn positions(&self) -> &[Point3<f64>; 13] {
+        &self.positions
+    }
+
+    fn predicted(&self, j: usize) -> Point3<f64> {
+        // Constant velocity, damped while the joint is unseen.
+        let damp = 0.7f64.powi(self.missing[j].min(20) as i32);
+        self.positions[j] + self.velocity[j] * damp
+    }
+
+    fn gate(&self, j: usize) -> f64 {
+        // A joint unseen for a while may be far from where it was. Limbs
+        // move a lot and their segment length keeps a wide search honest;
+        // the torso moves less and has no such anchor, so its gate grows less.
+        let missing = f64::from(self.missing[j].min(10));
+        if is_torso(j) {
+            self.config.max_step_torso_m * (1.0 + 0.25 * missing.min(4.0))
+        } else {
+            self.config.max_step_limb_m * (1.0 + missing)
+        }
+    }
+
+    /// Whether candidate `c` fits joint `j`'s segments: to its limb parent
+    /// (if the parent is unseen this frame, to its prediction, more
+    /// loosely, by at most half the segment) and to every other assigned
+    /// joint it shares a learned segment with (rigid ones within the
+    /// tolerance, the spine and hips within three times that).
+    fn fits_segments(
+        &self,
+        j: usize,
+        c: &Point3<f64>,
+        assigned: &[Option<Point3<f64>>; 13],
+    ) -> bool {
+        let tol = self.config.segment_tolerance_m;
+        // The parent's wide gate loosens this, but never so far that the
+        // parent's own marker (where it is predicted) would fit: a foot
+        // does not take its unseen knee's point.
+        if let Some(p) = parent(j)
+            && let (None, Some((len, _))) = (assigned[p], self.skeleton.length(j, p))
+            && ((c - self.predicted(p)).norm() - len).abs() > tol + self.gate(p).min(0.5 * len)
+        {
+            return false;
+        }
+        SEGMENTS
+            .iter()
+            .zip(self.skeleton.lengths)
+            .all(|(&(a, b, rigid), len)| {
+                let other = if a == j {
+                    b
+                } else if b == j {
+                    a
+                } else {
+                    return true;
+                };
+                let Some(o) = assigned[other] else {
+                    return true;
+                };
+                let t = if rigid { tol } else { 3.0 * tol };
+                ((c - o).norm() - len).abs() <= t
+            })
+    }
+
+    /// Tracks one frame.
+    pub fn step(&mut self, threeway: &[Point3<f64>], twoway: &[Point3<f64>]) -> TrackStep {
+        let mut assigned: [Option<Point3<f64>>; 13] = [None; 13];
+        let mut taken3 = vec![false; threeway.len()];
+        let mut taken2 = vec![false; twoway.len()];
+        // Threeway candidates for every joint at once, nearest first, so a
+        // joint that has been unseen (with a wide gate) cannot take a point
+        // that another joint's prediction explains better.
+        self.assign(threeway, &mut taken3, &mut assigned, None);
+        self.drop_broken_segments(&mut assigned, threeway, &mut taken3);
+        // Twoway points only for what is still missing, close to the prediction.
+        self.assign(
+            twoway,
+            &mut taken2,
+            &mut assigned,
+            Some(self.config.twoway_gate_m),
+        );
+        self.drop_broken_segments(&mut assigned, twoway, &mut taken2);
+        uncross_shoulders(&mut assigned);
+        self.check_twins(&mut assigned);
+        let mut measured = [false; 13];
+        for j in 0..13 {
+            match assigned[j] {
+                Some(p) => {
+                    let v = p - self.positions[j];
+                    // Velocity per frame, only from consecutive sightings.
+                    self.velocity[j] = if self.missing[j] == 0 {
+                        v
+                    } else {
+                        Vector3::zeros()
+                    };
+                    self.positions[j] = p;
+                    self.missing[j] = 0;
+                    measured[j] = true;
+                }
+                None => self.missing[j] += 1,
+            }
+        }
+        let torso_seen = [HEAD, CHEST, HIP, LEFT_SHOULDER, RIGHT_SHOULDER]
+            .iter()
+            .filter(|&&j| measured[j])
+            .count();
+        // Too little to hold the labels on: fewer than two torso joints, or
+        // fewer than half of all joints.
+        let seen = measured.iter().filter(|m| **m).count();
+        if torso_seen >= 2 && seen >= 7 {
+            self.torso_missing = 0;
+        } else {
+            self.torso_missing += 1;
+        }
+        // Labels that stopped making sense (after the actor left the volume
+        // and came back turned round, say) are not kept: a few implausible
+        // frames in a row count as lost, and re-acquisition starts over.
+        if self.plausible_pose(&measured) {
+            self.implausible = 0;
+            self.adapt_lengths(&measured);
+        } else {
+            self.implausible += 1;
+        }
+        TrackStep {
+            positions: self.positions,
+            measured,
+            lost: self.torso_missing > self.config.lost_after_frames || self.implausible > 3,
+        }
+    }
+
+    fn plausible_pose(&self, measured: &[bool; 13]) -> bool {
+        let pose: [Option<Point3<f64>>; 13] =
+            std::array::from_fn(|j| measured[j].then_some(self.positions[j]));
+        plausible(&pose, &self.skeleton, 2.0 * self.config.segment_tolerance_m)
+    }
+
+    /// Rough anatomy for joints searched with a wide gate: feet below their
+    /// knee, knees below the hip (as [`plausible`] holds a whole pose to; a
+    /// chance meeting of rays at hip height is no knee).
+    fn plausible(&self, j: usize, c: &Point3<f64>) -> bool {
+        let above = |other: usize| self.positions[other].z;
+        match j {
+            LEFT_FOOT => c.z < above(LEFT_KNEE) + 0.10,
+            RIGHT_FOOT => c.z < above(RIGHT_KNEE) + 0.10,
+            LEFT_KNEE | RIGHT_KNEE => c.z < above(HIP),
+            _ => true,
+        }
+    }
+
+    /// Greedy global nearest-neighbour assignment of the unassigned joints.
+    fn assign(
+        &self,
+        cands: &[Point3<f64>],
+        taken: &mut [bool],
+        assigned: &mut [Option<Point3<f64>>; 13],
+        gate_override: Option<f64>,
+    ) {
+        let mut options: Vec<(f64, usize, usize)> = Vec::new();
+        for (j, done) in assigned.iter().enumerate() {
+            if done.is_some() {
+                continue;
+            }
+            let pred = self.predicted(j);
+            let gate = match gate_override {
+                Some(g) if self.missing[j] == 0 => g,
+                _ => self.gate(j),
+            };
+            for (ci, c) in cands.iter().enumerate() {
+                if taken[ci] {
+                    continue;
+                }
+                let d = (c - pred).norm();
+                if d <= gate && (self.missing[j] == 0 || self.plausible(j, c)) {
+                    options.push((d, j, ci));
+                }
+            }
+        }
+        options.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        for (_, j, ci) in options {
+            if assigned[j].is_none() && !taken[ci] && self.fits_segments(j, &cands[ci], assigned) {
+                assigned[j] = Some(cands[ci]);
+                taken[ci] = true;
+            }
+        }
+    }
+
+    /// Unassigns a limb joint whose segment to its (assigned) parent is off
+    /// by more than the tolerance, from the hands and feet inwards.
+    fn drop_broken_segments(
+        &self,
+        assigned: &mut [Option<Point3<f64>>; 13],
+        cands: &[Point3<f64>],
+        taken: &mut [bool],
+    ) {
+        for j in [
+            LEFT_HAND,
+            RIGHT_HAND,
+            LEFT_FOOT,
+            RIGHT_FOOT,
+            LEFT_ELBOW,
+            RIGHT_ELBOW,
+        ] {
+            let (Some(c), Some(p)) = (assigned[j], parent(j)) else {
+                continue;
+            };
+            let Some(anchor) = assigned[p] else { continue };
+            let Some((len, _)) = self.skeleton.length(j, p) else {
+                continue;
+            };
+            if ((c - anchor).norm() - len).abs() > self.config.segment_tolerance_m {
+                assigned[j] = None;
+                if let Some(ci) = cands.iter().position(|x| *x == c) {
+                    taken[ci] = false;
+                }
+            }
+        }
+    }
+
+    /// A point taken by one joint of a left/right pair while its twin went
+    /// without, but lying nearer the twin's prediction, is the twin's:
+    /// leave both unmeasured rather than swap them.
+    fn check_twins(&self, assigned: &mut [Option<Point3<f64>>; 13]) {
+        let pairs = [
+            (LEFT_SHOULDER, RIGHT_SHOULDER),
+            (LEFT_ELBOW, RIGHT_ELBOW),
+            (LEFT_HAND, RIGHT_HAND),
+            (LEFT_KNEE, RIGHT_KNEE),
+            (LEFT_FOOT, RIGHT_FOOT),
+        ];
+        for (l, r) in pairs {
+            for (a, b) in [(l, r), (r, l)] {
+                if let (Some(c), None) = (assigned[a], assigned[b])
+                    && (c - self.predicted(b)).norm() < (c - self.predicted(a)).norm()
+                {
+                    assigned[a] = None;
+                }
+            }
+        }
+    }
+
+    /// Follows slow changes of the rigid segments (markers sit on skin and
+    /// move a little against the bones): while both ends are measured in a
+    /// plausible pose, each length moves 2 % towards the measured one.
+    fn adapt_lengths(&mut self, measured: &[bool; 13]) {
+        for (k, &(a, b, _)) in SEGMENTS.iter().enumerate() {
+            if measured[a] && measured[b] {
+                let d = (self.positions[a] - self.positions[b]).norm();
+                self.skeleton.lengths[k] += 0.02 * (d - self.skeleton.lengths[k]);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Standing, facing +y, metres.
+    fn standing() -> [Point3<f64>; 13] {
+        let mut p = [Point3::origin(); 13];
+        p[HEAD] = Point3::new(0.0, 0.0, 1.75);
+        p[CHEST] = Point3::new(0.0, 0.08, 1.40);
+        p[HIP] = Point3::new(0.0, 0.0, 0.95);
+        p[LEFT_SHOULDER] = Point3::new(-0.20, 0.0, 1.45);
+        p[LEFT_ELBOW] = Point3::new(-0.25, 0.0, 1.15);
+        p[LEFT_HAND] = Point3::new(-0.28, 0.0, 0.90);
+        p[RIGHT_SHOULDER] = Point3::new(0.20, 0.0, 1.45);
+        p[RIGHT_ELBOW] = Point3::new(0.25, 0.0, 1.15);
+        p[RIGHT_HAND] = Point3::new(0.28, 0.0, 0.90);
+        p[LEFT_KNEE] = Point3::new(-0.10, 0.02, 0.50);
+        p[LEFT_FOOT] = Point3::new(-0.10, 0.0, 0.08);
+        p[RIGHT_KNEE] = Point3::new(0.10, 0.02, 0.50);
+        p[RIGHT_FOOT] = Point3::new(0.10, 0.0, 0.08);
+        p
+    }
+
+    fn tracker() -> NearestTracker {
+        let pose = standing();
+        NearestTracker::new(TrackConfig::default(), Skeleton::from_pose(&pose), pose)
+    }
+
+    fn without(pose: &[Point3<f64>; 13], gone: &[usize]) -> Vec<Point3<f64>> {
+        (0..13)
+            .filter(|j| !gone.contains(j))
+            .map(|j| pose[j])
+            .collect()
+    }
+
+    #[test]
+    fn an_unseen_knee_does_not_take_a_chance_meeting_at_hip_height() {
+        let mut t = tracker();
+        let pose = standing();
+        for _ in 0..8 {
+            let step = t.step(&without(&pose, &[RIGHT_KNEE]), &[]);
+            assert!(!step.measured[RIGHT_KNEE]);
+        }
+        // Hip and foot unseen this frame, a ghost beside the hip at the
+        // thigh's length from the knee's last place.
+        let mut points = without(&pose, &[RIGHT_KNEE, HIP, RIGHT_FOOT]);
+        points.push(Point3::new(0.30, 0.25, 1.0));
+        let step = t.step(&points, &[]);
+        assert!(
+            !step.measured[RIGHT_KNEE],
+            "{:?}",
+            step.positions[RIGHT_KNEE]
+        );
+        // Its own marker back: taken.
+        let step = t.step(&standing(), &[]);
+        assert!(step.measured[RIGHT_KNEE]);
+        assert!((step.positions[RIGHT_KNEE] - pose[RIGHT_KNEE]).norm() < 1e-9);
+    }
+}
