@@ -154,11 +154,17 @@ impl Processor {
             TrackingState::Tracking => {
                 if let Some(t) = &mut self.tracker {
                     let mut step = t.step(&intersections);
-                    // A second opinion twice a second: where every joint is
-                    // seen and the skeleton fits another assignment, it wins
-                    // (labels gone wrong while the actor was half out of
-                    // view are put right).
-                    if frame.is_multiple_of(30) && three.len() >= 13 {
+                    // The nearest neighbour's second opinion twice a second
+                    // (at 60 Hz): where every joint is seen and the skeleton
+                    // fits another assignment, it wins (labels gone wrong
+                    // while the actor was half out of view are put right).
+                    // The predictive tracker corrects itself frame by frame
+                    // and needs none (the studio's tests pass the same
+                    // with and without it).
+                    if matches!(t, Tracker::Nearest(_))
+                        && frame.is_multiple_of(30)
+                        && three.len() >= 13
+                    {
                         let tolerance = self.config.tracking.segment_tolerance_m;
                         if let Some(pose) = tracking::reacquire(&three, t.skeleton(), tolerance)
                             && pose.iter().all(|p| p.is_some())
