@@ -148,7 +148,7 @@ impl RecordingFrames {
     }
 }
 
-/// Writes the beholder's joints CSV (DESIGN.md's layout: millimetres,
+/// Writes the beholder's joints CSV (docs/design.md's layout: millimetres,
 /// `state` and `measured` columns, empty cells for unknown joints).
 #[derive(Debug)]
 pub struct JointsCsvWriter {
@@ -345,7 +345,7 @@ pub fn frame_rate_hz(trigger_unix_ns: &[u64]) -> f64 {
 }
 
 /// `beholder rays-csv`: every ray of a recording as the rays CSV of
-/// DESIGN.md (`frame,spotter_id,ox_mm,oy_mm,oz_mm,dx,dy,dz`). Returns the
+/// docs/design.md (`frame,spotter_id,ox_mm,oy_mm,oz_mm,dx,dy,dz`). Returns the
 /// number of rays written.
 pub fn rays_csv(
     recording: &Path,

@@ -1,5 +1,5 @@
 //! Group `reconstruction`: functions `reference` and `production`, parameter
-//! `{markers}x{cameras}` (DESIGN.md's bench names), plus labelling and
+//! `{markers}x{cameras}` (docs/design.md's bench names), plus labelling and
 //! tracking of the 13-marker actor.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};

@@ -1,7 +1,7 @@
 //! Print-ready calibration targets as SVG at exact physical size (every
 //! length in millimetres; print at 100 %, no "fit to page").
 //!
-//! - The floor target (DESIGN.md): 12 x 9 squares of 121 mm (11 x 8 inner
+//! - The floor target (docs/design.md): 12 x 9 squares of 121 mm (11 x 8 inner
 //!   corners), split across two A0 portrait sheets of 6 x 9 squares each,
 //!   as the thesis glued it. Inner corner (i, j) is world (121 i, 121 j);
 //!   the square between corners (0,0) and (1,1) is black; world X runs to

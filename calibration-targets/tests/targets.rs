@@ -1,5 +1,5 @@
 //! The generated SVGs read back: paper size, square sizes and counts, the
-//! floor target's colours in the world frame of DESIGN.md, across both
+//! floor target's colours in the world frame of docs/design.md, across both
 //! sheets.
 
 #![expect(clippy::unwrap_used, reason = "test fixtures")]
@@ -82,7 +82,7 @@ fn the_floor_target_is_12_by_9_squares_of_121_mm_on_two_a0_sheets() {
             );
         }
     }
-    // DESIGN.md: black between corners (0,0) and (1,1); outer corner squares
+    // docs/design.md: black between corners (0,0) and (1,1); outer corner squares
     // black at the origin's end, white at the far end of the long side.
     assert!(black.contains(&(0, 0)) && black.contains(&(-1, -1)) && black.contains(&(-1, 7)));
     assert!(!black.contains(&(10, -1)) && !black.contains(&(10, 7)));

@@ -51,7 +51,7 @@ pub struct Summary {
     pub max_mm: f64,
     /// Share of tracked frames with every measured joint labelled right, 0..1.
     pub labels_right: f64,
-    /// Per joint (DESIGN.md's order), the tracked frames it was mislabelled in.
+    /// Per joint (docs/design.md's order), the tracked frames it was mislabelled in.
     pub mislabelled_joints: [u64; JOINT_COUNT],
 }
 

@@ -2,7 +2,7 @@
 //! and 5.2.5): `findChessboardCorners`, `cornerSubPix`, `calibrateCamera`,
 //! `solvePnP`, `Rodrigues`.
 //!
-//! The floor target fixes the world frame (DESIGN.md): inner corner (i, j)
+//! The floor target fixes the world frame (docs/design.md): inner corner (i, j)
 //! at (i, j) x square, Z up, the square between corners (0,0) and (1,1)
 //! black. OpenCV may report the corners in either of the board's reading
 //! directions; the order is resolved from the square colours and the

@@ -22,7 +22,7 @@ pub struct DetectSummary {
 }
 
 /// Finds the markers in every image `input` names and writes the blobs CSV
-/// of DESIGN.md (`file,x_px,y_px,area_px,mean_intensity`, distorted pixels,
+/// of docs/design.md (`file,x_px,y_px,area_px,mean_intensity`, distorted pixels,
 /// origin at the centre of the top-left pixel; `file` is the image's name).
 pub fn detect_images(input: &str, cfg: &DetectConfig, out: &Path) -> Result<DetectSummary> {
     let paths = image_paths(input)?;

@@ -1,4 +1,4 @@
-//! `spotter detect` on virtual-studio frames: the blobs CSV of DESIGN.md,
+//! `spotter detect` on virtual-studio frames: the blobs CSV of docs/design.md,
 //! every marker found once, centres compared with the truth.
 
 #![expect(clippy::unwrap_used, reason = "test fixtures")]

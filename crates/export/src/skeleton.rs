@@ -190,7 +190,7 @@ pub const NODES: [Node; 19] = [
     node("right_foot", Some(17), j(joint::RIGHT_FOOT), Rule::Leaf),
 ];
 
-/// 13 joint positions, metres, world frame (Z up), DESIGN.md's order.
+/// 13 joint positions, metres, world frame (Z up), docs/design.md's order.
 pub type Pose = [Point3<f64>; 13];
 
 /// A frame's joints: None where the joint was not measured.

@@ -1,4 +1,4 @@
-//! The pose file written by pose estimation (DESIGN.md's file contract).
+//! The pose file written by pose estimation (docs/design.md's file contract).
 
 use std::path::Path;
 

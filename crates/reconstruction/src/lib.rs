@@ -22,7 +22,7 @@ pub use intersect::{IntersectConfig, Intersections, Method, Point, PointEstimate
 pub use matching::{MatchConfig, MatchFailure};
 pub use tracking::{Skeleton, TrackConfig, TrackMethod, Tracker};
 
-/// Joint indices by name (DESIGN.md's order).
+/// Joint indices by name (docs/design.md's order).
 pub use mimikry_protocol::joint;
 
 /// Everything the processor can be told (the `[processing]` part of the

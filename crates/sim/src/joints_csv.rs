@@ -1,4 +1,4 @@
-//! The joints CSV of DESIGN.md's file contracts: `frame,time_s,head_x,...`,
+//! The joints CSV of docs/design.md's file contracts: `frame,time_s,head_x,...`,
 //! millimetres, world frame. The beholder's output adds `state` and
 //! `measured` after `time_s`; both layouts are read here.
 

@@ -25,7 +25,7 @@ pub use motion::{Motion, MotionOptions, Placement};
 /// [`mimikry_protocol::JOINT_NAMES`].
 pub type Markers = [Point3<f64>; 13];
 
-/// Joint indices by name (DESIGN.md's order).
+/// Joint indices by name (docs/design.md's order).
 pub use mimikry_protocol::joint;
 
 /// Marker sphere radius (2 cm spheres), metres.
