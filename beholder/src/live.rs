@@ -22,8 +22,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
 use mimikry_protocol::{
-    BadMessageLog, Command, CommandAction, Counter, DaemonKind, DecodeLimits, Envelope, Joints,
-    Message, MessageKind, RecordingKind, Status, Trigger, decode, encode,
+    BadMessageLog, Command, CommandAction, Counter, CounterName, DaemonKind, DecodeLimits,
+    Envelope, Joints, Message, MessageKind, RecordingKind, Status, Trigger, decode, encode,
 };
 use mimikry_reconstruction::assembly::{Added, AssembledFrame, Assembler};
 use mimikry_reconstruction::{FrameOutput, Method, Processor};
@@ -908,78 +908,51 @@ impl Proc {
         let a = self.assembler.counters();
         let online = self.spotters.values().filter(|s| s.online).count() as u64;
         let mut counters = vec![
-            Counter {
-                name: "frames".into(),
-                value: self.frames_done,
-            },
-            Counter {
-                name: "triggers".into(),
-                value: self.shared.triggers.load(Ordering::Relaxed),
-            },
-            Counter {
-                name: "bad_messages".into(),
-                value: self.shared.bad_messages.load(Ordering::Relaxed),
-            },
-            Counter {
-                name: "dropped_messages".into(),
-                value: self.shared.dropped_to_proc.load(Ordering::Relaxed),
-            },
-            Counter {
-                name: "late_rays".into(),
-                value: a.late_rays,
-            },
-            Counter {
-                name: "unregistered_rays".into(),
-                value: a.unregistered_rays,
-            },
-            Counter {
-                name: "partial_frames".into(),
-                value: a.partial_frames,
-            },
-            Counter {
-                name: "complete_frames".into(),
-                value: a.complete_frames,
-            },
-            Counter {
-                name: "vmc_packets".into(),
-                value: self.vmc.as_ref().map_or(0, |v| v.sent),
-            },
-            Counter {
-                name: "vmc_send_errors".into(),
-                value: self.vmc.as_ref().map_or(0, |v| v.errors),
-            },
-            Counter {
-                name: "late_or_duplicate_messages".into(),
-                value: self.late_or_lost,
-            },
-            Counter {
-                name: "commands_forwarded".into(),
-                value: self.shared.commands_forwarded.load(Ordering::Relaxed),
-            },
-            Counter {
-                name: "spotters_online".into(),
-                value: online,
-            },
-            Counter {
-                name: "spotters_known".into(),
-                value: self.spotters.len() as u64,
-            },
+            Counter::new(CounterName::Frames, self.frames_done),
+            Counter::new(
+                CounterName::Triggers,
+                self.shared.triggers.load(Ordering::Relaxed),
+            ),
+            Counter::new(
+                CounterName::BadMessages,
+                self.shared.bad_messages.load(Ordering::Relaxed),
+            ),
+            Counter::new(
+                CounterName::DroppedMessages,
+                self.shared.dropped_to_proc.load(Ordering::Relaxed),
+            ),
+            Counter::new(CounterName::LateRays, a.late_rays),
+            Counter::new(CounterName::UnregisteredRays, a.unregistered_rays),
+            Counter::new(CounterName::PartialFrames, a.partial_frames),
+            Counter::new(CounterName::CompleteFrames, a.complete_frames),
+            Counter::new(
+                CounterName::VmcPackets,
+                self.vmc.as_ref().map_or(0, |v| v.sent),
+            ),
+            Counter::new(
+                CounterName::VmcSendErrors,
+                self.vmc.as_ref().map_or(0, |v| v.errors),
+            ),
+            Counter::new(CounterName::LateOrDuplicateMessages, self.late_or_lost),
+            Counter::new(
+                CounterName::CommandsForwarded,
+                self.shared.commands_forwarded.load(Ordering::Relaxed),
+            ),
+            Counter::new(CounterName::SpottersOnline, online),
+            Counter::new(CounterName::SpottersKnown, self.spotters.len() as u64),
         ];
         for (id, s) in &self.spotters {
-            counters.push(Counter {
-                name: format!("spotter_{id}_online"),
-                value: u64::from(s.online),
-            });
+            counters.push(Counter::new(
+                CounterName::SpotterOnline(*id),
+                u64::from(s.online),
+            ));
         }
         if let Some(r) = &self.recording {
-            counters.push(Counter {
-                name: "recording_bytes".into(),
-                value: r.writer.bytes(),
-            });
-            counters.push(Counter {
-                name: "recording_ms".into(),
-                value: r.started.elapsed().as_millis() as u64,
-            });
+            counters.push(Counter::new(CounterName::RecordingBytes, r.writer.bytes()));
+            counters.push(Counter::new(
+                CounterName::RecordingMs,
+                r.started.elapsed().as_millis() as u64,
+            ));
         }
         let state = format!("{:?}", self.processor.state());
         self.publish(

@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 
 use mimikry_geometry::Rig;
 use mimikry_protocol::{
-    Command as Cmd, CommandAction, DecodeLimits, Envelope, Hello, Message, Rays, TrackingState,
-    decode, encode,
+    Command as Cmd, CommandAction, CounterName, DecodeLimits, Envelope, Hello, Message, Rays,
+    TrackingState, decode, encode,
 };
 use mimikry_sim::occlusion::Body;
 use mimikry_sim::rays::{RayOptions, detect, rng_for, to_wire, write_ray_recording};
@@ -63,12 +63,8 @@ fn now_ns() -> u64 {
         .as_nanos() as u64
 }
 
-fn counter(status: &mimikry_protocol::Status, name: &str) -> u64 {
-    status
-        .counters
-        .iter()
-        .find(|c| c.name == name)
-        .map_or(0, |c| c.value)
+fn counter(status: &mimikry_protocol::Status, name: CounterName) -> u64 {
+    status.counter(name).unwrap_or(0)
 }
 
 #[test]
@@ -305,11 +301,11 @@ fn live_spotters_tracking_and_garbage() {
     assert!((sq / f64::from(n)).sqrt() < 0.001);
     let status = last_status.expect("the beholder sends Status");
     assert!(
-        counter(&status, "bad_messages") >= garbage_sent,
+        counter(&status, CounterName::BadMessages) >= garbage_sent,
         "bad messages counted: {} of {garbage_sent}",
-        counter(&status, "bad_messages")
+        counter(&status, CounterName::BadMessages)
     );
-    assert_eq!(counter(&status, "spotters_online"), 6);
+    assert_eq!(counter(&status, CounterName::SpottersOnline), 6);
     assert_eq!(status.acked_command_id, Some(42));
     // The recording started by command holds the rays of the take.
     let recs: Vec<_> = std::fs::read_dir(dir.path().join("recordings"))

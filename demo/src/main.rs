@@ -17,7 +17,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use mimikry_demo::{Score, Second};
-use mimikry_protocol::{CommandAction, DaemonKind, DecodeLimits, Message, decode};
+use mimikry_protocol::{CommandAction, CounterName, DaemonKind, DecodeLimits, Message, decode};
 use mimikry_sim::{Motion, MotionOptions};
 
 /// Runs a simulated Mimikry studio and reports its speed and accuracy.
@@ -390,13 +390,11 @@ fn drive(
                 }
             }
             Message::Status(s) if s.daemon == DaemonKind::Beholder => {
-                let get = |name: &str| {
-                    s.counters
-                        .iter()
-                        .find(|c| c.name == name)
-                        .map_or(0, |c| c.value)
-                };
-                spotters = (get("spotters_online"), get("spotters_known"));
+                let get = |name| s.counter(name).unwrap_or(0);
+                spotters = (
+                    get(CounterName::SpottersOnline),
+                    get(CounterName::SpottersKnown),
+                );
             }
             _ => {}
         }

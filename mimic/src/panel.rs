@@ -19,8 +19,9 @@ use crate::link::Link;
 use crate::replay::{ExportJob, ReplayClock, ReplayTake};
 use crate::rigs::ShownRigs;
 use crate::scene::{OrbitCamera, ResetView};
-use crate::view::{Preview, SystemView, counter};
+use crate::view::{Preview, SystemView};
 use crate::{AppMode, Connection, Settings};
+use mimikry_protocol::CounterName;
 
 /// What the panels remember between frames.
 #[derive(Resource)]
@@ -250,8 +251,8 @@ fn status_panel(ui: &mut egui::Ui, u: &mut Ui) {
         ui.small(format!(
             "{:.0} frames/s, {} of {} spotters online",
             b.frame_rate_hz,
-            counter(b, "spotters_online").unwrap_or(0),
-            counter(b, "spotters_known").unwrap_or(0)
+            b.counter(CounterName::SpottersOnline).unwrap_or(0),
+            b.counter(CounterName::SpottersKnown).unwrap_or(0)
         ));
         if let Some(m) = &b.message {
             ui.small(m);
@@ -340,14 +341,14 @@ fn controls_panel(ui: &mut egui::Ui, u: &mut Ui) {
 /// What the beholder and spotters say about their recordings.
 fn recording_status(ui: &mut egui::Ui, u: &Ui) {
     if let Some(b) = &u.view.beholder
-        && let Some(bytes) = counter(b, "recording_bytes")
+        && let Some(bytes) = b.counter(CounterName::RecordingBytes)
     {
         let what = b.message.as_deref().unwrap_or("recording rays");
-        let secs = counter(b, "recording_ms").unwrap_or(0) as f64 / 1000.0;
+        let secs = b.counter(CounterName::RecordingMs).unwrap_or(0) as f64 / 1000.0;
         ui.small(format!("{what}: {secs:.0} s, {:.1} MB", bytes as f64 / 1e6));
     }
     for (id, s) in &u.view.spotters {
-        if let (Some(frames), Some(st)) = (s.counter("recorded_frames"), &s.status) {
+        if let (Some(frames), Some(st)) = (s.counter(CounterName::RecordedFrames), &s.status) {
             ui.small(format!(
                 "spotter {id}: {} ({frames} frames)",
                 st.message.as_deref().unwrap_or("recording frames")
@@ -426,7 +427,10 @@ fn spotters_panel(ui: &mut egui::Ui, u: &Ui) {
                     ui.label(if st.calibrated { "yes" } else { "no" });
                     ui.label(format!("{:.0}", st.frame_rate_hz));
                     ui.label(format!("{:.1}", st.blobs_per_frame));
-                    ui.label(format!("{}", s.counter("dropped_frames").unwrap_or(0)));
+                    ui.label(format!(
+                        "{}",
+                        s.counter(CounterName::DroppedFrames).unwrap_or(0)
+                    ));
                     ui.label(
                         st.reprojection_rms_px
                             .map_or("-".into(), |r| format!("{r:.2}")),

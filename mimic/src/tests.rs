@@ -6,8 +6,8 @@ use std::time::Duration;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use mimikry_protocol::{
-    CommandAction, Counter, DaemonKind, Envelope, JOINT_COUNT, JointSample, Joints, Message,
-    Status, TrackingState,
+    CommandAction, Counter, CounterName, DaemonKind, Envelope, JOINT_COUNT, JointSample, Joints,
+    Message, Status, TrackingState,
 };
 
 use crate::commands::{CommandLog, Outcome, SendCommand};
@@ -102,10 +102,7 @@ fn status(acked: Option<u32>) -> Inbound {
             blobs_per_frame: 0.0,
             acked_command_id: acked,
             message: None,
-            counters: vec![Counter {
-                name: "spotters_online".into(),
-                value: 6,
-            }],
+            counters: vec![Counter::new(CounterName::SpottersOnline, 6)],
         }),
     )
 }

@@ -8,7 +8,8 @@ use std::collections::{BTreeMap, VecDeque};
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::Resource;
 use mimikry_protocol::{
-    CameraPose, DaemonKind, Debug, Envelope, ImageMode, Joints, Message, Status, TrackingState,
+    CameraPose, CounterName, DaemonKind, Debug, Envelope, ImageMode, Joints, Message, Status,
+    TrackingState,
 };
 
 /// A decoded camera preview.
@@ -117,18 +118,9 @@ pub struct SpotterView {
 
 impl SpotterView {
     /// A named counter of its Status.
-    pub fn counter(&self, name: &str) -> Option<u64> {
-        counter(self.status.as_ref()?, name)
+    pub fn counter(&self, name: CounterName) -> Option<u64> {
+        self.status.as_ref()?.counter(name)
     }
-}
-
-/// A named counter of a Status.
-pub fn counter(status: &Status, name: &str) -> Option<u64> {
-    status
-        .counters
-        .iter()
-        .find(|c| c.name == name)
-        .map(|c| c.value)
 }
 
 /// One point of the plots.
@@ -330,7 +322,7 @@ impl SystemView {
     /// was heard of within `timeout_s`.
     pub fn spotter_online(&self, id: u16, now_s: f64, timeout_s: f64) -> bool {
         if let Some(b) = &self.beholder
-            && let Some(v) = counter(b, &format!("spotter_{id}_online"))
+            && let Some(v) = b.counter(CounterName::SpotterOnline(id))
         {
             return v == 1;
         }

@@ -12,10 +12,12 @@
 
 #![forbid(unsafe_code)]
 
+mod counters;
 mod header;
 mod messages;
 mod receive;
 
+pub use counters::CounterName;
 pub use header::{HEADER_LEN, Header, MAGIC, MessageKind, PROTOCOL_VERSION};
 pub use messages::*;
 pub use receive::{BadMessageLog, LogLine};

@@ -13,8 +13,8 @@ use anyhow::{Context, Result};
 use mimikry_detection::{DetectConfig, Detector, Frame};
 use mimikry_geometry::{Camera, Intrinsics, PoseFile};
 use mimikry_protocol::{
-    BadMessageLog, Counter, DaemonKind, DecodeLimits, Envelope, Hello, Image, Message, Rays,
-    Status, decode, encode, spotter_subscriptions,
+    BadMessageLog, Counter, CounterName, DaemonKind, DecodeLimits, Envelope, Hello, Image, Message,
+    Rays, Status, decode, encode, spotter_subscriptions,
 };
 use nalgebra::Isometry3;
 
@@ -686,25 +686,22 @@ impl Daemon {
         };
         c.frames_since_status = 0;
         c.blobs_since_status = 0;
-        let counter = |name: &str, value: u64| Counter {
-            name: name.into(),
-            value,
-        };
+        let counter = Counter::new;
         let mut counters = vec![
-            counter("triggers", c.triggers),
-            counter("frames", c.frames),
-            counter("dropped_frames", c.dropped_frames),
-            counter("capture_errors", c.capture_errors),
-            counter("rays_messages", c.rays_sent),
-            counter("send_dropped", c.send_dropped),
-            counter("previews", c.previews),
-            counter("bad_messages", self.bad_log.total()),
-            counter("threshold", u64::from(self.machine.threshold())),
+            counter(CounterName::Triggers, c.triggers),
+            counter(CounterName::Frames, c.frames),
+            counter(CounterName::DroppedFrames, c.dropped_frames),
+            counter(CounterName::CaptureErrors, c.capture_errors),
+            counter(CounterName::RaysMessages, c.rays_sent),
+            counter(CounterName::SendDropped, c.send_dropped),
+            counter(CounterName::Previews, c.previews),
+            counter(CounterName::BadMessages, self.bad_log.total()),
+            counter(CounterName::Threshold, u64::from(self.machine.threshold())),
         ];
         let mut message = self.machine.message().map(str::to_string);
         if let Some(r) = &self.recording {
-            counters.push(counter("recorded_frames", r.frames));
-            counters.push(counter("recording_dropped", r.dropped));
+            counters.push(counter(CounterName::RecordedFrames, r.frames));
+            counters.push(counter(CounterName::RecordingDropped, r.dropped));
             message = Some(r.summary());
         }
         tracing::debug!(state = self.machine.state().name(), fps, blobs, "status");

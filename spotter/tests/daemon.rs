@@ -12,8 +12,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use mimikry_protocol::{
-    Command as Cmd, CommandAction, DecodeLimits, Envelope, ImageMode, Message, RecordingKind,
-    Status, Trigger, decode, encode,
+    Command as Cmd, CommandAction, CounterName, DecodeLimits, Envelope, ImageMode, Message,
+    RecordingKind, Status, Trigger, decode, encode,
 };
 use mimikry_sim::{Motion, MotionOptions};
 
@@ -203,7 +203,7 @@ fn registers_estimates_its_pose_detects_streams_and_records() {
                         && st
                             .counters
                             .iter()
-                            .any(|c| c.name == "triggers" && c.value > 0)
+                            .any(|c| c.name == CounterName::Triggers.name() && c.value > 0)
                 })
         }),
         "no Hello and idle Status from the spotter"
@@ -340,7 +340,7 @@ fn registers_estimates_its_pose_detects_streams_and_records() {
         last_status(s).is_some_and(|st| {
             st.counters
                 .iter()
-                .any(|c| c.name == "recorded_frames" && c.value >= 5)
+                .any(|c| c.name == CounterName::RecordedFrames.name() && c.value >= 5)
         })
     }));
     stand_in.command(
@@ -445,7 +445,7 @@ fn sigterm_ends_it_cleanly_and_bad_setups_fail_in_one_line() {
         last_status(s).is_some_and(|st| {
             st.counters
                 .iter()
-                .any(|c| c.name == "bad_messages" && c.value >= 1)
+                .any(|c| c.name == CounterName::BadMessages.name() && c.value >= 1)
         })
     }));
     let pid = spotter.0.id().to_string();

@@ -419,10 +419,9 @@ impl Studio {
 }
 
 /// A named counter of a Status.
-pub fn counter(status: &mimikry_protocol::Status, name: &str) -> Option<u64> {
-    status
-        .counters
-        .iter()
-        .find(|c| c.name == name)
-        .map(|c| c.value)
+pub fn counter(
+    status: &mimikry_protocol::Status,
+    name: mimikry_protocol::CounterName,
+) -> Option<u64> {
+    status.counter(name)
 }

@@ -7,7 +7,8 @@
 use std::time::{Duration, Instant};
 
 use mimikry_protocol::{
-    CommandAction, DaemonKind, Envelope, Message, MessageKind, RecordingKind, TrackingState, encode,
+    CommandAction, CounterName, DaemonKind, Envelope, Message, MessageKind, RecordingKind,
+    TrackingState, encode,
 };
 use mimikry_sim::{Motion, MotionOptions};
 use mimikry_system_tests::{Serial, Studio, counter};
@@ -92,7 +93,7 @@ fn watch_tracking(studio: &Studio, window: Duration, score: &mut mimikry_demo::S
 fn spotter_online(r: &mimikry_system_tests::Received, id: u16, online: u64) -> bool {
     matches!(&r.envelope.message, Message::Status(s)
         if s.daemon == DaemonKind::Beholder
-            && counter(s, &format!("spotter_{id}_online")) == Some(online))
+            && counter(s, CounterName::SpotterOnline(id)) == Some(online))
 }
 
 #[test]
@@ -195,7 +196,7 @@ fn a_killed_and_restarted_beholder_finds_its_spotters_again() {
     studio.start_beholder(&["--match-on-start"]);
     let back = studio.wait_for("all six spotters back", Duration::from_secs(3), |r| {
         matches!(&r.envelope.message, Message::Status(s)
-            if s.daemon == DaemonKind::Beholder && counter(s, "spotters_online") == Some(6))
+            if s.daemon == DaemonKind::Beholder && counter(s, CounterName::SpottersOnline) == Some(6))
     });
     println!(
         "all spotters back {:.0} ms after the beholder restarted",
@@ -325,7 +326,7 @@ fn bad_messages(studio: &Studio) -> u64 {
     studio.wait_for("a beholder Status", Duration::from_secs(3), |r| {
         match &r.envelope.message {
             Message::Status(s) if s.daemon == DaemonKind::Beholder => {
-                n = counter(s, "bad_messages").unwrap_or(0);
+                n = counter(s, CounterName::BadMessages).unwrap_or(0);
                 true
             }
             _ => false,

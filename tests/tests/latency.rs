@@ -12,7 +12,7 @@
 use std::time::{Duration, Instant};
 
 use mimikry_demo::percentile;
-use mimikry_protocol::{DaemonKind, Message, TrackingState};
+use mimikry_protocol::{CounterName, DaemonKind, Message, TrackingState};
 use mimikry_system_tests::{Serial, Studio, counter};
 
 /// The tests measure timing: one at a time.
@@ -71,7 +71,7 @@ fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64) -> Run {
                 );
             }
             Message::Status(s) if s.daemon == DaemonKind::Beholder => {
-                let p = counter(s, "partial_frames").unwrap_or(0);
+                let p = counter(s, CounterName::PartialFrames).unwrap_or(0);
                 partial = Some((partial.map_or(p, |(a, _)| a), p));
             }
             _ => {}

@@ -150,7 +150,11 @@ pub fn write_c3d(labels: &[&str], frames: &[Partial], fps: f64) -> Result<Vec<u8
                         },
                     ),
                     ("UNITS", "length unit", char_array(&["mm"], 4)),
-                    ("LABELS", "joint names, Mimikry's order", char_array(labels, 30)),
+                    (
+                        "LABELS",
+                        "joint names, Mimikry's order",
+                        char_array(labels, 30),
+                    ),
                     (
                         "DESCRIPTIONS",
                         "Mimikry joints",

@@ -1,0 +1,182 @@
+//! The counters a daemon reports in its [`Status`]: one name per counter,
+//! shared by the daemons that send them and every reader (the mimic, the
+//! demo, the tests), so a misspelt name is a compile error rather than a
+//! silent zero. On the wire a counter is still its name as a string.
+
+use std::borrow::Cow;
+
+use crate::{Counter, Status};
+
+/// A counter's name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CounterName {
+    /// Triggers sent (beholder) or received (spotter).
+    Triggers,
+    /// Frames processed (beholder) or captured (spotter).
+    Frames,
+    /// Messages that failed to decode.
+    BadMessages,
+    /// Beholder: messages the socket thread dropped because processing was behind.
+    DroppedMessages,
+    /// Beholder: rays that came after their frame was closed.
+    LateRays,
+    /// Beholder: rays from spotters not registered and calibrated.
+    UnregisteredRays,
+    /// Beholder: frames closed by the deadline with spotters missing.
+    PartialFrames,
+    /// Beholder: frames with every online spotter's rays.
+    CompleteFrames,
+    /// Beholder: VMC packets sent.
+    VmcPackets,
+    /// Beholder: VMC packets that failed to send.
+    VmcSendErrors,
+    /// Beholder: messages for frames already closed or seen twice.
+    LateOrDuplicateMessages,
+    /// Beholder: commands forwarded to the spotters.
+    CommandsForwarded,
+    /// Beholder: spotters online now.
+    SpottersOnline,
+    /// Beholder: spotters that ever said Hello.
+    SpottersKnown,
+    /// Beholder: whether the spotter with this id is online (1 or 0).
+    SpotterOnline(u16),
+    /// Beholder: bytes of the ray recording under way.
+    RecordingBytes,
+    /// Beholder: milliseconds of the ray recording under way.
+    RecordingMs,
+    /// Spotter: triggered frames not served (superseded by a newer trigger
+    /// or lost on the way).
+    DroppedFrames,
+    /// Spotter: failed captures.
+    CaptureErrors,
+    /// Spotter: rays messages sent.
+    RaysMessages,
+    /// Spotter: rays messages the socket refused (no beholder, queue full).
+    SendDropped,
+    /// Spotter: JPEG previews sent.
+    Previews,
+    /// Spotter: the binarisation threshold in use (grey level).
+    Threshold,
+    /// Spotter: frames of the frame recording under way.
+    RecordedFrames,
+    /// Spotter: frames the frame recording dropped.
+    RecordingDropped,
+}
+
+impl CounterName {
+    /// The name on the wire.
+    pub fn name(self) -> Cow<'static, str> {
+        use CounterName::*;
+        Cow::Borrowed(match self {
+            Triggers => "triggers",
+            Frames => "frames",
+            BadMessages => "bad_messages",
+            DroppedMessages => "dropped_messages",
+            LateRays => "late_rays",
+            UnregisteredRays => "unregistered_rays",
+            PartialFrames => "partial_frames",
+            CompleteFrames => "complete_frames",
+            VmcPackets => "vmc_packets",
+            VmcSendErrors => "vmc_send_errors",
+            LateOrDuplicateMessages => "late_or_duplicate_messages",
+            CommandsForwarded => "commands_forwarded",
+            SpottersOnline => "spotters_online",
+            SpottersKnown => "spotters_known",
+            SpotterOnline(id) => return Cow::Owned(format!("spotter_{id}_online")),
+            RecordingBytes => "recording_bytes",
+            RecordingMs => "recording_ms",
+            DroppedFrames => "dropped_frames",
+            CaptureErrors => "capture_errors",
+            RaysMessages => "rays_messages",
+            SendDropped => "send_dropped",
+            Previews => "previews",
+            Threshold => "threshold",
+            RecordedFrames => "recorded_frames",
+            RecordingDropped => "recording_dropped",
+        })
+    }
+}
+
+impl Counter {
+    /// The counter `name` at `value`.
+    pub fn new(name: CounterName, value: u64) -> Counter {
+        Counter {
+            name: name.name().into_owned(),
+            value,
+        }
+    }
+}
+
+impl Status {
+    /// The value of counter `name`, if the status has it.
+    pub fn counter(&self, name: CounterName) -> Option<u64> {
+        let wanted = name.name();
+        self.counters
+            .iter()
+            .find(|c| c.name == wanted)
+            .map(|c| c.value)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::DaemonKind;
+
+    #[test]
+    fn names_are_distinct_and_found_again() {
+        use CounterName::*;
+        let all = [
+            Triggers,
+            Frames,
+            BadMessages,
+            DroppedMessages,
+            LateRays,
+            UnregisteredRays,
+            PartialFrames,
+            CompleteFrames,
+            VmcPackets,
+            VmcSendErrors,
+            LateOrDuplicateMessages,
+            CommandsForwarded,
+            SpottersOnline,
+            SpottersKnown,
+            SpotterOnline(3),
+            SpotterOnline(12),
+            RecordingBytes,
+            RecordingMs,
+            DroppedFrames,
+            CaptureErrors,
+            RaysMessages,
+            SendDropped,
+            Previews,
+            Threshold,
+            RecordedFrames,
+            RecordingDropped,
+        ];
+        let names: std::collections::HashSet<_> = all.iter().map(|n| n.name()).collect();
+        assert_eq!(names.len(), all.len());
+        let status = Status {
+            daemon: DaemonKind::Beholder,
+            state: "Idle".into(),
+            frame_rate_hz: 0.0,
+            calibrated: false,
+            reprojection_rms_px: None,
+            blobs_per_frame: 0.0,
+            acked_command_id: None,
+            message: None,
+            counters: all
+                .iter()
+                .enumerate()
+                .map(|(i, &n)| Counter::new(n, i as u64))
+                .collect(),
+        };
+        for (i, &n) in all.iter().enumerate() {
+            assert_eq!(status.counter(n), Some(i as u64), "{n:?}");
+        }
+        assert_eq!(SpotterOnline(3).name(), "spotter_3_online");
+        let mut without = status.clone();
+        without.counters.clear();
+        assert_eq!(without.counter(Frames), None);
+    }
+}
