@@ -82,10 +82,20 @@ struct Shared {
     dropped_to_proc: AtomicU64,
     triggers: AtomicU64,
     commands_forwarded: AtomicU64,
+    /// Messages a socket refused to send (no peer, queue full): PUB and
+    /// the trigger never wait for a slow receiver, they count.
+    send_dropped: AtomicU64,
     shutdown: AtomicBool,
 }
 
 impl Shared {
+    /// Sends without waiting; a refusal is counted, not lost silently.
+    fn send(&self, socket: &zmq::Socket, bytes: &[u8]) {
+        if socket.send(bytes, zmq::DONTWAIT).is_err() {
+            self.send_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     /// A signal, a Shutdown command or the end of `--seconds`.
     fn should_stop(&self, stop: &AtomicBool, deadline_at: Option<Instant>) -> bool {
         stop.load(Ordering::SeqCst)
@@ -281,7 +291,7 @@ impl Net {
         };
         let bytes = encode(&env)?;
         if let Some(c) = &self.commands {
-            c.send(&bytes, zmq::DONTWAIT).ok();
+            self.shared.send(c, &bytes);
         }
         self.shared.triggers.fetch_add(1, Ordering::Relaxed);
         tracing::trace!(frame, "trigger");
@@ -388,7 +398,7 @@ impl Net {
                     message: Message::Command(command.clone()),
                 };
                 if let Some(c) = &self.commands {
-                    c.send(encode(&fwd)?, zmq::DONTWAIT).ok();
+                    self.shared.send(c, &encode(&fwd)?);
                 }
                 self.shared
                     .commands_forwarded
@@ -488,7 +498,16 @@ impl Vmc {
         if self.stream.is_none()
             && let Some(rest) = mimikry_export::skeleton::complete(&measured)
         {
-            self.stream = mimikry_export::vmc::VmcStream::new(&rest).ok();
+            match mimikry_export::vmc::VmcStream::new(&rest) {
+                Ok(stream) => self.stream = Some(stream),
+                Err(e) => {
+                    // Counted with the send errors; tried again next frame.
+                    self.errors += 1;
+                    if self.errors.is_power_of_two() {
+                        tracing::warn!(error = %e, errors = self.errors, "VMC skeleton not solved");
+                    }
+                }
+            }
         }
         let Some(stream) = &mut self.stream else {
             return;
@@ -554,9 +573,7 @@ impl Proc {
         };
         match encode(&env) {
             // PUB never blocks: a slow subscriber loses messages past its HWM.
-            Ok(bytes) => {
-                self.output.send(bytes, zmq::DONTWAIT).ok();
-            }
+            Ok(bytes) => self.shared.send(&self.output, &bytes),
             Err(e) => tracing::error!(error = %e, "cannot encode an output message"),
         }
     }
@@ -657,8 +674,7 @@ impl Proc {
                 if let Some(r) = &mut self.recording
                     && let Err(e) = r.writer.append(trigger_unix_ns, &raw)
                 {
-                    tracing::error!(error = %e, "recording failed; stopping it");
-                    self.recording = None;
+                    self.recording_failed(&e);
                 }
             }
             ToProc::Spotter { env, raw, at } => self.spotter_message(*env, raw, at),
@@ -718,14 +734,14 @@ impl Proc {
                 self.assembler.register(id, st.calibrated && s.online);
             }
             // Spotter status goes on to the mimic as it is.
-            self.output.send(&raw, zmq::DONTWAIT).ok();
+            self.shared.send(&self.output, &raw);
         }
         if let Message::Image(_) = &env.message {
-            self.output.send(&raw, zmq::DONTWAIT).ok();
+            self.shared.send(&self.output, &raw);
         }
         if let Message::CameraPose(_) = &env.message {
             if self.debug.2 {
-                self.output.send(&raw, zmq::DONTWAIT).ok();
+                self.shared.send(&self.output, &raw);
             }
             if let Some(s) = self.spotters.get_mut(&id) {
                 s.camera_pose = Some(raw.clone());
@@ -735,8 +751,7 @@ impl Proc {
             && matches!(env.message, Message::Rays(_) | Message::Hello(_))
             && let Err(e) = r.writer.append(unix_ns(), &raw)
         {
-            tracing::error!(error = %e, "recording failed; stopping it");
-            self.recording = None;
+            self.recording_failed(&e);
         }
     }
 
@@ -764,7 +779,7 @@ impl Proc {
                 if *cameras {
                     for s in self.spotters.values() {
                         if let Some(raw) = &s.camera_pose {
-                            self.output.send(raw, zmq::DONTWAIT).ok();
+                            self.shared.send(&self.output, raw);
                         }
                     }
                 }
@@ -814,10 +829,14 @@ impl Proc {
         ) {
             Ok(mut writer) => {
                 // The spotters' Hello messages first, so a replay knows them.
-                for s in self.spotters.values() {
-                    if let Some(h) = &s.hello {
-                        writer.append(unix_ns(), h).ok();
-                    }
+                let hellos = self.spotters.values().filter_map(|s| s.hello.as_ref());
+                if let Err(e) = hellos
+                    .map(|h| writer.append(unix_ns(), h))
+                    .collect::<Result<Vec<()>, _>>()
+                {
+                    tracing::error!(error = %e, "cannot record");
+                    self.message = Some(format!("cannot record: {e}"));
+                    return;
                 }
                 tracing::info!(path = %path.display(), "recording rays");
                 self.message = Some(format!("recording rays to {}", path.display()));
@@ -833,9 +852,24 @@ impl Proc {
 
     fn finish_recording(&mut self) {
         if let Some(mut r) = self.recording.take() {
-            r.writer.sync().ok();
-            tracing::info!(path = %r.writer.path().display(), records = r.writer.records(), bytes = r.writer.bytes(), command = r.command_id, "recording finished");
+            let path = r.writer.path().display().to_string();
+            match r.writer.sync() {
+                Ok(()) => {
+                    tracing::info!(%path, records = r.writer.records(), bytes = r.writer.bytes(), command = r.command_id, "recording finished");
+                }
+                Err(e) => {
+                    tracing::error!(%path, error = %e, "recording not safely on disk");
+                    self.message = Some(format!("recording may be incomplete: {e}"));
+                }
+            }
         }
+    }
+
+    /// A write to the recording failed: it stops, and the status says so.
+    fn recording_failed(&mut self, e: &mimikry_recording::RecordingError) {
+        tracing::error!(error = %e, "recording failed; stopping it");
+        self.message = Some(format!("recording stopped: {e}"));
+        self.recording = None;
     }
 
     fn process(&mut self, frame: AssembledFrame) {
@@ -937,6 +971,10 @@ impl Proc {
             Counter::new(
                 CounterName::CommandsForwarded,
                 self.shared.commands_forwarded.load(Ordering::Relaxed),
+            ),
+            Counter::new(
+                CounterName::SendDropped,
+                self.shared.send_dropped.load(Ordering::Relaxed),
             ),
             Counter::new(CounterName::SpottersOnline, online),
             Counter::new(CounterName::SpottersKnown, self.spotters.len() as u64),

@@ -51,7 +51,7 @@ pub enum CounterName {
     CaptureErrors,
     /// Spotter: rays messages sent.
     RaysMessages,
-    /// Spotter: rays messages the socket refused (no beholder, queue full).
+    /// Messages a socket refused to send (no peer, queue full).
     SendDropped,
     /// Spotter: JPEG previews sent.
     Previews,
