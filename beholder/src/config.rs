@@ -110,36 +110,8 @@ pub struct BeholderConfig {
     pub streaming: StreamingConfig,
 }
 
-/// A configuration problem.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("{path}: {source}")]
-    Read {
-        /// The file.
-        path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
-    /// The TOML is malformed or has unknown keys.
-    #[error("{path}: {reason}")]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// The parser's message (names the key and line).
-        reason: String,
-    },
-    /// A value is out of range.
-    #[error("{path}: key `{key}`: {reason}")]
-    Invalid {
-        /// The file.
-        path: PathBuf,
-        /// The key.
-        key: &'static str,
-        /// What is wrong.
-        reason: String,
-    },
-}
+/// A configuration problem (the daemons' one type: file, key, reason).
+pub use mimikry_daemon::ConfigError;
 
 impl BeholderConfig {
     /// The defaults as commented TOML (`beholder print-default-config`).
@@ -157,14 +129,7 @@ impl BeholderConfig {
 
     /// Loads a config file.
     pub fn load(path: &Path) -> Result<BeholderConfig, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let config: BeholderConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: path.to_path_buf(),
-            reason: e.to_string().trim_end().replace('\n', " "),
-        })?;
+        let config: BeholderConfig = mimikry_daemon::load_toml(path)?;
         config.validate(path)?;
         Ok(config)
     }

@@ -18,7 +18,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::thread;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use mimikry_protocol::{
@@ -32,12 +32,7 @@ use mimikry_recording::{Content, FileHeader, ReadOptions, Writer};
 use crate::config::BeholderConfig;
 use crate::offline::RecordingFrames;
 
-/// Wall clock, nanoseconds since the Unix epoch.
-pub fn unix_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
-}
+pub use mimikry_daemon::unix_ns;
 
 /// Options of `beholder run`.
 #[derive(Debug, Clone)]

@@ -3,8 +3,6 @@
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
@@ -223,13 +221,7 @@ fn read_options(skip_corrupt: bool) -> ReadOptions {
 }
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("MIMIKRY_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    mimikry_daemon::init_logging("info");
     if let Err(e) = real_main(Cli::parse()) {
         eprintln!("beholder: {e:#}");
         std::process::exit(1);
@@ -329,12 +321,9 @@ fn real_main(cli: Cli) -> Result<()> {
             seconds,
         } => {
             let cfg = load_config(config.as_ref())?;
-            let stop = Arc::new(AtomicBool::new(false));
             // Ctrl-C and SIGTERM end the loops; the threads then close cleanly.
-            for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-                signal_hook::flag::register(signal, stop.clone())
-                    .context("installing a signal handler")?;
-            }
+            let stop =
+                mimikry_daemon::stop_on_signals().context("installing the signal handlers")?;
             let run_for = match seconds {
                 Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
                 Some(s) => anyhow::bail!("--seconds must be positive, got {s}"),

@@ -417,3 +417,26 @@ fn busy_port_is_one_clear_error() {
     );
     assert!(!stderr.contains("panicked"));
 }
+
+#[test]
+fn logs_into_a_file_carry_no_colour_codes_and_follow_mimikry_log() {
+    let base = 17160;
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), base);
+    let run = |filter: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_beholder"))
+            .args(["run", "--config", cfg.to_str().unwrap(), "--seconds", "0.3"])
+            .env("MIMIKRY_LOG", filter)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{out:?}");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    // A pipe, as a log file: the lines are there, plain.
+    let info = run("info");
+    assert!(info.contains("INFO"), "{info}");
+    assert!(!info.contains('\x1b'), "{info:?}");
+    // The one variable every daemon reads.
+    let quiet = run("error");
+    assert!(!quiet.contains("INFO"), "{quiet}");
+}

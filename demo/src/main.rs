@@ -10,9 +10,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
@@ -73,11 +72,7 @@ impl Drop for Proc {
     }
 }
 
-fn unix_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
-}
+use mimikry_daemon::unix_ns;
 
 fn main() {
     if let Err(e) = run(Cli::parse()) {
@@ -185,10 +180,7 @@ fn run(cli: Cli) -> Result<()> {
         std::fs::remove_file(dir.join(format!("cam{i}.pose.toml"))).ok();
     }
 
-    let stop = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, stop.clone())?;
-    }
+    let stop = mimikry_daemon::stop_on_signals().context("installing the signal handlers")?;
     println!(
         "mimikry demo: {} {} spotters at {} Hz, motion {}, {} (logs and configs in {})",
         cli.cameras,

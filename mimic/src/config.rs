@@ -7,36 +7,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::retarget::Role;
 
-/// Why the configuration cannot be used.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("{path}: {source}")]
-    Read {
-        /// The file.
-        path: String,
-        /// The cause.
-        source: std::io::Error,
-    },
-    /// The TOML does not parse or has unknown keys.
-    #[error("{path}: {message}")]
-    Parse {
-        /// The file.
-        path: String,
-        /// What is wrong, with line and key.
-        message: String,
-    },
-    /// A value is out of range.
-    #[error("{path}: {key}: {message}")]
-    Invalid {
-        /// The file.
-        path: String,
-        /// The offending key.
-        key: &'static str,
-        /// Why.
-        message: String,
-    },
-}
+/// Why the configuration cannot be used (the daemons' one type: file, key, reason).
+pub use mimikry_daemon::ConfigError;
 
 /// The whole configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -198,30 +170,21 @@ impl Default for ImagesConfig {
 impl MimicConfig {
     /// Reads and checks a configuration file.
     pub fn load(path: &Path) -> Result<MimicConfig, ConfigError> {
-        let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: name.clone(),
-            source,
-        })?;
-        Self::parse(&name, &text)
+        let cfg: MimicConfig = mimikry_daemon::load_toml(path)?;
+        cfg.validate(path)?;
+        Ok(cfg)
     }
 
     /// Parses and checks configuration text; `name` says where it came from.
     pub fn parse(name: &str, text: &str) -> Result<MimicConfig, ConfigError> {
-        let cfg: MimicConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            path: name.to_string(),
-            message: e.to_string(),
-        })?;
-        cfg.validate(name)?;
+        let path = Path::new(name);
+        let cfg: MimicConfig = mimikry_daemon::parse_toml(path, text)?;
+        cfg.validate(path)?;
         Ok(cfg)
     }
 
-    fn validate(&self, name: &str) -> Result<(), ConfigError> {
-        let invalid = |key, message: String| ConfigError::Invalid {
-            path: name.to_string(),
-            key,
-            message,
-        };
+    fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let invalid = |key, reason: String| ConfigError::invalid(path, key, reason);
         for (key, v) in [
             (
                 "network.disconnected_after_ms",

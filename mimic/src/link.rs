@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use bevy::prelude::*;
 use mimikry_protocol::{BadMessageLog, Command, DecodeLimits, Envelope, Message, decode, encode};
@@ -27,12 +27,7 @@ pub struct Outbound {
     pub command: Command,
 }
 
-/// Nanoseconds since the Unix epoch.
-pub fn unix_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
-}
+pub use mimikry_daemon::unix_ns;
 
 /// The render thread's end of the network thread.
 #[derive(Debug)]

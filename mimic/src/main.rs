@@ -40,13 +40,7 @@ enum Cmd {
 }
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "info,wgpu=error,naga=warn,bevy_render=warn".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    mimikry_daemon::init_logging("info,wgpu=error,naga=warn,bevy_render=warn");
     if let Err(e) = run(Cli::parse()) {
         eprintln!("mimic: {e:#}");
         std::process::exit(1);

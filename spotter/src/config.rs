@@ -130,36 +130,8 @@ impl Default for SpotterConfig {
     }
 }
 
-/// Why a config cannot be used.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file cannot be read.
-    #[error("cannot read config {path}: {source}")]
-    Read {
-        /// The file.
-        path: PathBuf,
-        /// The IO error.
-        source: std::io::Error,
-    },
-    /// Not valid TOML for this config.
-    #[error("config {path}: {reason}")]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// The parser's message (names line and key).
-        reason: String,
-    },
-    /// A value out of range.
-    #[error("{path}: key `{key}`: {reason}")]
-    Invalid {
-        /// The file.
-        path: PathBuf,
-        /// The key.
-        key: &'static str,
-        /// What is wrong.
-        reason: String,
-    },
-}
+/// A configuration problem (the daemons' one type: file, key, reason).
+pub use mimikry_daemon::ConfigError;
 
 impl SpotterConfig {
     /// Where an estimated pose is saved.
@@ -185,14 +157,7 @@ impl SpotterConfig {
 
     /// Loads a config file.
     pub fn load(path: &Path) -> Result<SpotterConfig, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let config: SpotterConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: path.to_path_buf(),
-            reason: e.to_string().trim_end().replace('\n', " "),
-        })?;
+        let config: SpotterConfig = mimikry_daemon::load_toml(path)?;
         config.validate(path)?;
         Ok(config)
     }

@@ -25,13 +25,7 @@ use crate::preview::encode_preview;
 use crate::source::{CaptureRequest, FrameSource};
 use crate::state::{Effect, Machine, OnTrigger, State};
 
-/// Wall clock, nanoseconds since the Unix epoch.
-pub fn unix_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
-}
+pub use mimikry_daemon::unix_ns;
 
 /// Everything `run` needs besides the config.
 pub struct RunParts {

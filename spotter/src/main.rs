@@ -3,8 +3,6 @@
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
@@ -130,13 +128,7 @@ fn load_config(path: Option<&PathBuf>) -> Result<SpotterConfig> {
 }
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("MIMIKRY_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    mimikry_daemon::init_logging("info");
     if let Err(e) = real_main(Cli::parse()) {
         eprintln!("spotter: {e:#}");
         std::process::exit(1);
@@ -317,12 +309,9 @@ fn real_main(cli: Cli) -> Result<()> {
             }
             let pose = pose.as_deref().map(PoseFile::read).transpose()?;
             let leds = open_leds(&cfg)?;
-            let stop = Arc::new(AtomicBool::new(false));
             // Ctrl-C and SIGTERM end the loop; the LEDs go off on the way out.
-            for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-                signal_hook::flag::register(signal, stop.clone())
-                    .context("installing a signal handler")?;
-            }
+            let stop =
+                mimikry_daemon::stop_on_signals().context("installing the signal handlers")?;
             run(
                 cfg,
                 RunParts {

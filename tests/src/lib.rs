@@ -200,12 +200,7 @@ pub struct Received {
     pub received_unix_ns: u64,
 }
 
-/// Nanoseconds since the Unix epoch.
-pub fn unix_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
-}
+pub use mimikry_daemon::unix_ns;
 
 impl Studio {
     /// Writes the configs (`extra_beholder` is appended to the beholder's)
