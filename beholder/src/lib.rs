@@ -1,14 +1,13 @@
 //! The beholder: the Mimikry server.
 //!
-//! The algorithms live in `mimikry-reconstruction` (pure); this crate adds
-//! the configuration, the offline commands over recordings ([`offline`])
-//! the ZeroMQ daemon ([`live`]) and `beholder send` ([`send`]).
+//! The algorithms live in `mimikry-reconstruction` (pure), the replay and
+//! export pipeline in `mimikry-replay`, sending a command in
+//! `mimikry-daemon`; this crate adds the configuration and the ZeroMQ
+//! daemon ([`live`]).
 
 #![forbid(unsafe_code)]
 
 pub mod config;
 pub mod live;
-pub mod offline;
-pub mod send;
 
 pub use config::BeholderConfig;

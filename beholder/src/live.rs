@@ -30,7 +30,7 @@ use mimikry_reconstruction::{FrameOutput, Method, Processor};
 use mimikry_recording::{Content, FileHeader, ReadOptions, Writer};
 
 use crate::config::BeholderConfig;
-use crate::offline::RecordingFrames;
+use mimikry_replay::RecordingFrames;
 
 pub use mimikry_daemon::unix_ns;
 
@@ -897,7 +897,7 @@ impl Proc {
             self.publish(
                 0,
                 out.frame,
-                Message::Debug(crate::offline::debug_message(
+                Message::Debug(mimikry_replay::debug_message(
                     &out,
                     &frame,
                     rays_on,

@@ -8,10 +8,10 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use beholder::BeholderConfig;
 use beholder::live::{RunOptions, run};
-use beholder::offline::{rays_csv, replay};
 use clap::{Parser, Subcommand};
 use mimikry_protocol::{CommandAction, ImageMode, RecordingKind};
 use mimikry_recording::ReadOptions;
+use mimikry_replay::{rays_csv, replay};
 
 /// The Mimikry server: triggers the spotters, triangulates their rays,
 /// labels and tracks the 13 joints.
@@ -244,7 +244,7 @@ fn real_main(cli: Cli) -> Result<()> {
             if !(wait.is_finite() && wait > 0.0) {
                 anyhow::bail!("--wait must be positive, got {wait}");
             }
-            let acks = beholder::send::send_command(
+            let acks = mimikry_daemon::send::send_command(
                 &control,
                 &output,
                 spotter,
@@ -282,7 +282,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 debug.as_deref(),
                 &cfg.processing,
                 read_options(skip_corrupt),
-                beholder::offline::Exports {
+                mimikry_replay::Exports {
                     bvh: bvh.as_deref(),
                     c3d: c3d.as_deref(),
                 },

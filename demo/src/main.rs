@@ -234,7 +234,7 @@ fn run(cli: Cli) -> Result<()> {
     }
     let result = drive(&cli, &mut procs, &stop, seconds, motion);
     // Shut down: the command first, then whatever is left is killed.
-    beholder::send::send_command(
+    mimikry_daemon::send::send_command(
         &port(2),
         &port(3),
         0,
@@ -304,7 +304,7 @@ fn drive(
         seen.len() as u64 >= n
     })?;
     println!("{n} spotters online; estimating their poses from the floor target");
-    let acks = beholder::send::send_command(
+    let acks = mimikry_daemon::send::send_command(
         &port(2),
         &port(3),
         0,
@@ -325,7 +325,7 @@ fn drive(
         }
         calibrated.len() as u64 >= n
     })?;
-    beholder::send::send_command(
+    mimikry_daemon::send::send_command(
         &port(2),
         &port(3),
         0,

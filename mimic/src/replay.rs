@@ -8,7 +8,6 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::sync::{Arc, Mutex};
 
-use beholder::offline::{JointsCsvWriter, RecordingFrames, debug_message, frame_rate_hz};
 use bevy::prelude::*;
 use mimikry_protocol::{
     CommandAction, DaemonKind, Envelope, JOINT_NAMES, Joints, Message, TrackingState,
@@ -16,6 +15,7 @@ use mimikry_protocol::{
 use mimikry_reconstruction::assembly::AssembledFrame;
 use mimikry_reconstruction::{FrameOutput, Method, Processor};
 use mimikry_recording::ReadOptions;
+use mimikry_replay::{JointsCsvWriter, RecordingFrames, debug_message, frame_rate_hz};
 
 use crate::AppMode;
 use crate::commands::{CommandLog, SendCommand};
@@ -137,7 +137,10 @@ pub struct ReplayPlugin {
 impl Plugin for ReplayPlugin {
     fn build(&self, app: &mut App) {
         // The beholder's default processing, as `beholder replay` uses it.
-        let take = start_loading(&self.path, beholder::BeholderConfig::default().processing);
+        let take = start_loading(
+            &self.path,
+            mimikry_reconstruction::ProcessorConfig::default(),
+        );
         if let Some(cameras) = rig_cameras(&self.path)
             && let Some(mut view) = app.world_mut().get_resource_mut::<SystemView>()
         {

@@ -378,13 +378,13 @@ fn a_replay_loads_plays_and_steps() {
     assert!(said.contains("m.bvh"), "{said}");
     assert_eq!(progress.load(std::sync::atomic::Ordering::Relaxed), 1000);
     let (b_csv, b_c3d, b_bvh) = (out("b.csv"), out("b.c3d"), out("b.bvh"));
-    beholder::offline::replay(
+    mimikry_replay::replay(
         &rec,
         std::path::Path::new(&b_csv),
         None,
-        &beholder::BeholderConfig::default().processing,
+        &mimikry_reconstruction::ProcessorConfig::default(),
         mimikry_recording::ReadOptions::default(),
-        beholder::offline::Exports {
+        mimikry_replay::Exports {
             bvh: Some(std::path::Path::new(&b_bvh)),
             c3d: Some(std::path::Path::new(&b_c3d)),
         },

@@ -362,8 +362,8 @@ impl Studio {
     }
 
     /// Sends a command through the control socket and returns who acknowledged it.
-    pub fn send(&self, action: mimikry_protocol::CommandAction) -> Vec<beholder::send::Ack> {
-        beholder::send::send_command(
+    pub fn send(&self, action: mimikry_protocol::CommandAction) -> Vec<mimikry_daemon::send::Ack> {
+        mimikry_daemon::send::send_command(
             &self.port(2),
             &self.port(3),
             0,

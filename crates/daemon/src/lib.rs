@@ -2,7 +2,10 @@
 //! one place: a TOML config loaded with one error type, logging set up the
 //! same way (one variable, `MIMIKRY_LOG`; colour only on a terminal), the
 //! stop flag raised by SIGINT and SIGTERM, and the wall clock in
-//! nanoseconds since the Unix epoch.
+//! nanoseconds since the Unix epoch; and [`send`], one command to a
+//! running beholder with its acknowledgements.
+
+#![forbid(unsafe_code)]
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -11,6 +14,8 @@ use std::sync::atomic::AtomicBool;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::de::DeserializeOwned;
+
+pub mod send;
 
 /// Why a configuration cannot be used. Every variant names the file; a
 /// parse error also the line and key, an invalid value the key.

@@ -1,5 +1,10 @@
-//! Recordings in, frames and CSV files out: `beholder replay` and
-//! `beholder rays-csv`, and the frame source of `beholder run --replay`.
+//! Recordings in, frames and files out: the pipeline behind `beholder
+//! replay` and `beholder rays-csv`, the frame source of `beholder run
+//! --replay`, and the mimic's replays and exports (so no application
+//! depends on another). No sockets, threads or clocks: files in, files and
+//! frames out.
+
+#![forbid(unsafe_code)]
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io::Write;
