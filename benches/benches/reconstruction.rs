@@ -5,7 +5,7 @@
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use mimikry_geometry::Rig;
 use mimikry_reconstruction::intersect::{IntersectConfig, Method, intersect};
-use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs};
+use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, TrackMethod};
 use mimikry_sim::occlusion::Body;
 use mimikry_sim::rays::{RayOptions, detect, rng_for};
 use mimikry_sim::{Motion, MotionOptions};
@@ -63,15 +63,24 @@ fn labelling(c: &mut Criterion) {
         .collect();
     let mut group = c.benchmark_group("labelling");
     group.throughput(Throughput::Elements(frames.len() as u64));
-    group.bench_function("match_and_track_13x6_300_frames", |b| {
-        b.iter(|| {
-            let mut p = Processor::new(ProcessorConfig::default(), Method::Production);
-            p.start_matching();
-            for (k, rays) in frames.iter().enumerate() {
-                std::hint::black_box(p.process(k as u64 + 1, rays));
-            }
+    // The predictive tracker (the default) and the thesis's nearest
+    // neighbour beside it.
+    for (name, method) in [
+        ("match_and_track_13x6_300_frames", TrackMethod::Predictive),
+        ("nearest_neighbour_13x6_300_frames", TrackMethod::Nearest),
+    ] {
+        let mut config = ProcessorConfig::default();
+        config.tracking.method = method;
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let mut p = Processor::new(config, Method::Production);
+                p.start_matching();
+                for (k, rays) in frames.iter().enumerate() {
+                    std::hint::black_box(p.process(k as u64 + 1, rays));
+                }
+            });
         });
-    });
+    }
     group.finish();
 }
 
