@@ -613,7 +613,7 @@ impl Daemon {
     ) -> Option<Vec<[f32; 2]>> {
         self.counters.blobs_since_status += blobs.len() as u64;
         let camera = self.camera.as_ref()?;
-        let rays = mimikry_detection::rays(camera, blobs);
+        let rays = crate::rays::rays(camera, blobs);
         tracing::trace!(frame, rays = rays.len(), "rays");
         let blob_px: Vec<[f32; 2]> = rays.iter().map(|r| r.distorted_px).collect();
         let env = Envelope {

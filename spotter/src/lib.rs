@@ -8,6 +8,7 @@
 //! - [`leds`]: the Bright Pi driver over `embedded-hal`.
 //! - [`calib`]: intrinsic calibration and pose estimation (OpenCV).
 //! - [`state`]: the pure state machine.
+//! - [`rays`]: blobs to world rays.
 //! - [`daemon`]: `spotter run` (sockets, threads).
 //! - [`offline`]: `spotter detect`, `calibrate-intrinsics`, `estimate-pose`.
 
@@ -19,6 +20,7 @@ pub mod daemon;
 pub mod leds;
 pub mod offline;
 pub mod preview;
+pub mod rays;
 pub mod source;
 pub mod state;
 pub mod v4l2;

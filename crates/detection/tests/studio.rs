@@ -147,11 +147,10 @@ fn rays_pass_through_the_markers() {
     };
     let (image, _) = render_points(&cam, &points, &options, &mut rng_for(3, 1, 0));
     let blobs = detect(&image);
-    let rays = mimikry_detection::rays(&cam, &blobs);
-    assert_eq!(rays.len(), 48);
-    for r in &rays {
-        let o = Point3::from(r.origin_m);
-        let d = nalgebra::Vector3::from(r.direction);
+    assert_eq!(blobs.len(), 48);
+    for b in &blobs {
+        let ray = cam.ray_in_world(b.centre).unwrap();
+        let (o, d) = (ray.origin_m, ray.direction.into_inner());
         let best = points
             .iter()
             .map(|p| {
