@@ -7,7 +7,7 @@ use mimikry_detection::DetectConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::source::SimSettings;
-use crate::v4l2::V4l2Settings;
+use crate::source::v4l2::V4l2Settings;
 
 /// Where the beholder is.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

@@ -23,4 +23,3 @@ pub mod preview;
 pub mod rays;
 pub mod source;
 pub mod state;
-pub mod v4l2;

@@ -7,7 +7,7 @@
 //! frame rate and exposure come from the configuration; the driver may
 //! round them, and the spotter logs what it got.
 
-use crate::source::{CaptureRequest, Captured, FrameSource, SourceError};
+use super::{CaptureRequest, Captured, FrameSource, SourceError};
 
 /// Pixel formats the spotter can take the grey image from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
