@@ -228,14 +228,7 @@ impl FrameSource for FileSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::leds::Lighting;
-
-    fn ir(frame: u64) -> CaptureRequest {
-        CaptureRequest {
-            frame,
-            lighting: Lighting::Ir,
-        }
-    }
+    use crate::source::ir;
 
     #[test]
     fn recorded_frames_play_in_order_and_loop() {

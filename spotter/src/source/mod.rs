@@ -56,6 +56,15 @@ pub struct CaptureRequest {
     pub lighting: Lighting,
 }
 
+/// An IR-lit capture of `frame` (the sources' tests).
+#[cfg(test)]
+pub(crate) fn ir(frame: u64) -> CaptureRequest {
+    CaptureRequest {
+        frame,
+        lighting: Lighting::Ir,
+    }
+}
+
 /// A captured grey frame.
 #[derive(Debug, Clone, Copy)]
 pub struct Captured<'a> {

@@ -265,13 +265,7 @@ impl FrameSource for SimSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn ir(frame: u64) -> CaptureRequest {
-        CaptureRequest {
-            frame,
-            lighting: Lighting::Ir,
-        }
-    }
+    use crate::source::ir;
 
     #[test]
     fn the_sim_source_renders_markers_and_the_board() {

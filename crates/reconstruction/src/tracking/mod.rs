@@ -170,6 +170,16 @@ pub struct TrackStep {
     pub lost: bool,
 }
 
+/// Enough of the actor seen to hold the labels on: at least two torso
+/// joints and at least 7 of the 13.
+pub(crate) fn enough_seen(measured: &[bool; 13]) -> bool {
+    let torso_seen = [HEAD, CHEST, HIP, LEFT_SHOULDER, RIGHT_SHOULDER]
+        .iter()
+        .filter(|&&j| measured[j])
+        .count();
+    torso_seen >= 2 && measured.iter().filter(|m| **m).count() >= 7
+}
+
 /// A tracker of either method.
 #[derive(Debug, Clone)]
 #[expect(

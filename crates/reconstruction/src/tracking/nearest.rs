@@ -15,7 +15,9 @@
 use nalgebra::{Point3, Vector3};
 
 use super::pose::{plausible, uncross_shoulders};
-use super::{SEGMENTS, Skeleton, TrackConfig, TrackStep, is_torso, limb_parent as parent};
+use super::{
+    SEGMENTS, Skeleton, TrackConfig, TrackStep, enough_seen, is_torso, limb_parent as parent,
+};
 use crate::joint::*;
 
 /// Tracking state of the 13 joints.
@@ -161,14 +163,7 @@ impl NearestTracker {
                 None => self.missing[j] += 1,
             }
         }
-        let torso_seen = [HEAD, CHEST, HIP, LEFT_SHOULDER, RIGHT_SHOULDER]
-            .iter()
-            .filter(|&&j| measured[j])
-            .count();
-        // Too little to hold the labels on: fewer than two torso joints, or
-        // fewer than half of all joints.
-        let seen = measured.iter().filter(|m| **m).count();
-        if torso_seen >= 2 && seen >= 7 {
+        if enough_seen(&measured) {
             self.torso_missing = 0;
         } else {
             self.torso_missing += 1;

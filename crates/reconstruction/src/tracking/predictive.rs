@@ -19,7 +19,7 @@ use super::assign::{self, JointOptions, TREE_PARENT};
 use super::kalman::JointFilter;
 use super::pose::segments_fit;
 use super::torso::TorsoModel;
-use super::{SEGMENTS, Skeleton, TrackConfig, TrackStep, is_torso};
+use super::{SEGMENTS, Skeleton, TrackConfig, TrackStep, enough_seen, is_torso};
 use crate::intersect::Point;
 use crate::joint::*;
 
@@ -397,12 +397,7 @@ impl PredictiveTracker {
                 None => self.missing[j] += 1,
             }
         }
-        let torso_seen = [HEAD, CHEST, HIP, LEFT_SHOULDER, RIGHT_SHOULDER]
-            .iter()
-            .filter(|&&j| measured[j])
-            .count();
-        let seen = measured.iter().filter(|m| **m).count();
-        if torso_seen >= 2 && seen >= 7 {
+        if enough_seen(&measured) {
             self.torso_missing = 0;
         } else {
             self.torso_missing += 1;
