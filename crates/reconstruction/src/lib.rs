@@ -19,7 +19,7 @@ use mimikry_protocol::{JointSample, TrackingState};
 use nalgebra::Point3;
 
 pub use intersect::{IntersectConfig, Intersections, Method, Point, PointEstimate, RayObs};
-pub use matching::{MatchConfig, MatchFailure};
+pub use matching::{MatchConfig, MatchFailure, StartPose};
 pub use tracking::{Skeleton, TrackConfig, TrackMethod, Tracker};
 
 /// Joint indices by name (docs/design.md's order).

@@ -4,38 +4,78 @@ use nalgebra::{Point3, Vector3};
 
 use crate::joint::*;
 
-/// Thresholds of the matching (the thesis's values are the defaults).
+/// How far above the lowest marker a foot may be, metres.
+const FEET_NEAR_LOWEST_M: f64 = 0.15;
+
+/// Thresholds of the matching (the thesis's, with the stance and the arms
+/// widened to how people stand).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MatchConfig {
+    /// The pose the actor stands in to be matched.
+    pub pose: StartPose,
     /// Largest height difference of a left/right pair (feet, knees, shoulders), metres.
     pub pair_height_tolerance_m: f64,
-    /// Feet distance, metres (DIN 33402: > 95th percentile of adults).
+    /// Feet distance, metres (the thesis: 25 cm, DIN 33402's 95th
+    /// percentile of adults; people stand from narrow to wide).
     pub feet_min_m: f64,
-    /// Feet distance, metres.
+    /// Feet distance, metres (the thesis: 50 cm).
     pub feet_max_m: f64,
-    /// Radius of the body cylinder between the feet, metres.
+    /// Radius of the body cylinder between the feet, metres; at least half
+    /// the feet's distance, so the knees of a wide stance are inside.
     pub cylinder_radius_m: f64,
     /// Highest knee, metres.
     pub knee_max_height_m: f64,
     /// Largest angle between a pair's axis (or an arm segment) and the feet axis, degrees.
     pub axis_tolerance_deg: f64,
-    /// Largest height difference of an elbow to its shoulder, and a hand to its elbow, metres.
-    pub arm_height_tolerance_m: f64,
+    /// How far an arm hangs below horizontal in the T-pose, degrees (at
+    /// most; up to `arm_slack_deg` above it is fine).
+    pub tpose_arm_down_max_deg: f64,
+    /// How far the arms hang below horizontal in the A-pose, degrees.
+    pub apose_arm_down_deg: [f64; 2],
+    /// Slack on every arm segment's slope, degrees: elbows are never quite
+    /// straight, so the forearm hangs more or less than the upper arm.
+    pub arm_slack_deg: f64,
+}
+
+/// The pose the actor stands in while the model is matched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartPose {
+    /// Arms out sideways, up to `tpose_arm_down_max_deg` below horizontal.
+    TPose,
+    /// Arms out sideways and down, `apose_arm_down_deg` below horizontal.
+    APose,
 }
 
 impl Default for MatchConfig {
-    /// The thesis's numbers.
+    /// The thesis's steps and tolerances, with stances of 20 to 80 cm and
+    /// arms within 25 degrees of horizontal as people stand a T-pose
+    /// (feet 18 to 82 cm apart: 20 to 80 cm with a margin for the markers).
     fn default() -> Self {
         MatchConfig {
+            pose: StartPose::TPose,
             pair_height_tolerance_m: 0.05,
-            feet_min_m: 0.25,
-            feet_max_m: 0.50,
+            feet_min_m: 0.18,
+            feet_max_m: 0.82,
             cylinder_radius_m: 0.25,
             knee_max_height_m: 0.60,
             axis_tolerance_deg: 30.0,
-            arm_height_tolerance_m: 0.10,
+            tpose_arm_down_max_deg: 25.0,
+            apose_arm_down_deg: [30.0, 50.0],
+            arm_slack_deg: 15.0,
         }
+    }
+}
+
+impl MatchConfig {
+    /// The slopes an arm segment may have, degrees below horizontal.
+    fn arm_down_range_deg(&self) -> (f64, f64) {
+        let (lo, hi) = match self.pose {
+            StartPose::TPose => (0.0, self.tpose_arm_down_max_deg),
+            StartPose::APose => (self.apose_arm_down_deg[0], self.apose_arm_down_deg[1]),
+        };
+        (lo - self.arm_slack_deg, hi + self.arm_slack_deg)
     }
 }
 
@@ -62,7 +102,7 @@ impl MatchFailure {
     /// A plain explanation for the user.
     pub fn explain(self) -> &'static str {
         match self {
-            MatchFailure::NoFeet => "no two feet 25 to 50 cm apart on the floor",
+            MatchFailure::NoFeet => "no two feet 18 to 82 cm apart on the floor",
             MatchFailure::NoHead => "no head above the feet",
             MatchFailure::NoKnees => "no pair of knees",
             MatchFailure::NoArms => "arms not stretched out sideways",
@@ -105,9 +145,12 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
     // 1. Feet: the lowest pair at about the same height, 25..50 cm apart.
     let mut feet = None;
     let mut best = f64::INFINITY;
+    let lowest = by_height.first().map_or(0.0, |&i| z(i));
     for (x, &i) in by_height.iter().enumerate() {
-        // Any pair with i as its lower point sums to at least 2 z(i).
-        if 2.0 * z(i) > best {
+        // Any pair with i as its lower point sums to at least 2 z(i); and
+        // feet stand on the floor, near the lowest marker (no elbow and
+        // hand at one height pass for feet).
+        if 2.0 * z(i) > best || z(i) > lowest + FEET_NEAR_LOWEST_M {
             break;
         }
         for &j in &by_height[x + 1..] {
@@ -124,9 +167,10 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
     let (f1, f2) = feet.ok_or(MatchFailure::NoFeet)?;
     let feet_axis = points[f2] - points[f1];
     let centre = Point3::from((points[f1].coords + points[f2].coords) / 2.0);
+    let radius = cfg.cylinder_radius_m.max(0.5 * feet_axis.norm());
     let in_cylinder = |i: usize| {
         let p = points[i];
-        (p.x - centre.x).hypot(p.y - centre.y) <= cfg.cylinder_radius_m && i != f1 && i != f2
+        (p.x - centre.x).hypot(p.y - centre.y) <= radius && i != f1 && i != f2
     };
     let feet_top = z(f1).max(z(f2));
     // 2. Head: the highest point in the cylinder.
@@ -172,11 +216,17 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
         .copied()
         .filter(|&i| in_cylinder(i) && !taken[i] && z(i) > knee_top)
         .collect();
+    let (down_min, down_max) = cfg.arm_down_range_deg();
+    let slope_fits = |from: usize, to: usize| {
+        let v = points[to] - points[from];
+        let down_deg = (-v.z).atan2(v.x.hypot(v.y)).to_degrees();
+        (down_min..=down_max).contains(&down_deg)
+    };
     let arm_step =
         |from: usize, away: Vector3<f64>, taken: &[bool], exclude: &[usize]| -> Option<usize> {
             (0..n)
                 .filter(|&j| !taken[j] && !exclude.contains(&j))
-                .filter(|&j| (z(j) - z(from)).abs() <= cfg.arm_height_tolerance_m)
+                .filter(|&j| slope_fits(from, j))
                 .filter(|&j| {
                     let v = points[j] - points[from];
                     v.dot(&away) > 0.0 && axis_angle_deg(&v, &feet_axis) <= cfg.axis_tolerance_deg
