@@ -34,6 +34,11 @@ use mimikry_replay::RecordingFrames;
 
 pub use mimikry_daemon::unix_ns;
 
+/// The status message while matching waits for the actor.
+const MATCH_PROMPT: &str = "stand in a T-pose facing any direction";
+/// The status message's start while the matcher says what it misses.
+const MATCHING_PREFIX: &str = "matching: ";
+
 /// Options of `beholder run`.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -762,7 +767,7 @@ impl Proc {
         match &command.action {
             CommandAction::MatchModel => {
                 self.processor.start_matching();
-                self.message = Some("stand in a T-pose facing any direction".into());
+                self.message = Some(MATCH_PROMPT.into());
             }
             CommandAction::DebugData {
                 rays,
@@ -877,6 +882,7 @@ impl Proc {
             self.trigger_times.pop_first();
         }
         let out = self.processor.process(frame.frame, &frame.rays);
+        self.matching_message(&out);
         self.frames_done += 1;
         self.frames_since_status += 1;
         tracing::trace!(frame = frame.frame, state = ?out.state, rays = frame.rays.len(), "processed");
@@ -904,6 +910,20 @@ impl Proc {
                     intersections_on,
                 )),
             );
+        }
+    }
+
+    /// While the actor stands for matching, the status says what the
+    /// matcher misses ("no pair of knees"); once matched, it is cleared.
+    fn matching_message(&mut self, out: &FrameOutput) {
+        let ours = |m: &Option<String>| {
+            m.as_deref()
+                .is_some_and(|m| m.starts_with(MATCHING_PREFIX) || m == MATCH_PROMPT)
+        };
+        if let Some(f) = out.match_failure {
+            self.message = Some(format!("{MATCHING_PREFIX}{}", f.explain()));
+        } else if out.state == mimikry_protocol::TrackingState::Tracking && ours(&self.message) {
+            self.message = None;
         }
     }
 
