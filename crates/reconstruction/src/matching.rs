@@ -84,6 +84,12 @@ impl MatchConfig {
 pub enum MatchFailure {
     /// No pair of points like two feet.
     NoFeet,
+    /// The two lowest markers are level, like feet, but too close together
+    /// or too far apart.
+    Stance {
+        /// Their distance, millimetres.
+        apart_mm: u32,
+    },
     /// Nothing in the cylinder above the feet.
     NoHead,
     /// No pair of points like two knees.
@@ -100,8 +106,14 @@ pub enum MatchFailure {
 
 impl MatchFailure {
     /// A plain explanation for the user.
-    pub fn explain(self) -> &'static str {
+    pub fn explain(self) -> String {
         match self {
+            MatchFailure::Stance { apart_mm } => {
+                return format!(
+                    "feet {} cm apart: stand with them 20 to 80 cm apart",
+                    (apart_mm as f64 / 10.0).round()
+                );
+            }
             MatchFailure::NoFeet => "no two feet 18 to 82 cm apart on the floor",
             MatchFailure::NoHead => "no head above the feet",
             MatchFailure::NoKnees => "no pair of knees",
@@ -110,6 +122,7 @@ impl MatchFailure {
             MatchFailure::NoHip => "no hip marker between chest and knees",
             MatchFailure::Sides => "left and right could not be told apart",
         }
+        .into()
     }
 }
 
@@ -164,7 +177,16 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
             }
         }
     }
-    let (f1, f2) = feet.ok_or(MatchFailure::NoFeet)?;
+    let Some((f1, f2)) = feet else {
+        // Say how far apart the feet are when the two lowest markers are
+        // level like feet.
+        return Err(match by_height[..] {
+            [a, b, ..] if z(b) - z(a) <= cfg.pair_height_tolerance_m => MatchFailure::Stance {
+                apart_mm: ((points[a] - points[b]).norm() * 1000.0).round() as u32,
+            },
+            _ => MatchFailure::NoFeet,
+        });
+    };
     let feet_axis = points[f2] - points[f1];
     let centre = Point3::from((points[f1].coords + points[f2].coords) / 2.0);
     let radius = cfg.cylinder_radius_m.max(0.5 * feet_axis.norm());

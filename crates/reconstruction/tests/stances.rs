@@ -121,14 +121,15 @@ fn the_a_pose_is_matched_when_configured() {
 }
 
 #[test]
-fn stances_outside_the_range_are_refused() {
+fn stances_outside_the_range_are_refused_with_the_distance() {
     let cfg = MatchConfig::default();
-    for stance in [0.12, 0.95] {
+    for (stance, says) in [(0.12, "feet 12 cm apart"), (0.95, "feet 95 cm apart")] {
         let m = standing(stance, 0.0, 0.0, 0.0, 1.75);
-        assert_eq!(
-            matched(&m, &cfg),
-            Err(MatchFailure::NoFeet),
-            "stance {stance}"
+        let e = matched(&m, &cfg).unwrap_err();
+        assert!(
+            matches!(e, MatchFailure::Stance { .. }),
+            "stance {stance}: {e:?}"
         );
+        assert!(e.explain().starts_with(says), "{}", e.explain());
     }
 }
