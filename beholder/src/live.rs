@@ -920,8 +920,12 @@ impl Proc {
             m.as_deref()
                 .is_some_and(|m| m.starts_with(MATCHING_PREFIX) || m == MATCH_PROMPT)
         };
+        // Another message (a recording under way, say) is not overwritten.
+        let free = self.message.is_none() || ours(&self.message);
         if let Some(f) = out.match_failure {
-            self.message = Some(format!("{MATCHING_PREFIX}{}", f.explain()));
+            if free {
+                self.message = Some(format!("{MATCHING_PREFIX}{}", f.explain()));
+            }
         } else if out.state == mimikry_protocol::TrackingState::Tracking && ours(&self.message) {
             self.message = None;
         }
