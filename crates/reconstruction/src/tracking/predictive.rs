@@ -4,14 +4,20 @@
 //! Per frame: every joint's filter predicts where it is and how sure it is
 //! of that; a point (threeway or, less trusted, twoway) is a candidate for
 //! a joint within `gate_sigmas` standard deviations of the prediction (at
-//! least `min_gate_m`), scored by its squared Mahalanobis distance; every
+//! least `min_gate_m`), scored by its squared Mahalanobis distance plus
+//! the log-volume of a prediction wider than `REFERENCE_VAR_M2` (a joint
+//! hidden for long explains any point, and must lose it to the sure joint
+//! it belongs to); every
 //! segment between two labelled joints is scored by its length against the
 //! learned one (a hard limit at the segment tolerance); "not seen" costs as
 //! much as a candidate at the gate. [`assign::solve`] picks the labels of
 //! least total cost with each point used once, so a joint takes a point
 //! only where no other joint explains it better and the skeleton agrees.
-//! An unseen joint's uncertainty grows frame by frame, so a limb that
-//! reappears is found again from its segment to its parent.
+//! An assignment that gives a point without two rays of its own is solved
+//! again without each suspect in turn ([`PredictiveTracker`]'s ghost
+//! rule). An unseen joint's uncertainty grows frame by frame and it is
+//! carried by its parent (a torso joint placed by the rest of the torso),
+//! so a limb that reappears is found again from its segment to its parent.
 
 use nalgebra::{Point3, Vector3};
 
