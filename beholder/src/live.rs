@@ -535,8 +535,12 @@ impl Proc {
         start: Instant,
         match_now: bool,
     ) -> Proc {
-        let mut processor = Processor::new(cfg.processing, Method::Production)
-            .with_frame_rate_hz(cfg.timing.trigger_rate_hz);
+        // The trackers' motion model stays at its 60 Hz default: told the
+        // trigger rate of the slow image-level studio (10 Hz), the
+        // predictive tracker's process noise opens its gates to half a
+        // metre and the labels fail (51 % right); scaling it with the rate
+        // is open work.
+        let mut processor = Processor::new(cfg.processing, Method::Production);
         if match_now {
             processor.start_matching();
         }
