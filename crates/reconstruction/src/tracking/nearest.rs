@@ -14,7 +14,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::pose::{plausible, uncross_shoulders};
+use super::pose::{anatomical, plausible, uncross_shoulders};
 use super::{
     SEGMENTS, Skeleton, TrackConfig, TrackStep, enough_seen, is_torso, limb_parent as parent,
 };
@@ -190,19 +190,6 @@ impl NearestTracker {
         plausible(&pose, &self.skeleton, 2.0 * self.config.segment_tolerance_m)
     }
 
-    /// Rough anatomy for joints searched with a wide gate: feet below their
-    /// knee, knees below the hip (as [`plausible`] holds a whole pose to; a
-    /// chance meeting of rays at hip height is no knee).
-    fn plausible(&self, j: usize, c: &Point3<f64>) -> bool {
-        let above = |other: usize| self.positions[other].z;
-        match j {
-            LEFT_FOOT => c.z < above(LEFT_KNEE) + 0.10,
-            RIGHT_FOOT => c.z < above(RIGHT_KNEE) + 0.10,
-            LEFT_KNEE | RIGHT_KNEE => c.z < above(HIP),
-            _ => true,
-        }
-    }
-
     /// Greedy global nearest-neighbour assignment of the unassigned joints.
     fn assign(
         &self,
@@ -226,7 +213,7 @@ impl NearestTracker {
                     continue;
                 }
                 let d = (c - pred).norm();
-                if d <= gate && (self.missing[j] == 0 || self.plausible(j, c)) {
+                if d <= gate && (self.missing[j] == 0 || anatomical(j, c, &self.positions)) {
                     options.push((d, j, ci));
                 }
             }

@@ -246,3 +246,16 @@ pub fn reacquire(
     }
     best.map(|(_, a)| a.map(|i| i.map(|i| points[i])))
 }
+
+/// Rough anatomy for joint `j` searched with a wide gate (unseen for a
+/// while) at `c`, the others last at `positions`: feet below their knee,
+/// knees below the hip (a chance meeting of rays at hip height is no knee).
+pub(crate) fn anatomical(j: usize, c: &Point3<f64>, positions: &[Point3<f64>; 13]) -> bool {
+    let z = |other: usize| positions[other].z;
+    match j {
+        LEFT_FOOT => c.z < z(LEFT_KNEE) + 0.10,
+        RIGHT_FOOT => c.z < z(RIGHT_KNEE) + 0.10,
+        LEFT_KNEE | RIGHT_KNEE => c.z < z(HIP),
+        _ => true,
+    }
+}

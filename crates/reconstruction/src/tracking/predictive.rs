@@ -23,7 +23,7 @@ use nalgebra::{Point3, Vector3};
 
 use super::assign::{self, JointOptions, TREE_PARENT};
 use super::kalman::JointFilter;
-use super::pose::segments_fit;
+use super::pose::{anatomical, segments_fit};
 use super::torso::TorsoModel;
 use super::{SEGMENTS, Skeleton, TrackConfig, TrackStep, enough_seen, is_torso};
 use crate::intersect::Point;
@@ -176,19 +176,6 @@ impl PredictiveTracker {
         }
     }
 
-    /// Rough anatomy for a joint unseen for a while (its gate is wide):
-    /// feet below their knee, knees below the hip (a chance meeting of rays
-    /// at hip height is no knee).
-    fn anatomical(&self, j: usize, c: &Point3<f64>) -> bool {
-        let z = |other: usize| self.positions[other].z;
-        match j {
-            LEFT_FOOT => c.z < z(LEFT_KNEE) + 0.10,
-            RIGHT_FOOT => c.z < z(RIGHT_KNEE) + 0.10,
-            LEFT_KNEE | RIGHT_KNEE => c.z < z(HIP),
-            _ => true,
-        }
-    }
-
     /// Joint `j`'s candidates among `points` (threeway first, then twoway
     /// from index `first_twoway`).
     fn options(
@@ -216,7 +203,7 @@ impl PredictiveTracker {
                 if m2 > gate2 && !near {
                     return None;
                 }
-                if self.missing[j] > 0 && !self.anatomical(j, p) {
+                if self.missing[j] > 0 && !anatomical(j, p, &self.positions) {
                     return None;
                 }
                 // A wide prediction explains any point as well as a narrow
