@@ -1,0 +1,505 @@
+//! The beholder's core, pure in the way of `quinn-proto` and the spotter's
+//! `state.rs`: no sockets, threads, files or clocks. The shell
+//! ([`crate::live`]) hands in decoded messages, commands and the time
+//! (monotonic `at` since start and the wall clock's `now_unix_ns`); the
+//! core keeps the spotter registry, assembles and processes frames, decides
+//! what is recorded, streamed and published, acknowledges commands and
+//! builds the Status, and hands back [`Effect`]s for the shell to carry
+//! out.
+
+mod registry;
+pub mod routing;
+mod status;
+#[cfg(test)]
+mod tests;
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use mimikry_protocol::{
+    Command, CommandAction, Envelope, Joints, Message, RecordingKind, TrackingState,
+};
+use mimikry_reconstruction::assembly::{Added, AssembledFrame, Assembler};
+use mimikry_reconstruction::{FrameOutput, Method, Processor};
+
+use crate::config::BeholderConfig;
+pub use registry::{Registry, Seen, SpotterInfo};
+pub use status::ShellCounters;
+
+/// What the core asks the shell to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Effect {
+    /// Encode and publish on the output socket.
+    Publish(Box<Envelope>),
+    /// Publish these bytes as they are (a spotter's Status, Image or
+    /// CameraPose passed on to the mimic).
+    PassOn(Vec<u8>),
+    /// Append a message, as received or sent, to the open recording.
+    Record {
+        /// The record's time stamp, Unix nanoseconds.
+        unix_ns: u64,
+        /// The encoded message.
+        bytes: Vec<u8>,
+    },
+    /// Open a ray recording: the shell picks the file, writes the header
+    /// with `metadata` and then every `hellos` message, and answers with
+    /// [`Core::recording_started`] or [`Core::recording_failed`].
+    StartRecording {
+        /// The command that asked for it.
+        command_id: u32,
+        /// The header's metadata (TOML text).
+        metadata: String,
+        /// The known spotters' Hello messages, as received.
+        hellos: Vec<Vec<u8>>,
+    },
+    /// Close the recording (sync it to disk; report a failure with
+    /// [`Core::notice`]).
+    StopRecording,
+    /// Send this frame to the VMC receiver.
+    Stream {
+        /// The processed frame.
+        output: Box<FrameOutput>,
+        /// Seconds since the beholder started.
+        time_s: f64,
+    },
+    /// Stop the daemon.
+    Shutdown,
+}
+
+/// The message the Status carries for the user.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Notice {
+    /// Matching waits for the actor.
+    MatchPrompt,
+    /// Matching says what it misses ("no pair of knees").
+    Matching(String),
+    /// Tracking waits for every spotter's pose.
+    WaitingForCalibration,
+    /// A recording started, ended badly or could not start.
+    Recording(String),
+}
+
+impl Notice {
+    /// The text in the Status.
+    pub fn text(&self) -> String {
+        match self {
+            Notice::MatchPrompt => "stand in a T-pose facing any direction".into(),
+            Notice::Matching(what) => format!("matching: {what}"),
+            Notice::WaitingForCalibration => "waiting for every spotter to be calibrated".into(),
+            Notice::Recording(text) => text.clone(),
+        }
+    }
+
+    /// Whether matching wrote it (and may replace or clear it).
+    fn is_matching(&self) -> bool {
+        matches!(self, Notice::MatchPrompt | Notice::Matching(_))
+    }
+}
+
+/// Debug data the mimic asked for.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct DebugData {
+    rays: bool,
+    intersections: bool,
+    cameras: bool,
+}
+
+/// The beholder's state.
+#[derive(Debug)]
+pub struct Core {
+    cfg: BeholderConfig,
+    epoch: u64,
+    processor: Processor,
+    assembler: Assembler,
+    trigger_times: BTreeMap<u64, u64>,
+    spotters: Registry,
+    debug: DebugData,
+    /// Some while a recording is open: when it started.
+    recording_since: Option<Duration>,
+    acked: Option<u32>,
+    notice: Option<Notice>,
+    frames_done: u64,
+    frames_since_status: u64,
+    last_status: Duration,
+    /// Send a Status at the next poll (a spotter came or went).
+    status_now: bool,
+    late_or_duplicate: u64,
+}
+
+/// Trigger times kept for frames not processed yet.
+const MAX_PENDING_TRIGGERS: usize = 1000;
+
+impl Core {
+    /// A core for this configuration; `epoch` identifies this run in every
+    /// message it sends; with `match_now` matching starts at once.
+    pub fn new(cfg: BeholderConfig, epoch: u64, match_now: bool) -> Core {
+        // The trackers' motion model stays at its 60 Hz default: told the
+        // trigger rate of the slow image-level studio (10 Hz), the
+        // predictive tracker's process noise opens its gates to half a
+        // metre and the labels fail (51 % right); scaling it with the rate
+        // is open work.
+        let mut processor = Processor::new(cfg.processing, Method::Production);
+        if match_now {
+            processor.start_matching();
+        }
+        Core {
+            cfg,
+            epoch,
+            processor,
+            assembler: Assembler::new(),
+            trigger_times: BTreeMap::new(),
+            spotters: Registry::default(),
+            debug: DebugData::default(),
+            recording_since: None,
+            acked: None,
+            notice: None,
+            frames_done: 0,
+            frames_since_status: 0,
+            last_status: Duration::ZERO,
+            status_now: false,
+            late_or_duplicate: 0,
+        }
+    }
+
+    /// The spotters known so far.
+    pub fn spotters(&self) -> &Registry {
+        &self.spotters
+    }
+
+    /// The message the next Status carries.
+    pub fn notice(&self) -> Option<&Notice> {
+        self.notice.as_ref()
+    }
+
+    /// The processor's state.
+    pub fn tracking_state(&self) -> TrackingState {
+        self.processor.state()
+    }
+
+    /// Whether a recording is open.
+    pub fn recording(&self) -> bool {
+        self.recording_since.is_some()
+    }
+
+    /// The trigger for `frame` went out at `at` (wall clock
+    /// `trigger_unix_ns`); `raw` is the Trigger message as sent.
+    pub fn trigger_sent(
+        &mut self,
+        frame: u64,
+        at: Duration,
+        trigger_unix_ns: u64,
+        raw: Vec<u8>,
+        out: &mut Vec<Effect>,
+    ) {
+        self.assembler.open(frame, at);
+        self.trigger_times.insert(frame, trigger_unix_ns);
+        while self.trigger_times.len() > MAX_PENDING_TRIGGERS {
+            self.trigger_times.pop_first();
+        }
+        self.record(trigger_unix_ns, raw, out);
+    }
+
+    /// A message from a spotter (accepted by
+    /// [`routing::accept_from_spotter`]), with its bytes as received.
+    pub fn spotter_message(
+        &mut self,
+        env: Envelope,
+        raw: Vec<u8>,
+        at: Duration,
+        now_unix_ns: u64,
+        out: &mut Vec<Effect>,
+    ) {
+        let id = env.spotter_id;
+        match &env.message {
+            Message::Hello(h) => {
+                if self
+                    .spotters
+                    .hello(id, env.sender_epoch, &h.name, h.calibrated, raw.clone(), at)
+                {
+                    tracing::info!(spotter = id, name = %h.name, calibrated = h.calibrated, "spotter registered");
+                }
+                self.assembler.register(id, h.calibrated);
+                self.status_now = true;
+                if !self.assembler.all_calibrated() && self.processor.state() != TrackingState::Idle
+                {
+                    self.notice = Some(Notice::WaitingForCalibration);
+                }
+            }
+            _ => match self.spotters.seen(id, env.sender_epoch, at) {
+                Seen::NewEpoch => {
+                    tracing::debug!(spotter = id, "message from a new epoch before its Hello");
+                    return;
+                }
+                Seen::BackOnline => {
+                    tracing::info!(spotter = id, "spotter back online");
+                    let calibrated = self.spotters.get(id).is_some_and(|s| s.calibrated);
+                    self.assembler.register(id, calibrated);
+                    self.status_now = true;
+                }
+                Seen::Known | Seen::Unknown => {}
+            },
+        }
+        match &env.message {
+            Message::Rays(r) => match self.assembler.add(id, env.frame, &r.rays, at) {
+                Added::Late | Added::Duplicate => self.late_or_duplicate += 1,
+                Added::Accepted | Added::Unregistered => {}
+            },
+            Message::Status(st) => {
+                if let Some(s) = self.spotters.get_mut(id) {
+                    if let Some(reason) = &st.message {
+                        tracing::debug!(spotter = id, name = %s.name, %reason, "spotter status");
+                    }
+                    s.calibrated = st.calibrated;
+                    let registered = st.calibrated && s.online;
+                    self.assembler.register(id, registered);
+                }
+                out.push(Effect::PassOn(raw.clone()));
+            }
+            Message::Image(_) => out.push(Effect::PassOn(raw.clone())),
+            Message::CameraPose(_) => {
+                if self.debug.cameras {
+                    out.push(Effect::PassOn(raw.clone()));
+                }
+                if let Some(s) = self.spotters.get_mut(id) {
+                    s.camera_pose = Some(raw.clone());
+                }
+            }
+            _ => {}
+        }
+        if matches!(env.message, Message::Rays(_) | Message::Hello(_)) {
+            self.record(now_unix_ns, raw, out);
+        }
+    }
+
+    /// A command from the control socket, for the beholder (whether it is
+    /// also forwarded to the spotters is [`routing::forward`]'s business);
+    /// the next Status acknowledges it.
+    pub fn command(&mut self, command: Command, at: Duration, out: &mut Vec<Effect>) {
+        match &command.action {
+            CommandAction::MatchModel => {
+                self.processor.start_matching();
+                self.notice = Some(Notice::MatchPrompt);
+            }
+            CommandAction::DebugData {
+                rays,
+                intersections,
+                cameras,
+            } => {
+                self.debug = DebugData {
+                    rays: *rays,
+                    intersections: *intersections,
+                    cameras: *cameras,
+                };
+                // The cameras at once, not only with the spotters' next Status.
+                if *cameras {
+                    for (_, s) in self.spotters.iter() {
+                        if let Some(raw) = &s.camera_pose {
+                            out.push(Effect::PassOn(raw.clone()));
+                        }
+                    }
+                }
+            }
+            CommandAction::StartRecording {
+                what: RecordingKind::Rays,
+            } => self.start_recording(command.command_id, at, out),
+            CommandAction::StopRecording {
+                what: RecordingKind::Rays,
+            } => {
+                let was_recording = self.recording_since.take();
+                out.extend(was_recording.map(|_| Effect::StopRecording));
+            }
+            CommandAction::Shutdown => {
+                tracing::info!("shutdown requested");
+                out.push(Effect::Shutdown);
+            }
+            _ => {}
+        }
+        self.acked = Some(command.command_id);
+    }
+
+    fn start_recording(&mut self, command_id: u32, at: Duration, out: &mut Vec<Effect>) {
+        if self.recording_since.is_some() {
+            return;
+        }
+        let names: Vec<String> = self
+            .spotters
+            .iter()
+            .map(|(id, s)| format!("{id} = {:?}", s.name))
+            .collect();
+        let metadata = format!(
+            "producer = \"beholder {}\"\nfps = {}\n[spotters]\n{}\n",
+            env!("CARGO_PKG_VERSION"),
+            self.cfg.timing.trigger_rate_hz,
+            names.join("\n")
+        );
+        let hellos = self.spotters.iter().map(|(_, s)| s.hello.clone()).collect();
+        self.recording_since = Some(at);
+        out.push(Effect::StartRecording {
+            command_id,
+            metadata,
+            hellos,
+        });
+    }
+
+    /// The shell opened the recording asked for: the Status says where.
+    pub fn recording_started(&mut self, path: &str) {
+        self.notice = Some(Notice::Recording(format!("recording rays to {path}")));
+    }
+
+    /// The recording could not start or a write failed: it is closed and
+    /// the Status says why.
+    pub fn recording_failed(&mut self, text: String) {
+        self.recording_since = None;
+        self.notice = Some(Notice::Recording(text));
+    }
+
+    /// Something the user should read in the next Status.
+    pub fn set_notice(&mut self, notice: Notice) {
+        self.notice = Some(notice);
+    }
+
+    fn record(&self, unix_ns: u64, bytes: Vec<u8>, out: &mut Vec<Effect>) {
+        if self.recording_since.is_some() {
+            out.push(Effect::Record { unix_ns, bytes });
+        }
+    }
+
+    /// The time is `at`: frames whose deadline passed are processed and
+    /// published, silent spotters go offline, and a Status goes out when
+    /// one is due (`shell` gives the counters the shell keeps).
+    pub fn poll(
+        &mut self,
+        at: Duration,
+        now_unix_ns: u64,
+        shell: &ShellCounters,
+        out: &mut Vec<Effect>,
+    ) {
+        let deadline = Duration::from_secs_f64(self.cfg.timing.frame_deadline_ms / 1000.0);
+        for frame in self.assembler.poll(at, deadline) {
+            self.process(frame, at, now_unix_ns, out);
+        }
+        self.housekeeping(at, now_unix_ns, shell, out);
+    }
+
+    /// A frame read from a recording, due now: processed, published, and
+    /// the housekeeping of [`Core::poll`] done. Matching starts by itself.
+    pub fn replay_frame(
+        &mut self,
+        frame: AssembledFrame,
+        at: Duration,
+        now_unix_ns: u64,
+        shell: &ShellCounters,
+        out: &mut Vec<Effect>,
+    ) {
+        if self.processor.state() == TrackingState::Idle {
+            self.processor.start_matching();
+        }
+        self.trigger_times.insert(frame.frame, now_unix_ns);
+        self.process(frame, at, now_unix_ns, out);
+        self.housekeeping(at, now_unix_ns, shell, out);
+    }
+
+    /// A replay starts over: match again.
+    pub fn restart_matching(&mut self) {
+        self.processor.start_matching();
+    }
+
+    fn process(
+        &mut self,
+        frame: AssembledFrame,
+        at: Duration,
+        now_unix_ns: u64,
+        out: &mut Vec<Effect>,
+    ) {
+        let trigger_unix_ns = self
+            .trigger_times
+            .remove(&frame.frame)
+            .unwrap_or(now_unix_ns);
+        let output = self.processor.process(frame.frame, &frame.rays);
+        self.matching_notice(&output);
+        self.frames_done += 1;
+        self.frames_since_status += 1;
+        tracing::trace!(frame = frame.frame, state = ?output.state, rays = frame.rays.len(), "processed");
+        let DebugData {
+            rays,
+            intersections,
+            ..
+        } = self.debug;
+        let debug = (rays || intersections)
+            .then(|| mimikry_replay::debug_message(&output, &frame, rays, intersections));
+        let frame_no = output.frame;
+        let joints = Message::Joints(Joints {
+            trigger_unix_ns,
+            state: output.state,
+            joints: output.joints,
+        });
+        if !self.cfg.streaming.vmc_target.is_empty() {
+            out.push(Effect::Stream {
+                output: Box::new(output),
+                time_s: at.as_secs_f64(),
+            });
+        }
+        out.push(self.envelope(0, frame_no, now_unix_ns, joints));
+        if let Some(debug) = debug {
+            out.push(self.envelope(0, frame_no, now_unix_ns, Message::Debug(debug)));
+        }
+    }
+
+    fn envelope(&self, spotter_id: u16, frame: u64, now_unix_ns: u64, message: Message) -> Effect {
+        Effect::Publish(Box::new(Envelope {
+            spotter_id,
+            frame,
+            sender_epoch: self.epoch,
+            sent_unix_ns: now_unix_ns,
+            message,
+        }))
+    }
+
+    /// While the actor stands for matching, the notice says what the
+    /// matcher misses; once matched, it is cleared. Another notice (a
+    /// recording under way, say) is not overwritten.
+    fn matching_notice(&mut self, output: &FrameOutput) {
+        let ours = self.notice.as_ref().is_some_and(Notice::is_matching);
+        if let Some(f) = output.match_failure {
+            if self.notice.is_none() || ours {
+                self.notice = Some(Notice::Matching(f.explain()));
+            }
+        } else if output.state == TrackingState::Tracking && ours {
+            self.notice = None;
+        }
+    }
+
+    fn housekeeping(
+        &mut self,
+        at: Duration,
+        now_unix_ns: u64,
+        shell: &ShellCounters,
+        out: &mut Vec<Effect>,
+    ) {
+        let timeout = Duration::from_secs_f64(self.cfg.timing.spotter_timeout_ms / 1000.0);
+        // A spotter without a pose sends no rays, only its Status once a
+        // second: give it three of those before calling it offline.
+        let idle_timeout = timeout.max(Duration::from_secs(3));
+        for id in self.spotters.expire(at, timeout, idle_timeout) {
+            self.assembler.unregister(id);
+            self.status_now = true;
+            let name = self
+                .spotters
+                .get(id)
+                .map(|s| s.name.clone())
+                .unwrap_or_default();
+            tracing::warn!(spotter = id, %name, "spotter offline");
+        }
+        let every = Duration::from_secs_f64(1.0 / self.cfg.timing.status_rate_hz);
+        // A spotter that comes or goes is told at once, not with the next
+        // regular Status.
+        if std::mem::take(&mut self.status_now) || at.saturating_sub(self.last_status) >= every {
+            let elapsed_s = at.saturating_sub(self.last_status).as_secs_f64().max(1e-3);
+            let frame_rate_hz = self.frames_since_status as f64 / elapsed_s;
+            self.last_status = at;
+            self.frames_since_status = 0;
+            let status = self.status(frame_rate_hz as f32, at, shell);
+            out.push(self.envelope(0, 0, now_unix_ns, Message::Status(status)));
+        }
+    }
+}

@@ -1,0 +1,81 @@
+//! The beholder's Status: its counters, the spotters' presence and the
+//! notice for the user.
+
+use std::time::Duration;
+
+use mimikry_protocol::{Counter, CounterName, DaemonKind, Status};
+
+use super::Core;
+
+/// The counters the shell keeps (its sockets, threads, VMC socket and
+/// recording file), handed to the core for the Status.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ShellCounters {
+    /// Triggers sent.
+    pub triggers: u64,
+    /// Messages that did not decode or came on the wrong socket.
+    pub bad_messages: u64,
+    /// Messages dropped because the processing queue was full.
+    pub dropped_to_core: u64,
+    /// Commands forwarded to the spotters.
+    pub commands_forwarded: u64,
+    /// Messages a socket refused to send (no peer, queue full).
+    pub send_dropped: u64,
+    /// VMC packets sent.
+    pub vmc_packets: u64,
+    /// VMC packets that could not be sent or skeletons not solved.
+    pub vmc_send_errors: u64,
+    /// Bytes in the open recording (0 when none is open).
+    pub recording_bytes: u64,
+}
+
+impl Core {
+    /// The Status at `at`.
+    pub(super) fn status(&self, frame_rate_hz: f32, at: Duration, shell: &ShellCounters) -> Status {
+        let a = self.assembler.counters();
+        let mut counters = vec![
+            Counter::new(CounterName::Frames, self.frames_done),
+            Counter::new(CounterName::Triggers, shell.triggers),
+            Counter::new(CounterName::BadMessages, shell.bad_messages),
+            Counter::new(CounterName::DroppedMessages, shell.dropped_to_core),
+            Counter::new(CounterName::LateRays, a.late_rays),
+            Counter::new(CounterName::UnregisteredRays, a.unregistered_rays),
+            Counter::new(CounterName::PartialFrames, a.partial_frames),
+            Counter::new(CounterName::CompleteFrames, a.complete_frames),
+            Counter::new(CounterName::VmcPackets, shell.vmc_packets),
+            Counter::new(CounterName::VmcSendErrors, shell.vmc_send_errors),
+            Counter::new(CounterName::LateOrDuplicateMessages, self.late_or_duplicate),
+            Counter::new(CounterName::CommandsForwarded, shell.commands_forwarded),
+            Counter::new(CounterName::SendDropped, shell.send_dropped),
+            Counter::new(CounterName::SpottersOnline, self.spotters.online() as u64),
+            Counter::new(CounterName::SpottersKnown, self.spotters.len() as u64),
+        ];
+        for (id, s) in self.spotters.iter() {
+            counters.push(Counter::new(
+                CounterName::SpotterOnline(id),
+                u64::from(s.online),
+            ));
+        }
+        if let Some(since) = self.recording_since {
+            counters.push(Counter::new(
+                CounterName::RecordingBytes,
+                shell.recording_bytes,
+            ));
+            counters.push(Counter::new(
+                CounterName::RecordingMs,
+                at.saturating_sub(since).as_millis() as u64,
+            ));
+        }
+        Status {
+            daemon: DaemonKind::Beholder,
+            state: format!("{:?}", self.processor.state()),
+            frame_rate_hz,
+            calibrated: self.assembler.all_calibrated(),
+            reprojection_rms_px: None,
+            blobs_per_frame: 0.0,
+            acked_command_id: self.acked,
+            message: self.notice.as_ref().map(|n| n.text()),
+            counters,
+        }
+    }
+}
