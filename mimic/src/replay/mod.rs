@@ -3,6 +3,8 @@
 //! played back with play / pause / step, a timeline and a speed. Finished
 //! takes export to joints CSV, C3D and BVH with a progress bar.
 
+mod windows;
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
@@ -154,6 +156,10 @@ impl Plugin for ReplayPlugin {
                 (collect_loaded, advance, show_frame, replay_commands)
                     .chain()
                     .run_if(in_state(AppMode::Replay)),
+            )
+            .add_systems(
+                bevy_egui::EguiPrimaryContextPass,
+                windows::replay_windows.run_if(in_state(AppMode::Replay)),
             );
     }
 }

@@ -1,0 +1,93 @@
+//! The main window's spotter table.
+
+use bevy_egui::egui;
+use mimikry_protocol::CounterName;
+
+use super::{Main, egui_colour};
+use crate::layers::camera_colour;
+use crate::view::SystemView;
+
+/// One row of the table, as text.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct Row {
+    /// The spotter's id.
+    pub id: u16,
+    /// Its name, or its id before its Hello.
+    pub name: String,
+    /// Its state, "offline" when the beholder says so, "?" before a Status.
+    pub state: String,
+    /// The spotter's own words (shown on hover).
+    pub message: Option<String>,
+    /// "yes", "no" or "" before a Status; then frames per second, blobs per
+    /// frame, dropped frames and the pose's reprojection error in pixels.
+    pub cells: [String; 5],
+}
+
+/// The table's columns.
+pub(crate) const COLUMNS: [&str; 7] = ["id", "state", "pose", "fps", "blobs", "dropped", "rms px"];
+
+/// Every spotter: state, calibration, rate, blobs, drops, pose error, at
+/// `now_s` (a spotter unheard of for `timeout_s` is offline until the
+/// beholder says).
+pub(crate) fn rows(view: &SystemView, now_s: f64, timeout_s: f64) -> Vec<Row> {
+    view.spotters
+        .iter()
+        .map(|(id, s)| {
+            let online = view.spotter_online(*id, now_s, timeout_s);
+            let offline = || "offline".to_string();
+            let name = s.name.clone().unwrap_or_else(|| format!("{id}"));
+            match &s.status {
+                Some(st) => Row {
+                    id: *id,
+                    name,
+                    state: if online { st.state.clone() } else { offline() },
+                    message: st.message.clone(),
+                    cells: [
+                        if st.calibrated { "yes" } else { "no" }.into(),
+                        format!("{:.0}", st.frame_rate_hz),
+                        format!("{:.1}", st.blobs_per_frame),
+                        format!("{}", s.counter(CounterName::DroppedFrames).unwrap_or(0)),
+                        st.reprojection_rms_px
+                            .map_or("-".into(), |r| format!("{r:.2}")),
+                    ],
+                },
+                None => Row {
+                    id: *id,
+                    name,
+                    state: if online { "?".into() } else { offline() },
+                    message: None,
+                    cells: Default::default(),
+                },
+            }
+        })
+        .collect()
+}
+
+/// The table.
+pub(super) fn spotters_section(ui: &mut egui::Ui, u: &Main) {
+    ui.strong("Spotters");
+    if u.view.spotters.is_empty() {
+        ui.small("none heard of yet");
+        return;
+    }
+    let now = u.time.elapsed_secs_f64();
+    let timeout = u.settings.0.network.disconnected_after_ms / 1000.0;
+    egui::Grid::new("spotters").striped(true).show(ui, |ui| {
+        for h in COLUMNS {
+            ui.small(h);
+        }
+        ui.end_row();
+        for row in rows(&u.view, now, timeout) {
+            ui.colored_label(egui_colour(camera_colour(row.id)), row.name);
+            let r = ui.label(row.state);
+            // The spotter's own words, on hover: they can be long.
+            if let Some(m) = &row.message {
+                r.on_hover_text(m);
+            }
+            for cell in row.cells {
+                ui.label(cell);
+            }
+            ui.end_row();
+        }
+    });
+}

@@ -1,0 +1,123 @@
+//! The panels' contents, without egui or a window: what the spotter table
+//! and the instruction say, and the plugin on `MinimalPlugins`.
+
+use bevy::prelude::*;
+use mimikry_protocol::{CommandAction, Counter, CounterName, DaemonKind, Status, TrackingState};
+
+use super::spotters::{COLUMNS, rows};
+use super::status::instruction;
+use super::{PanelPlugin, PanelState};
+use crate::view::{SpotterView, SystemView};
+
+fn status(daemon: DaemonKind, calibrated: bool, counters: Vec<Counter>) -> Status {
+    Status {
+        daemon,
+        state: "detecting".into(),
+        frame_rate_hz: 59.6,
+        calibrated,
+        reprojection_rms_px: Some(0.123),
+        blobs_per_frame: 12.25,
+        acked_command_id: None,
+        message: Some("all well".into()),
+        counters,
+    }
+}
+
+fn view() -> SystemView {
+    let mut view = SystemView::default();
+    view.spotters.insert(
+        1,
+        SpotterView {
+            name: Some("cam1".into()),
+            status: Some(status(
+                DaemonKind::Spotter,
+                true,
+                vec![Counter::new(CounterName::DroppedFrames, 3)],
+            )),
+            last_seen_s: 10.0,
+            ..Default::default()
+        },
+    );
+    view.spotters.insert(
+        2,
+        SpotterView {
+            last_seen_s: 10.0,
+            ..Default::default()
+        },
+    );
+    view
+}
+
+#[test]
+fn the_spotter_table_says_what_each_spotter_last_said() {
+    let rows = rows(&view(), 10.5, 1.0);
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0].name, "cam1");
+    assert_eq!(rows[0].state, "detecting");
+    assert_eq!(rows[0].message.as_deref(), Some("all well"));
+    assert_eq!(
+        rows[0].cells,
+        ["yes", "60", "12.2", "3", "0.12"].map(String::from)
+    );
+    assert_eq!(rows[0].cells.len() + 2, COLUMNS.len());
+    // Heard of, no Status yet: its id and a question mark.
+    assert_eq!((rows[1].name.as_str(), rows[1].state.as_str()), ("2", "?"));
+}
+
+#[test]
+fn a_silent_spotter_is_offline_unless_the_beholder_says_otherwise() {
+    let mut view = view();
+    let rows_at = |view: &SystemView| rows(view, 12.0, 1.0);
+    assert!(rows_at(&view).iter().all(|r| r.state == "offline"));
+    // The beholder's word wins over the mimic's own clock, both ways.
+    view.beholder = Some(status(
+        DaemonKind::Beholder,
+        true,
+        vec![
+            Counter::new(CounterName::SpotterOnline(1), 1),
+            Counter::new(CounterName::SpotterOnline(2), 0),
+        ],
+    ));
+    let rows = rows_at(&view);
+    assert_eq!(rows[0].state, "detecting");
+    assert_eq!(rows[1].state, "offline");
+    assert_eq!(super::spotters::rows(&view, 10.0, 1.0)[1].state, "offline");
+}
+
+#[test]
+fn the_instruction_follows_the_tracking_state_and_the_pose() {
+    let tpose = Some("Stand in a T-pose facing any direction.");
+    assert_eq!(instruction(TrackingState::Matching, Some(true)), tpose);
+    assert_eq!(instruction(TrackingState::Lost, None), tpose);
+    assert!(
+        instruction(TrackingState::Idle, Some(false)).is_some_and(|t| t.contains("floor target"))
+    );
+    assert!(
+        instruction(TrackingState::Idle, Some(true)).is_some_and(|t| t.contains("Match model"))
+    );
+    assert!(instruction(TrackingState::Idle, None).is_some_and(|t| t.contains("Match model")));
+    assert_eq!(instruction(TrackingState::Tracking, Some(true)), None);
+}
+
+#[test]
+fn the_plugin_starts_from_the_configured_preview_settings() {
+    let mut config = crate::config::MimicConfig::default();
+    config.images.jpeg_quality = 55;
+    config.images.downscale = 2;
+    let mut app = App::new();
+    app.add_plugins(MinimalPlugins)
+        .insert_resource(crate::Settings(config))
+        .add_plugins(PanelPlugin);
+    app.update();
+    let state = app.world().resource::<PanelState>();
+    let CommandAction::ImageStream {
+        jpeg_quality,
+        downscale,
+        ..
+    } = state.image_command()
+    else {
+        panic!("not an image command");
+    };
+    assert_eq!((jpeg_quality, downscale), (55, 2));
+    assert_eq!(state.target, 0, "commands go to every spotter at first");
+}
