@@ -15,7 +15,7 @@ use criterion::{
     BenchmarkGroup, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main,
 };
 use mimikry_benches::next_in_turn;
-use mimikry_detection::{DetectConfig, Detector, Frame, read_floor};
+use mimikry_detection::{DetectConfig, Detector, GreyView, read_floor};
 use opencv::core::{KeyPoint, Mat, Ptr, Vector, no_array};
 use opencv::features2d::{SimpleBlobDetector, SimpleBlobDetector_Params};
 use opencv::prelude::*;
@@ -43,9 +43,9 @@ fn bench_frames(
     buffers: &[&[u8]],
 ) {
     let cfg = DetectConfig::default();
-    let frames: Vec<Frame<'_>> = buffers
+    let frames: Vec<GreyView<'_>> = buffers
         .iter()
-        .map(|data| Frame {
+        .map(|data| GreyView {
             width,
             height,
             data,

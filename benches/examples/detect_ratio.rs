@@ -12,7 +12,7 @@
 use std::time::Instant;
 
 use mimikry_benches::next_in_turn;
-use mimikry_detection::{DetectConfig, Detector, Frame, read_floor};
+use mimikry_detection::{DetectConfig, Detector, GreyView, read_floor};
 use opencv::core::Mat;
 use opencv::imgproc;
 
@@ -30,9 +30,9 @@ fn main() {
         ("a ring of copies, from memory", ring),
     ];
     for (what, buffers) in &cases {
-        let frames: Vec<Frame<'_>> = buffers
+        let frames: Vec<GreyView<'_>> = buffers
             .iter()
-            .map(|data| Frame {
+            .map(|data| GreyView {
                 width: image.width,
                 height: image.height,
                 data,

@@ -8,6 +8,7 @@
 //! directions; the order is resolved from the square colours and the
 //! handedness of the solution, so every camera finds the same origin.
 
+use mimikry_geometry::GreyView;
 use mimikry_geometry::Intrinsics;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use opencv::core::{self, Mat, Point2f, Point3f, Size, TermCriteria, Vector};
@@ -143,39 +144,26 @@ impl BoardSpec {
     }
 }
 
-/// A grey image borrowed from a frame source or file.
-#[derive(Debug, Clone, Copy)]
-pub struct GreyView<'a> {
-    /// Width, pixels.
-    pub width: u32,
-    /// Height, pixels.
-    pub height: u32,
-    /// Row-major, one byte a pixel.
-    pub data: &'a [u8],
+fn mat<'a>(image: &GreyView<'a>) -> Result<opencv::boxed_ref::BoxedRef<'a, Mat>, CalibError> {
+    cv(
+        "Mat::new_rows_cols_with_data",
+        Mat::new_rows_cols_with_data(image.height as i32, image.width as i32, image.data),
+    )
 }
 
-impl GreyView<'_> {
-    fn mat(&self) -> Result<opencv::boxed_ref::BoxedRef<'_, Mat>, CalibError> {
-        cv(
-            "Mat::new_rows_cols_with_data",
-            Mat::new_rows_cols_with_data(self.height as i32, self.width as i32, self.data),
-        )
-    }
-
-    /// Mean grey level of the 5 x 5 pixels around `p` (clamped to the image).
-    fn mean_around(&self, p: [f32; 2]) -> f64 {
-        let (w, h) = (self.width as i64, self.height as i64);
-        let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
-        let mut sum = 0u64;
-        let mut n = 0u64;
-        for y in (cy - 2).max(0)..=(cy + 2).min(h - 1) {
-            for x in (cx - 2).max(0)..=(cx + 2).min(w - 1) {
-                sum += u64::from(self.data[(y * w + x) as usize]);
-                n += 1;
-            }
+/// Mean grey level of the 5 x 5 pixels around `p` (clamped to the image).
+fn mean_around(image: &GreyView<'_>, p: [f32; 2]) -> f64 {
+    let (w, h) = (image.width as i64, image.height as i64);
+    let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
+    let mut sum = 0u64;
+    let mut n = 0u64;
+    for y in (cy - 2).max(0)..=(cy + 2).min(h - 1) {
+        for x in (cx - 2).max(0)..=(cx + 2).min(w - 1) {
+            sum += u64::from(image.data[(y * w + x) as usize]);
+            n += 1;
         }
-        if n == 0 { 0.0 } else { sum as f64 / n as f64 }
     }
+    if n == 0 { 0.0 } else { sum as f64 / n as f64 }
 }
 
 /// The thesis's sub-pixel refinement: 11 x 11 window, EPS + COUNT (30000, 0.01).
@@ -233,7 +221,7 @@ pub fn find_corners(
     image: &GreyView<'_>,
     board: &BoardSpec,
 ) -> Result<Option<Vec<[f32; 2]>>, CalibError> {
-    let mat = image.mat()?;
+    let mat = mat(image)?;
     let corners = if image.width > MAX_SEARCH_WIDTH {
         let mut half = Mat::default();
         cv(
@@ -432,7 +420,7 @@ fn origin_square_is_black(
     };
     let origin = centre(c(0, 0), c(1, 0), c(0, 1), c(1, 1));
     let next = centre(c(1, 0), c(2, 0), c(1, 1), c(2, 1));
-    image.mean_around(origin) < image.mean_around(next)
+    mean_around(image, origin) < mean_around(image, next)
 }
 
 fn solve(

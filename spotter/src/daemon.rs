@@ -10,7 +10,7 @@ use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_cha
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use mimikry_detection::{DetectConfig, Detector, Frame};
+use mimikry_detection::{DetectConfig, Detector, GreyView};
 use mimikry_geometry::{Camera, Intrinsics, PoseFile};
 use mimikry_protocol::{
     BadMessageLog, Counter, CounterName, DaemonKind, DecodeLimits, Envelope, Hello, Image, Message,
@@ -18,7 +18,7 @@ use mimikry_protocol::{
 };
 use nalgebra::Isometry3;
 
-use crate::calib::{BoardSpec, GreyView, PoseEstimate, estimate_pose};
+use crate::calib::{BoardSpec, PoseEstimate, estimate_pose};
 use crate::config::SpotterConfig;
 use crate::leds::{Leds, LightsOffOnDrop};
 use crate::preview::encode_preview;
@@ -544,7 +544,7 @@ impl Daemon {
             ..self.cfg.detect
         };
         let blobs = match self.detector.detect(
-            &Frame {
+            &GreyView {
                 width,
                 height,
                 data,

@@ -5,10 +5,10 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use mimikry_detection::{DetectConfig, Detector, Frame};
+use mimikry_detection::{DetectConfig, Detector, GreyView};
 use mimikry_geometry::{Intrinsics, PoseFile, read_camera_info, write_camera_info};
 
-use crate::calib::{BoardSpec, Calibration, GreyView, calibrate, estimate_pose, find_corners};
+use crate::calib::{BoardSpec, Calibration, calibrate, estimate_pose, find_corners};
 use crate::leds::Lighting;
 use crate::source::{CaptureRequest, FrameSource, image_paths, read_grey_image};
 
@@ -34,14 +34,7 @@ pub fn detect_images(input: &str, cfg: &DetectConfig, out: &Path) -> Result<Dete
     for path in &paths {
         let image = read_grey_image(path)?;
         let found = detector
-            .detect(
-                &Frame {
-                    width: image.width,
-                    height: image.height,
-                    data: &image.data,
-                },
-                cfg,
-            )
+            .detect(&image.view(), cfg)
             .with_context(|| path.display().to_string())?;
         let name = path
             .file_name()
@@ -175,11 +168,7 @@ pub fn calibrate_from_images(images: &str, board: &BoardSpec) -> Result<Calibrat
             ));
             continue;
         }
-        let view = GreyView {
-            width: image.width,
-            height: image.height,
-            data: &image.data,
-        };
+        let view = image.view();
         match find_corners(&view, board)? {
             Some(corners) => views.push(View {
                 name: name.clone(),
@@ -277,11 +266,7 @@ pub struct EstimatePoseArgs {
 pub fn estimate_pose_file(args: &EstimatePoseArgs) -> Result<PoseFile> {
     let (_, intrinsics) = read_camera_info(&args.intrinsics)?;
     let image = read_grey_image(&args.image)?;
-    let view = GreyView {
-        width: image.width,
-        height: image.height,
-        data: &image.data,
-    };
+    let view = image.view();
     let estimate = estimate_pose(&view, &intrinsics, &args.board)
         .with_context(|| format!("estimating the pose from {}", args.image.display()))?;
     let file = PoseFile::new(

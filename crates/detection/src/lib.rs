@@ -65,16 +65,9 @@ impl Default for DetectConfig {
     }
 }
 
-/// A grey frame, row-major, one byte a pixel.
-#[derive(Debug, Clone, Copy)]
-pub struct Frame<'a> {
-    /// Width, pixels.
-    pub width: u32,
-    /// Height, pixels.
-    pub height: u32,
-    /// width * height bytes.
-    pub data: &'a [u8],
-}
+/// A grey frame, row-major, one byte a pixel (the workspace's one image
+/// type, from the geometry crate).
+pub use mimikry_geometry::GreyView;
 
 /// Why a frame cannot be searched.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -3,7 +3,7 @@
 
 use wide::{i16x8, i32x4, u8x16};
 
-use crate::{Component, DetectConfig, Detector, Frame};
+use crate::{Component, DetectConfig, Detector, GreyView};
 
 impl Detector {
     /// Measures the pending components that are finished and whose box has
@@ -11,7 +11,7 @@ impl Detector {
     /// rows are still in cache; merged labels are dropped.
     pub(crate) fn measure_finished(
         &mut self,
-        frame: &Frame<'_>,
+        frame: &GreyView<'_>,
         cfg: &DetectConfig,
         read_to: Option<u32>,
     ) {
@@ -45,7 +45,11 @@ impl Detector {
 /// box grown by `margin` px; the background and its noise from the box's
 /// border; weights = grey level above background + 2 noise sigmas. Returns
 /// (x, y, total weight).
-pub(crate) fn centroid(frame: &Frame<'_>, c: &Component, margin: u32) -> Option<(f64, f64, f64)> {
+pub(crate) fn centroid(
+    frame: &GreyView<'_>,
+    c: &Component,
+    margin: u32,
+) -> Option<(f64, f64, f64)> {
     let b = PixelBox {
         x0: c.x_min.saturating_sub(margin),
         y0: c.y_min.saturating_sub(margin),
@@ -77,7 +81,7 @@ pub(crate) struct PixelBox {
 }
 
 /// Background + 2 sigmas of the box's border ring.
-pub(crate) fn background_floor(frame: &Frame<'_>, b: &PixelBox) -> f64 {
+pub(crate) fn background_floor(frame: &GreyView<'_>, b: &PixelBox) -> f64 {
     let w = frame.width as usize;
     let (x0, x1) = (b.x0 as usize, b.x1 as usize);
     let row = |y: u32| &frame.data[y as usize * w..y as usize * w + w];
@@ -167,7 +171,7 @@ pub(crate) struct Moments {
 
 /// [`Moments`] of a box: strips of one 16-lane vector for narrow boxes,
 /// of two (32 columns) otherwise; see [`moments_in_strips`].
-pub(crate) fn moments(frame: &Frame<'_>, b: &PixelBox, lo: u8) -> Moments {
+pub(crate) fn moments(frame: &GreyView<'_>, b: &PixelBox, lo: u8) -> Moments {
     if b.x1 - b.x0 < 16 {
         moments_in_strips::<1>(frame, b, lo)
     } else {
@@ -199,7 +203,7 @@ fn lane_sum(v: i32x4) -> i64 {
 /// end, and the sums weighted by column through `pmaddwd`. Frames narrower
 /// than a strip take [`moments_plain`].
 pub(crate) fn moments_in_strips<const L: usize>(
-    frame: &Frame<'_>,
+    frame: &GreyView<'_>,
     b: &PixelBox,
     lo: u8,
 ) -> Moments {
@@ -279,7 +283,7 @@ pub(crate) fn moments_in_strips<const L: usize>(
 }
 
 /// [`Moments`] pixel by pixel.
-pub(crate) fn moments_plain(frame: &Frame<'_>, b: &PixelBox, lo: u8) -> Moments {
+pub(crate) fn moments_plain(frame: &GreyView<'_>, b: &PixelBox, lo: u8) -> Moments {
     let w = frame.width as usize;
     let mut m = Moments::default();
     for y in b.y0..=b.y1 {

@@ -4,12 +4,12 @@
 use mimikry_geometry::DistortedPx;
 
 use crate::moments::centroid;
-use crate::{Blob, Component, DetectConfig, Frame};
+use crate::{Blob, Component, DetectConfig, GreyView};
 
 /// The blobs by a plain flood fill of the 8-connected bright pixels,
 /// in raster order of each component's first pixel, measured by the
 /// same centroid (no grouping).
-pub(crate) fn flood_fill_blobs(frame: &Frame<'_>, cfg: &DetectConfig) -> Vec<Blob> {
+pub(crate) fn flood_fill_blobs(frame: &GreyView<'_>, cfg: &DetectConfig) -> Vec<Blob> {
     let (w, h) = (frame.width as i64, frame.height as i64);
     let t = cfg.threshold.max(1);
     let mut seen = vec![false; frame.data.len()];

@@ -6,7 +6,7 @@ use wide::u8x16;
 
 use mimikry_geometry::DistortedPx;
 
-use crate::{Blob, DetectConfig, DetectError, Detector, Frame};
+use crate::{Blob, DetectConfig, DetectError, Detector, GreyView};
 
 /// Bytes of the frame whose largest value is looked at together.
 const BLOCK: usize = 256;
@@ -61,7 +61,7 @@ pub(crate) fn bright_mask(chunk: &[u8], t: u8) -> u64 {
 /// brightest grey level). As fast as reading can be made here: 64 bytes a
 /// step into four 16-lane maxima (a plain fold took 35 or 50 us on the
 /// bench machine depending on where its loop landed; this one does not).
-pub fn read_floor(frame: &Frame<'_>) -> u8 {
+pub fn read_floor(frame: &GreyView<'_>) -> u8 {
     let (steps, rest) = frame.data.as_chunks::<64>();
     let mut acc = [u8x16::ZERO; 4];
     for step in steps {
@@ -84,7 +84,7 @@ impl Detector {
     /// Finds the markers of `frame`.
     pub fn detect(
         &mut self,
-        frame: &Frame<'_>,
+        frame: &GreyView<'_>,
         cfg: &DetectConfig,
     ) -> Result<&[Blob], DetectError> {
         let (w, h) = (frame.width as usize, frame.height as usize);
@@ -187,7 +187,7 @@ impl Detector {
     #[inline(never)]
     fn bright_span(
         &mut self,
-        frame: &Frame<'_>,
+        frame: &GreyView<'_>,
         start: usize,
         end: usize,
         t: u8,
@@ -216,7 +216,7 @@ impl Detector {
 
     /// Moves the scan to row `y`: the row before is finished, and so are
     /// the components it did not reach.
-    fn enter_row(&mut self, frame: &Frame<'_>, y: u32, cfg: &DetectConfig) {
+    fn enter_row(&mut self, frame: &GreyView<'_>, y: u32, cfg: &DetectConfig) {
         match self.row {
             Some(r) if r == y => return,
             Some(r) => {
@@ -239,7 +239,7 @@ impl Detector {
 
     /// Closes the row being scanned: its open run ends, its runs become
     /// the previous row's.
-    fn end_row(&mut self, frame: &Frame<'_>) {
+    fn end_row(&mut self, frame: &GreyView<'_>) {
         let Some(y) = self.row else { return };
         if let Some(x0) = self.open.take() {
             let w = frame.width as usize;

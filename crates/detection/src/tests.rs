@@ -84,7 +84,7 @@ proptest::proptest! {
                 (state >> 56) as u8
             })
             .collect();
-        let frame = Frame { width: w, height: h, data: &data };
+        let frame = GreyView { width: w, height: h, data: &data };
         let at = |f: f64, n: u32| ((f * f64::from(n)) as u32).min(n - 1);
         let (xa, xb) = (at(corners[0], w), at(corners[1], w));
         let (ya, yb) = (at(corners[2], h), at(corners[3], h));
@@ -123,7 +123,7 @@ proptest::proptest! {
                 }
             }
         }
-        let frame = Frame { width: w, height: h, data: &data };
+        let frame = GreyView { width: w, height: h, data: &data };
         let cfg = DetectConfig { group_distance_px: 0.0, max_area_px: 60, ..DetectConfig::default() };
         let found = Detector::new().detect(&frame, &cfg).unwrap().to_vec();
         proptest::prop_assert_eq!(found, flood_fill_blobs(&frame, &cfg));
@@ -159,7 +159,7 @@ fn components_are_eight_connected_and_filtered_by_area() {
             (22, 7, 200),
         ],
     );
-    let f = Frame {
+    let f = GreyView {
         width: 64,
         height: 16,
         data: &data,
@@ -200,7 +200,7 @@ fn runs_across_chunk_boundaries_and_row_ends() {
     }
     bright.push((99, 3, 220));
     let data = frame(100, 5, &bright);
-    let f = Frame {
+    let f = GreyView {
         width: 100,
         height: 5,
         data: &data,
@@ -218,7 +218,7 @@ fn a_dark_row_between_separates_blobs_in_the_same_columns() {
     // Rows 2 and 4 are each inside one block of their own; row 3 is in
     // no bright block at all, so the scan never enters it.
     let data = frame(1000, 6, &[(500, 2, 200), (500, 4, 200)]);
-    let f = Frame {
+    let f = GreyView {
         width: 1000,
         height: 6,
         data: &data,
@@ -237,7 +237,7 @@ fn wrong_frame_size_is_an_error() {
     let data = vec![0u8; 10];
     let err = Detector::new()
         .detect(
-            &Frame {
+            &GreyView {
                 width: 4,
                 height: 4,
                 data: &data,
@@ -252,7 +252,7 @@ fn wrong_frame_size_is_an_error() {
 fn floor_reads_every_pixel() {
     let data = frame(64, 64, &[(63, 63, 201)]);
     assert_eq!(
-        read_floor(&Frame {
+        read_floor(&GreyView {
             width: 64,
             height: 64,
             data: &data

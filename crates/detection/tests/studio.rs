@@ -2,7 +2,7 @@
 //! 6 px radius, blurred, the larger ones saturated, with and without sensor
 //! noise; and the markers of a walking actor.
 
-use mimikry_detection::{DetectConfig, Detector, Frame};
+use mimikry_detection::{DetectConfig, Detector};
 use mimikry_geometry::{DistortedPx, Rig};
 use mimikry_sim::rays::rng_for;
 use mimikry_sim::render::{BlobTruth, FrameOptions, GreyImage, render_points};
@@ -32,11 +32,7 @@ fn grid_scene() -> (mimikry_geometry::Camera, Vec<Point3<f64>>) {
 
 /// The blobs of a rendered frame, default settings.
 fn detect(image: &GreyImage) -> Vec<mimikry_detection::Blob> {
-    let frame = Frame {
-        width: image.width,
-        height: image.height,
-        data: &image.data,
-    };
+    let frame = image.view();
     Detector::new()
         .detect(&frame, &DetectConfig::default())
         .expect("a frame")

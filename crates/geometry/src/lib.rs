@@ -14,6 +14,7 @@
 #![forbid(unsafe_code)]
 
 mod camera_info;
+mod grey;
 mod pose_file;
 mod rig;
 
@@ -23,6 +24,7 @@ use nalgebra::{
 use opencv_ros_camera::{Distortion, RosOpenCvIntrinsics};
 
 pub use camera_info::{camera_info_yaml, parse_camera_info, read_camera_info, write_camera_info};
+pub use grey::{GreyImage, GreyView};
 pub use pose_file::PoseFile;
 pub use rig::{BUILTIN_RIGS, CameraSpec, Rig, STUDIO_CENTRE_M, builtin_rig, ring_rig};
 

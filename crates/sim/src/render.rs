@@ -2,9 +2,6 @@
 //! images (the floor target and intrinsic-calibration views), rendered per
 //! pixel through the camera's distortion model.
 
-use std::io::Write;
-use std::path::Path;
-
 use mimikry_geometry::{Camera, DistortedPx, GeometryError};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -15,86 +12,7 @@ use crate::occlusion::Body;
 use crate::rays::{apparent_radius_px, visible_markers};
 use crate::{Markers, SimError};
 
-/// An 8-bit grey image, row-major.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct GreyImage {
-    /// Width, pixels.
-    pub width: u32,
-    /// Height, pixels.
-    pub height: u32,
-    /// width * height bytes.
-    pub data: Vec<u8>,
-}
-
-impl GreyImage {
-    /// The pixel at column `x`, row `y`.
-    pub fn get(&self, x: u32, y: u32) -> u8 {
-        self.data[(y * self.width + x) as usize]
-    }
-
-    /// Writes a binary PGM (P5).
-    pub fn write_pgm(&self, path: &Path) -> Result<(), SimError> {
-        let err = |e: std::io::Error| SimError::Output {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        };
-        let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(err)?);
-        write!(f, "P5\n{} {}\n255\n", self.width, self.height).map_err(err)?;
-        f.write_all(&self.data).map_err(err)?;
-        f.flush().map_err(err)
-    }
-
-    /// Reads a binary 8-bit PGM (P5).
-    pub fn read_pgm(path: &Path) -> Result<GreyImage, SimError> {
-        let bad = |reason: String| SimError::Input {
-            what: format!("PGM image {}", path.display()),
-            reason,
-        };
-        let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
-        // Header: magic, width, height, maxval, separated by whitespace
-        // (comments start with '#').
-        let mut fields = Vec::new();
-        let mut i = 0;
-        while fields.len() < 4 && i < bytes.len() {
-            while i < bytes.len() && (bytes[i].is_ascii_whitespace() || bytes[i] == b'#') {
-                if bytes[i] == b'#' {
-                    while i < bytes.len() && bytes[i] != b'\n' {
-                        i += 1;
-                    }
-                }
-                i += 1;
-            }
-            let start = i;
-            while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
-                i += 1;
-            }
-            fields.push(String::from_utf8_lossy(&bytes[start..i]).to_string());
-        }
-        i += 1;
-        if fields.len() < 4 || fields[0] != "P5" {
-            return Err(bad("not a binary PGM (P5) file".into()));
-        }
-        let num = |s: &str, what: &str| {
-            s.parse::<u32>()
-                .map_err(|_| bad(format!("bad {what} {s:?}")))
-        };
-        let width = num(&fields[1], "width")?;
-        let height = num(&fields[2], "height")?;
-        if num(&fields[3], "maxval")? != 255 {
-            return Err(bad("only 8-bit PGM (maxval 255) is supported".into()));
-        }
-        let n = width as usize * height as usize;
-        let data = bytes
-            .get(i..i + n)
-            .ok_or_else(|| bad(format!("{} pixel bytes expected, file is shorter", n)))?
-            .to_vec();
-        Ok(GreyImage {
-            width,
-            height,
-            data,
-        })
-    }
-}
+pub use mimikry_geometry::GreyImage;
 
 /// How camera frames look.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -7,7 +7,7 @@ use mimikry_protocol::{DecodeLimits, Message};
 use mimikry_recording::{ReadOptions, Reader};
 use mimikry_sim::render::GreyImage;
 
-use super::{CaptureRequest, Captured, FrameSource, SourceError};
+use super::{CaptureRequest, FrameSource, GreyView, SourceError};
 
 /// Reads an image file (PGM, PNG or JPEG) as 8-bit grey.
 pub fn read_grey_image(path: &Path) -> Result<GreyImage, SourceError> {
@@ -213,15 +213,11 @@ impl FrameSource for FileSource {
         self.size
     }
 
-    fn capture(&mut self, _request: &CaptureRequest) -> Result<Captured<'_>, SourceError> {
+    fn capture(&mut self, _request: &CaptureRequest) -> Result<GreyView<'_>, SourceError> {
         if !std::mem::take(&mut self.first_pending) {
             self.advance()?;
         }
-        Ok(Captured {
-            width: self.frame.width,
-            height: self.frame.height,
-            data: &self.frame.data,
-        })
+        Ok(self.frame.view())
     }
 }
 

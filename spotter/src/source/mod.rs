@@ -65,16 +65,8 @@ pub(crate) fn ir(frame: u64) -> CaptureRequest {
     }
 }
 
-/// A captured grey frame.
-#[derive(Debug, Clone, Copy)]
-pub struct Captured<'a> {
-    /// Width, pixels.
-    pub width: u32,
-    /// Height, pixels.
-    pub height: u32,
-    /// Row-major grey levels.
-    pub data: &'a [u8],
-}
+/// A captured grey frame (the workspace's one image type).
+pub use mimikry_geometry::GreyView;
 
 /// A camera, real or not.
 pub trait FrameSource: Send {
@@ -83,7 +75,7 @@ pub trait FrameSource: Send {
     /// Frame size, pixels.
     fn size(&self) -> (u32, u32);
     /// Captures one frame.
-    fn capture(&mut self, request: &CaptureRequest) -> Result<Captured<'_>, SourceError>;
+    fn capture(&mut self, request: &CaptureRequest) -> Result<GreyView<'_>, SourceError>;
     /// The blobs of the frame `request` asks for, without a frame: only the
     /// ray-level virtual studio (`sim-rays:`) knows them; every other source
     /// returns `None` and is captured and detected.

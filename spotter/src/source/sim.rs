@@ -10,7 +10,7 @@ use mimikry_sim::render::{
 };
 use mimikry_sim::{Motion, MotionOptions};
 
-use super::{CaptureRequest, Captured, FrameSource, SourceError};
+use super::{CaptureRequest, FrameSource, GreyView, SourceError};
 use crate::leds::Lighting;
 
 /// Settings of the `sim:` source.
@@ -155,7 +155,7 @@ impl FrameSource for SimSource {
         )
     }
 
-    fn capture(&mut self, request: &CaptureRequest) -> Result<Captured<'_>, SourceError> {
+    fn capture(&mut self, request: &CaptureRequest) -> Result<GreyView<'_>, SourceError> {
         let sim_err = |e: mimikry_geometry::GeometryError| SourceError::Sim {
             reason: e.to_string(),
         };
@@ -205,11 +205,7 @@ impl FrameSource for SimSource {
         let image = image.ok_or_else(|| SourceError::Sim {
             reason: "no frame rendered".into(),
         })?;
-        Ok(Captured {
-            width: image.width,
-            height: image.height,
-            data: &image.data,
-        })
+        Ok(image.view())
     }
 
     fn detections(

@@ -7,7 +7,7 @@
 //! frame rate and exposure come from the configuration; the driver may
 //! round them, and the spotter logs what it got.
 
-use super::{CaptureRequest, Captured, FrameSource, SourceError};
+use super::{CaptureRequest, FrameSource, GreyView, SourceError};
 
 /// Pixel formats the spotter can take the grey image from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -259,7 +259,7 @@ impl FrameSource for V4l2Source {
         (self.width, self.height)
     }
 
-    fn capture(&mut self, _request: &CaptureRequest) -> Result<Captured<'_>, SourceError> {
+    fn capture(&mut self, _request: &CaptureRequest) -> Result<GreyView<'_>, SourceError> {
         use v4l::io::traits::CaptureStream;
         let (buf, _meta) = self.stream.next().map_err(|e| SourceError::Device {
             device: self.device_path.clone(),
@@ -277,7 +277,7 @@ impl FrameSource for V4l2Source {
             device: self.device_path.clone(),
             reason: e.to_string(),
         })?;
-        Ok(Captured {
+        Ok(GreyView {
             width: self.width,
             height: self.height,
             data: &self.frame,
