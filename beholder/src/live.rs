@@ -363,23 +363,20 @@ impl CoreShell {
                 Effect::StartRecording {
                     command_id,
                     metadata,
-                    hellos,
-                } => match Recorder::start(
-                    &self.recordings,
-                    unix_ns(),
-                    command_id,
-                    metadata,
-                    &hellos,
-                ) {
-                    Ok(r) => {
-                        self.core.recording_started(&r.path().display().to_string());
-                        self.recorder = Some(r);
+                    known,
+                } => {
+                    match Recorder::start(&self.recordings, unix_ns(), command_id, metadata, &known)
+                    {
+                        Ok(r) => {
+                            self.core.recording_started(&r.path().display().to_string());
+                            self.recorder = Some(r);
+                        }
+                        Err(text) => {
+                            tracing::error!(%text, "cannot record");
+                            self.core.recording_failed(text);
+                        }
                     }
-                    Err(text) => {
-                        tracing::error!(%text, "cannot record");
-                        self.core.recording_failed(text);
-                    }
-                },
+                }
                 Effect::StopRecording => self.finish_recording(),
                 Effect::Stream { output, time_s } => {
                     if let Some(v) = &mut self.vmc {

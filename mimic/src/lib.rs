@@ -103,6 +103,46 @@ pub struct Options {
 #[derive(Debug, Clone, Resource)]
 pub struct Settings(pub MimicConfig);
 
+/// The camera previews the user asked for: the images window sets them,
+/// the link asks for them again after a reconnect.
+#[derive(Debug, Clone, Copy, PartialEq, Resource)]
+pub struct PreviewRequest {
+    /// Off, grey or binarised.
+    pub mode: mimikry_protocol::ImageMode,
+    /// JPEG quality, 1..=100.
+    pub jpeg_quality: u8,
+    /// Most previews a second, Hz.
+    pub max_rate_hz: f32,
+    /// Each side divided by this.
+    pub downscale: u8,
+    /// The spotter asked (0: every spotter).
+    pub spotter_id: u16,
+}
+
+impl PreviewRequest {
+    /// The configured previews, for every spotter.
+    pub fn configured(config: &MimicConfig) -> PreviewRequest {
+        let i = &config.images;
+        PreviewRequest {
+            mode: i.mode.into(),
+            jpeg_quality: i.jpeg_quality,
+            max_rate_hz: i.max_rate_hz,
+            downscale: i.downscale,
+            spotter_id: 0,
+        }
+    }
+
+    /// The ImageStream command that asks for them.
+    pub fn command(&self) -> mimikry_protocol::CommandAction {
+        mimikry_protocol::CommandAction::ImageStream {
+            mode: self.mode,
+            jpeg_quality: self.jpeg_quality,
+            max_rate_hz: self.max_rate_hz,
+            downscale: self.downscale,
+        }
+    }
+}
+
 /// The state shared by every feature: the view of the system, the command
 /// log, the states and the command message. Needs no rendering, so tests
 /// run it on `MinimalPlugins`.
@@ -120,6 +160,7 @@ impl Plugin for CorePlugin {
             app.add_plugins(bevy::state::app::StatesPlugin);
         }
         app.insert_resource(Settings(self.config.clone()))
+            .insert_resource(PreviewRequest::configured(&self.config))
             .insert_resource(SystemView {
                 keep_s: self.config.view.plot_seconds,
                 ..SystemView::default()

@@ -283,6 +283,8 @@ pub fn receive(
     mut log: ResMut<CommandLog>,
 ) {
     let Some(link) = link else { return };
+    view.link_dropped = link.dropped.load(Ordering::Relaxed);
+    view.link_bad = link.bad.load(Ordering::Relaxed);
     let Ok(ch) = link.channels.lock() else { return };
     let now = time.elapsed_secs_f64();
     // Bounded per frame so a flood cannot stall drawing.
@@ -344,7 +346,7 @@ pub struct BeforeDisconnect {
 /// without anyone pressing a button.
 pub fn resend_settings(
     layers: Res<DebugLayers>,
-    panel: Option<Res<crate::panel::PanelState>>,
+    preview: Res<crate::PreviewRequest>,
     view: Res<SystemView>,
     mut before: ResMut<BeforeDisconnect>,
     mut send: MessageWriter<SendCommand>,
@@ -361,12 +363,10 @@ pub fn resend_settings(
         });
     }
     *before = BeforeDisconnect::default();
-    if let Some(p) = panel
-        && p.image_mode != mimikry_protocol::ImageMode::Off
-    {
+    if preview.mode != mimikry_protocol::ImageMode::Off {
         send.write(SendCommand {
-            spotter_id: p.target,
-            action: p.image_command(),
+            spotter_id: preview.spotter_id,
+            action: preview.command(),
         });
     }
 }

@@ -444,3 +444,84 @@ fn a_replay_loads_plays_and_steps() {
         Outcome::Failed(_)
     ));
 }
+
+#[test]
+fn a_live_recording_shows_the_cameras_it_recorded() {
+    use mimikry_protocol::{CameraPose, Hello, Trigger, encode};
+    use mimikry_recording::{Content, FileHeader, Writer};
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("live.mrec");
+    // As the beholder writes it: no rig in the metadata, the spotters'
+    // Hello and CameraPose first.
+    let header = FileHeader {
+        content: Content::Rays,
+        metadata: "producer = \"beholder\"\n".into(),
+    };
+    let mut w = Writer::create(&rec, &header).unwrap();
+    let mut append = |spotter_id: u16, frame: u64, message: Message| {
+        let env = Envelope {
+            spotter_id,
+            frame,
+            sender_epoch: 1,
+            sent_unix_ns: 0,
+            message,
+        };
+        w.append(frame * 16_000_000, &encode(&env).unwrap())
+            .unwrap();
+    };
+    append(
+        4,
+        0,
+        Message::Hello(Hello {
+            name: "north".into(),
+            width_px: 1640,
+            height_px: 1232,
+            software_version: "0".into(),
+            calibrated: true,
+        }),
+    );
+    append(
+        4,
+        0,
+        Message::CameraPose(CameraPose {
+            name: "north".into(),
+            width_px: 1640,
+            height_px: 1232,
+            focal_px: [1200.0, 1200.0],
+            principal_point_px: [820.0, 616.0],
+            world_from_camera_rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            centre_m: [0.0, 3.0, 2.2],
+            reprojection_rms_px: 0.3,
+        }),
+    );
+    for frame in 1..=5 {
+        append(
+            0,
+            frame,
+            Message::Trigger(Trigger {
+                trigger_unix_ns: frame * 16_000_000,
+            }),
+        );
+    }
+    w.sync().unwrap();
+    drop(w);
+
+    let mut app = App::new();
+    app.add_plugins(MinimalPlugins)
+        .add_plugins(CorePlugin {
+            config: MimicConfig::default(),
+            mode: AppMode::Replay,
+        })
+        .add_plugins(crate::replay::ReplayPlugin { path: rec });
+    for _ in 0..200 {
+        app.update();
+        if app.world().resource::<crate::replay::ReplayTake>().loaded {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let view = app.world().resource::<crate::view::SystemView>();
+    let camera = view.cameras.get(&4).expect("the recorded camera");
+    assert_eq!(camera.name, "north");
+    assert!((camera.centre_m - Vec3::new(0.0, 3.0, 2.2)).length() < 1e-6);
+}

@@ -199,6 +199,10 @@ pub struct SystemView {
     pub keep_s: f64,
     /// Previews that did not decode.
     pub bad_previews: u64,
+    /// Messages the network thread dropped because drawing fell behind.
+    pub link_dropped: u64,
+    /// Messages the network thread could not decode.
+    pub link_bad: u64,
     /// The beholder's start-up epoch (changes when it restarts).
     pub beholder_epoch: Option<u64>,
 }
@@ -215,6 +219,8 @@ impl Default for SystemView {
             last_message_s: None,
             keep_s: 10.0,
             bad_previews: 0,
+            link_dropped: 0,
+            link_bad: 0,
             beholder_epoch: None,
         }
     }

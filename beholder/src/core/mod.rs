@@ -42,15 +42,16 @@ pub enum Effect {
         bytes: Vec<u8>,
     },
     /// Open a ray recording: the shell picks the file, writes the header
-    /// with `metadata` and then every `hellos` message, and answers with
+    /// with `metadata` and then every `known` message, and answers with
     /// [`Core::recording_started`] or [`Core::recording_failed`].
     StartRecording {
         /// The command that asked for it.
         command_id: u32,
         /// The header's metadata (TOML text).
         metadata: String,
-        /// The known spotters' Hello messages, as received.
-        hellos: Vec<Vec<u8>>,
+        /// Each known spotter's Hello and last CameraPose, as received: a
+        /// replay knows the spotters and draws their cameras.
+        known: Vec<Vec<u8>>,
     },
     /// Close the recording (sync it to disk; report a failure with
     /// [`Core::notice`]).
@@ -253,6 +254,11 @@ impl Core {
                     let registered = st.calibrated && s.online;
                     self.assembler.register(id, registered);
                 }
+                if self.notice == Some(Notice::WaitingForCalibration)
+                    && self.assembler.all_calibrated()
+                {
+                    self.notice = None;
+                }
                 out.push(Effect::PassOn(raw.clone()));
             }
             Message::Image(_) => out.push(Effect::PassOn(raw.clone())),
@@ -266,7 +272,10 @@ impl Core {
             }
             _ => {}
         }
-        if matches!(env.message, Message::Rays(_) | Message::Hello(_)) {
+        if matches!(
+            env.message,
+            Message::Rays(_) | Message::Hello(_) | Message::CameraPose(_)
+        ) {
             self.record(now_unix_ns, raw, out);
         }
     }
@@ -332,12 +341,16 @@ impl Core {
             self.cfg.timing.trigger_rate_hz,
             names.join("\n")
         );
-        let hellos = self.spotters.iter().map(|(_, s)| s.hello.clone()).collect();
+        let known = self
+            .spotters
+            .iter()
+            .flat_map(|(_, s)| std::iter::once(s.hello.clone()).chain(s.camera_pose.clone()))
+            .collect();
         self.recording_since = Some(at);
         out.push(Effect::StartRecording {
             command_id,
             metadata,
-            hellos,
+            known,
         });
     }
 

@@ -339,6 +339,7 @@ fn a_recording_holds_hellos_triggers_and_rays_until_stopped() {
     let mut c = core();
     feed(&mut c, hello(1, true), b"h1", Duration::ZERO);
     feed(&mut c, hello(2, true), b"h2", Duration::ZERO);
+    feed(&mut c, camera_pose(1), b"pose1", Duration::ZERO);
     let start = CommandAction::StartRecording {
         what: RecordingKind::Rays,
     };
@@ -347,14 +348,18 @@ fn a_recording_holds_hellos_triggers_and_rays_until_stopped() {
         Effect::StartRecording {
             command_id,
             metadata,
-            hellos,
+            known,
         },
     ] = out.as_slice()
     else {
         panic!("{out:?}");
     };
     assert_eq!(*command_id, 9);
-    assert_eq!(hellos, &vec![b"h1".to_vec(), b"h2".to_vec()]);
+    // Spotter 1's camera pose after its Hello: a replay draws the camera.
+    assert_eq!(
+        known,
+        &vec![b"h1".to_vec(), b"pose1".to_vec(), b"h2".to_vec()]
+    );
     assert!(
         metadata.contains("1 = \"cam1\"") && metadata.contains("fps = 60"),
         "{metadata}"
@@ -375,9 +380,15 @@ fn a_recording_holds_hellos_triggers_and_rays_until_stopped() {
     out.extend(feed(&mut c, rays(1, 1, 1), b"rays", 4 * MS));
     out.extend(feed(&mut c, spotter_status(1, true), b"status", 4 * MS));
     out.extend(feed(&mut c, hello(3, true), b"h3", 4 * MS));
+    out.extend(feed(&mut c, camera_pose(3), b"pose3", 4 * MS));
     assert_eq!(
         records(&out),
-        vec![b"trigger".to_vec(), b"rays".to_vec(), b"h3".to_vec()]
+        vec![
+            b"trigger".to_vec(),
+            b"rays".to_vec(),
+            b"h3".to_vec(),
+            b"pose3".to_vec()
+        ]
     );
     let out = command(
         &mut c,
@@ -456,6 +467,19 @@ fn camera_poses_go_out_when_asked_for_and_at_once() {
         vec![Effect::PassOn(b"pose2".to_vec())]
     );
     assert!(command(&mut c, 2, debug(false), 4 * MS).is_empty());
+}
+
+#[test]
+fn tracking_waits_for_every_pose_and_says_so_until_they_are_there() {
+    let mut c = core();
+    command(&mut c, 1, CommandAction::MatchModel, Duration::ZERO);
+    feed(&mut c, hello(1, true), b"h1", MS);
+    feed(&mut c, hello(2, false), b"h2", MS);
+    assert_eq!(c.notice(), Some(&Notice::WaitingForCalibration));
+    feed(&mut c, spotter_status(1, true), b"s1", 2 * MS);
+    assert_eq!(c.notice(), Some(&Notice::WaitingForCalibration));
+    feed(&mut c, spotter_status(2, true), b"s2", 3 * MS);
+    assert_eq!(c.notice(), None);
 }
 
 #[test]

@@ -12,14 +12,15 @@ pub(super) struct Recorder {
 
 impl Recorder {
     /// Creates `rays-UNIX_SECONDS.mrec` in `dir` with `metadata` and the
-    /// spotters' Hello messages first (so a replay knows them); the error
-    /// is the text for the Status.
+    /// `known` messages first (the spotters' Hello and CameraPose, so a
+    /// replay knows them and their cameras); the error is the text for the
+    /// Status.
     pub(super) fn start(
         dir: &Path,
         unix_ns: u64,
         command_id: u32,
         metadata: String,
-        hellos: &[Vec<u8>],
+        known: &[Vec<u8>],
     ) -> Result<Recorder, String> {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
@@ -30,9 +31,9 @@ impl Recorder {
         };
         let mut writer =
             Writer::create(&path, &header).map_err(|e| format!("cannot record: {e}"))?;
-        for hello in hellos {
+        for message in known {
             writer
-                .append(unix_ns, hello)
+                .append(unix_ns, message)
                 .map_err(|e| format!("cannot record: {e}"))?;
         }
         tracing::info!(path = %path.display(), "recording rays");

@@ -11,7 +11,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use mimikry_protocol::{DebugPoint, DebugRay, DecodeLimits, JOINT_NAMES, Message, TrackingState};
+use mimikry_protocol::{
+    CameraPose, DebugPoint, DebugRay, DecodeLimits, JOINT_NAMES, Message, TrackingState,
+};
 use mimikry_reconstruction::assembly::{AssembledFrame, Assembler};
 use mimikry_reconstruction::{FrameOutput, Method, Processor, ProcessorConfig};
 use mimikry_recording::{ReadOptions, Reader, RecordingError, Truncation};
@@ -70,6 +72,7 @@ pub struct RecordingFrames {
     limits: DecodeLimits,
     bad_messages: u64,
     done: bool,
+    camera_poses: BTreeMap<u16, CameraPose>,
 }
 
 impl RecordingFrames {
@@ -83,6 +86,7 @@ impl RecordingFrames {
             limits: DecodeLimits::default(),
             bad_messages: 0,
             done: false,
+            camera_poses: BTreeMap::new(),
         })
     }
 
@@ -94,6 +98,12 @@ impl RecordingFrames {
     /// Where the recording is cut off, once the end is reached.
     pub fn truncation(&self) -> Option<Truncation> {
         self.reader.truncation()
+    }
+
+    /// The last CameraPose of each spotter read so far (a live beholder
+    /// records them; simulator recordings carry their rig instead).
+    pub fn camera_poses(&self) -> &BTreeMap<u16, CameraPose> {
+        &self.camera_poses
     }
 
     /// Messages that did not decode.
@@ -125,6 +135,9 @@ impl RecordingFrames {
             let now = Duration::from_nanos(record.received_unix_ns);
             match env.message {
                 Message::Hello(h) => self.assembler.register(env.spotter_id, h.calibrated),
+                Message::CameraPose(p) => {
+                    self.camera_poses.insert(env.spotter_id, p);
+                }
                 Message::Trigger(t) => {
                     // A new trigger closes the frames before it.
                     self.ready
@@ -433,5 +446,89 @@ pub fn debug_message(
         } else {
             Vec::new()
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use mimikry_protocol::{CameraPose, Envelope, Hello, Message, Ray, Rays, Trigger, encode};
+    use mimikry_recording::{Content, FileHeader, ReadOptions, Writer};
+
+    use super::RecordingFrames;
+
+    fn record(w: &mut Writer, spotter_id: u16, frame: u64, message: Message) {
+        let env = Envelope {
+            spotter_id,
+            frame,
+            sender_epoch: 1,
+            sent_unix_ns: 0,
+            message,
+        };
+        w.append(frame * 1_000_000, &encode(&env).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn a_live_recording_gives_its_frames_and_its_cameras() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("live.mrec");
+        let header = FileHeader {
+            content: Content::Rays,
+            metadata: String::new(),
+        };
+        let mut w = Writer::create(&path, &header).unwrap();
+        let hello = Hello {
+            name: "cam7".into(),
+            width_px: 640,
+            height_px: 480,
+            software_version: "0".into(),
+            calibrated: true,
+        };
+        record(&mut w, 7, 0, Message::Hello(hello));
+        let pose = CameraPose {
+            name: "cam7".into(),
+            width_px: 640,
+            height_px: 480,
+            focal_px: [500.0, 500.0],
+            principal_point_px: [320.0, 240.0],
+            world_from_camera_rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            centre_m: [1.0, 2.0, 2.5],
+            reprojection_rms_px: 0.2,
+        };
+        record(&mut w, 7, 0, Message::CameraPose(pose.clone()));
+        for frame in 1..=3 {
+            record(
+                &mut w,
+                0,
+                frame,
+                Message::Trigger(Trigger {
+                    trigger_unix_ns: frame * 1_000_000,
+                }),
+            );
+            let ray = Ray {
+                origin_m: [1.0, 2.0, 2.5],
+                direction: [0.0, 0.0, -1.0],
+                distorted_px: [320.0, 240.0],
+                area_px: 9,
+                mean_intensity: 200.0,
+            };
+            let rays = Rays {
+                captured_unix_ns: 0,
+                rays: vec![ray],
+            };
+            record(&mut w, 7, frame, Message::Rays(rays));
+        }
+        w.sync().unwrap();
+        let mut frames = RecordingFrames::open(&path, ReadOptions::default()).unwrap();
+        let mut numbers = Vec::new();
+        while let Some(f) = frames.next_frame().unwrap() {
+            assert_eq!(f.frame.rays.len(), 1);
+            numbers.push((f.frame.frame, f.trigger_unix_ns));
+        }
+        assert_eq!(
+            numbers,
+            vec![(1, 1_000_000), (2, 2_000_000), (3, 3_000_000)]
+        );
+        assert_eq!(frames.camera_poses().get(&7), Some(&pose));
+        assert_eq!(frames.bad_messages(), 0);
     }
 }

@@ -6,6 +6,7 @@ use bevy_egui::{EguiContexts, egui};
 use mimikry_protocol::ImageMode;
 
 use super::{PanelState, send};
+use crate::PreviewRequest;
 use crate::commands::SendCommand;
 use crate::view::{Preview, SystemView};
 
@@ -14,6 +15,7 @@ use crate::view::{Preview, SystemView};
 pub(super) struct Images<'w> {
     view: Res<'w, SystemView>,
     state: ResMut<'w, PanelState>,
+    preview: ResMut<'w, PreviewRequest>,
     send: MessageWriter<'w, SendCommand>,
 }
 
@@ -34,19 +36,18 @@ pub(super) fn images_window(mut contexts: EguiContexts, mut u: Images) -> Result
                     (ImageMode::Grey, "grey"),
                     (ImageMode::Binarised, "binarised"),
                 ] {
-                    changed |= ui
-                        .selectable_value(&mut u.state.image_mode, m, name)
-                        .changed();
+                    changed |= ui.selectable_value(&mut u.preview.mode, m, name).changed();
                 }
             });
             changed |= ui
-                .add(egui::Slider::new(&mut u.state.jpeg_quality, 1..=100).text("quality"))
+                .add(egui::Slider::new(&mut u.preview.jpeg_quality, 1..=100).text("quality"))
                 .drag_stopped();
             changed |= ui
-                .add(egui::Slider::new(&mut u.state.downscale, 1..=8).text("downscale"))
+                .add(egui::Slider::new(&mut u.preview.downscale, 1..=8).text("downscale"))
                 .drag_stopped();
             if changed {
-                let action = u.state.image_command();
+                u.preview.spotter_id = u.state.target;
+                let action = u.preview.command();
                 send(&mut u.send, u.state.target, action);
             }
             let ids: Vec<u16> = u.view.spotters.keys().copied().collect();
@@ -135,7 +136,7 @@ fn overlay_blobs(ui: &egui::Ui, rect: &egui::Rect, u: &Images, id: u16) {
         .view
         .cameras
         .get(&id)
-        .map_or(p.width_px as f32 * f32::from(u.state.downscale), |c| {
+        .map_or(p.width_px as f32 * f32::from(u.preview.downscale), |c| {
             c.size_px[0] as f32
         });
     let scale = rect.width() / full_w.max(1.0);

@@ -21,11 +21,10 @@ use std::collections::BTreeMap;
 
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
-use mimikry_protocol::{CommandAction, ImageMode};
+use mimikry_protocol::CommandAction;
 
 use crate::commands::{CommandLog, Outcome, SendCommand};
 use crate::layers::DebugLayers;
-use crate::link::Link;
 use crate::replay::ReplayTake;
 use crate::rigs::ShownRigs;
 use crate::scene::ResetView;
@@ -33,20 +32,12 @@ use crate::view::SystemView;
 use crate::{AppMode, Connection, Settings};
 
 /// What the panels remember between frames.
-#[derive(Resource)]
+#[derive(Resource, Default)]
 pub struct PanelState {
     /// Threshold to send, 0..255.
     pub threshold: u8,
     /// Spotter the per-spotter commands go to (0 = all).
     pub target: u16,
-    /// Preview mode to ask for.
-    pub image_mode: ImageMode,
-    /// JPEG quality to ask for.
-    pub jpeg_quality: u8,
-    /// Preview rate to ask for, Hz.
-    pub image_rate_hz: f32,
-    /// Preview downscale to ask for.
-    pub downscale: u8,
     /// The camera image shown large.
     pub enlarged: Option<u16>,
     /// The shutdown confirmation is open.
@@ -58,36 +49,8 @@ impl std::fmt::Debug for PanelState {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("PanelState")
             .field("target", &self.target)
-            .field("image_mode", &self.image_mode)
             .field("enlarged", &self.enlarged)
             .finish_non_exhaustive()
-    }
-}
-
-impl PanelState {
-    /// The ImageStream command for the current settings.
-    pub fn image_command(&self) -> CommandAction {
-        CommandAction::ImageStream {
-            mode: self.image_mode,
-            jpeg_quality: self.jpeg_quality,
-            max_rate_hz: self.image_rate_hz,
-            downscale: self.downscale,
-        }
-    }
-
-    fn new(settings: &Settings) -> PanelState {
-        let i = &settings.0.images;
-        PanelState {
-            threshold: 160,
-            target: 0,
-            image_mode: i.mode.into(),
-            jpeg_quality: i.jpeg_quality,
-            image_rate_hz: i.max_rate_hz,
-            downscale: i.downscale,
-            enlarged: None,
-            confirm_shutdown: false,
-            textures: BTreeMap::new(),
-        }
     }
 }
 
@@ -97,12 +60,11 @@ pub struct PanelPlugin;
 
 impl Plugin for PanelPlugin {
     fn build(&self, app: &mut App) {
-        let settings = app
-            .world()
-            .get_resource::<Settings>()
-            .cloned()
-            .unwrap_or(Settings(crate::config::MimicConfig::default()));
-        app.insert_resource(PanelState::new(&settings)).add_systems(
+        app.insert_resource(PanelState {
+            threshold: 160,
+            ..PanelState::default()
+        })
+        .add_systems(
             EguiPrimaryContextPass,
             (
                 main_window,
@@ -129,7 +91,6 @@ struct Main<'w> {
     state: ResMut<'w, PanelState>,
     send: MessageWriter<'w, SendCommand>,
     reset: MessageWriter<'w, ResetView>,
-    link: Option<Res<'w, Link>>,
     take: Option<Res<'w, ReplayTake>>,
 }
 

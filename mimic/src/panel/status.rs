@@ -1,8 +1,6 @@
 //! The main window's first section: connection, tracking state and the
 //! instruction for the actor.
 
-use std::sync::atomic::Ordering;
-
 use bevy_egui::egui;
 use mimikry_protocol::{CounterName, TrackingState};
 
@@ -22,12 +20,9 @@ pub(super) fn status_section(ui: &mut egui::Ui, u: &Main) {
                 ui.colored_label(colour, text);
             });
             ui.small(&u.settings.0.network.control);
-            if let Some(link) = &u.link {
-                let dropped = link.dropped.load(Ordering::Relaxed);
-                let bad = link.bad.load(Ordering::Relaxed);
-                if dropped + bad > 0 {
-                    ui.small(format!("{dropped} messages dropped, {bad} bad"));
-                }
+            let (dropped, bad) = (u.view.link_dropped, u.view.link_bad);
+            if dropped + bad > 0 {
+                ui.small(format!("{dropped} messages dropped, {bad} bad"));
             }
         }
         AppMode::Replay => {

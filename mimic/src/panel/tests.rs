@@ -100,24 +100,28 @@ fn the_instruction_follows_the_tracking_state_and_the_pose() {
 }
 
 #[test]
-fn the_plugin_starts_from_the_configured_preview_settings() {
+fn the_previews_start_from_the_configured_settings() {
     let mut config = crate::config::MimicConfig::default();
     config.images.jpeg_quality = 55;
     config.images.downscale = 2;
     let mut app = App::new();
     app.add_plugins(MinimalPlugins)
-        .insert_resource(crate::Settings(config))
+        .add_plugins(crate::CorePlugin {
+            config,
+            mode: crate::AppMode::Live,
+        })
         .add_plugins(PanelPlugin);
     app.update();
-    let state = app.world().resource::<PanelState>();
     let CommandAction::ImageStream {
         jpeg_quality,
         downscale,
         ..
-    } = state.image_command()
+    } = app.world().resource::<crate::PreviewRequest>().command()
     else {
         panic!("not an image command");
     };
     assert_eq!((jpeg_quality, downscale), (55, 2));
+    let state = app.world().resource::<PanelState>();
     assert_eq!(state.target, 0, "commands go to every spotter at first");
+    assert_eq!(state.threshold, 160);
 }

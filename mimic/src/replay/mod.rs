@@ -39,7 +39,12 @@ pub struct ReplayFrame {
 
 enum Loaded {
     Frames(Vec<ReplayFrame>),
-    Done { note: Option<String> },
+    /// The cameras of the CameraPose records read so far (a live
+    /// beholder's recording).
+    Cameras(std::collections::BTreeMap<u16, Frustum>),
+    Done {
+        note: Option<String>,
+    },
     Failed(String),
 }
 
@@ -202,8 +207,21 @@ fn load(path: &Path, processing: mimikry_reconstruction::ProcessorConfig, tx: &S
     processor.start_matching();
     let mut batch = Vec::new();
     let mut first = None;
+    let mut cameras_sent = 0;
     loop {
-        match frames.next_frame() {
+        let next = frames.next_frame();
+        let poses = frames.camera_poses();
+        if poses.len() != cameras_sent {
+            cameras_sent = poses.len();
+            let cameras = poses
+                .iter()
+                .map(|(id, p)| (*id, Frustum::from_pose(p)))
+                .collect();
+            if tx.send(Loaded::Cameras(cameras)).is_err() {
+                return;
+            }
+        }
+        match next {
             Ok(Some(rf)) => {
                 let out = processor.process(rf.frame.frame, &rf.frame.rays);
                 let t0 = *first.get_or_insert(rf.trigger_unix_ns);
@@ -272,7 +290,7 @@ fn rig_cameras(path: &Path) -> Option<std::collections::BTreeMap<u16, Frustum>> 
     )
 }
 
-fn collect_loaded(mut take: ResMut<ReplayTake>) {
+fn collect_loaded(mut take: ResMut<ReplayTake>, mut view: ResMut<SystemView>) {
     if take.loaded {
         return;
     }
@@ -294,6 +312,8 @@ fn collect_loaded(mut take: ResMut<ReplayTake>) {
     for l in got {
         match l {
             Loaded::Frames(f) => take.frames.extend(f),
+            // Measured poses win over a simulator's rig.
+            Loaded::Cameras(c) => view.cameras.extend(c),
             Loaded::Done { note } => {
                 take.loaded = true;
                 take.note = note;
