@@ -1,7 +1,8 @@
 //! Latency on loopback: ray-level simulated spotters (no rendering), every
 //! process the real binary. A subscriber measures trigger -> joints
 //! received from the trigger time each Joints message carries. Target p99
-//! <= 2 ms; the test prints the percentiles and fails above 5 ms; no frame
+//! <= 2 ms; the test prints the percentiles and fails above 5 ms at 120 Hz
+//! (6 spotters) and 7 ms at 240 Hz (16 spotters); no frame
 //! may be dropped and at most 0.5 % closed by the deadline. A run that
 //! misses one of these is measured once more, so a busy shared machine does
 //! not break CI while a real regression, failing twice, does. The 120 Hz run
@@ -180,13 +181,8 @@ fn six_spotters_at_120_hz() {
 fn sixteen_spotters_at_240_hz() {
     let _one = SERIAL.lock();
     let secs = seconds(20.0);
-    // Only the frames are judged here: 17 processes on two cores.
-    measure_judged(
-        "16 spotters at 240 Hz",
-        17270,
-        16,
-        240.0,
-        secs,
-        f64::INFINITY,
-    );
+    // 17 processes on two cores: p99 3.3 to 4.1 ms measured on the 2-core
+    // Xeon VM (2026-12-22, three runs), 3.73 ms in the README; the limit is
+    // about twice that, a margin for a shared machine.
+    measure_judged("16 spotters at 240 Hz", 17270, 16, 240.0, secs, 7.0);
 }
