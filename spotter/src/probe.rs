@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use mimikry_detection::{DetectConfig, Detector};
 
 use crate::leds::Lighting;
-use crate::source::{CaptureRequest, FrameSource};
+use crate::source::{CaptureRequest, FrameSource, GreyView};
 
 /// One format of a V4L2 device: its sizes, each with its frame rates.
 #[derive(Debug, Clone, PartialEq)]
@@ -255,25 +255,20 @@ pub fn sample(
     let until = Instant::now() + limit;
     let mut index = 0;
     let mut last_stamp = None;
+    let mut frame = Vec::new();
     while s.frames < frames && Instant::now() < until {
         index += 1;
         let request = CaptureRequest {
             frame: index,
             lighting: Lighting::Ir,
         };
-        // What the frame shows: (sum, pixels, max, blobs, detection s).
-        let measured = match source.capture(&request) {
+        // The frame is copied out (a memcpy, far cheaper than detection) so
+        // that its timestamp can be read before it is measured.
+        let size = match source.capture(&request) {
             Ok(f) => {
-                let t0 = Instant::now();
-                let n = detector.detect(&f, detect).map(|b| b.len()).unwrap_or(0);
-                let detect_s = t0.elapsed().as_secs_f64();
-                (
-                    f.data.iter().map(|&v| u64::from(v)).sum::<u64>(),
-                    f.data.len() as u64,
-                    f.data.iter().copied().max().unwrap_or(0),
-                    n,
-                    detect_s,
-                )
+                frame.clear();
+                frame.extend_from_slice(f.data);
+                (f.width, f.height)
             }
             Err(e) => {
                 s.errors += 1;
@@ -285,13 +280,29 @@ pub fn sample(
             }
         };
         // A free-running camera gives its last frame again until a new one
-        // comes: not a frame of the sample.
+        // comes: not a frame of the sample, and not detected again.
         let stamp = source_stamp(source);
         if stamp.is_some() && stamp == last_stamp {
             std::thread::sleep(Duration::from_millis(2));
             continue;
         }
         last_stamp = stamp;
+        let f = GreyView {
+            width: size.0,
+            height: size.1,
+            data: &frame,
+        };
+        let t0 = Instant::now();
+        let n = detector.detect(&f, detect).map(|b| b.len()).unwrap_or(0);
+        let detect_s_frame = t0.elapsed().as_secs_f64();
+        // What the frame shows: (sum, pixels, max, blobs, detection s).
+        let measured = (
+            f.data.iter().map(|&v| u64::from(v)).sum::<u64>(),
+            f.data.len() as u64,
+            f.data.iter().copied().max().unwrap_or(0),
+            n,
+            detect_s_frame,
+        );
         let at = started.elapsed();
         if s.first_frame.is_none() {
             s.first_frame = Some(at);

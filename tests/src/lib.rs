@@ -79,6 +79,22 @@ where
         })
 }
 
+/// Runs `command` to its end and returns its output; panics with the
+/// command line, its exit status and its stderr when it fails or cannot run.
+pub fn run_ok(command: &mut std::process::Command) -> std::process::Output {
+    let line = format!("{command:?}");
+    let out = command
+        .output()
+        .unwrap_or_else(|e| panic!("{line}: cannot run: {e}"));
+    assert!(
+        out.status.success(),
+        "{line}: {}: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// A child started in a process group of its own, the whole group killed
 /// and the child reaped when dropped: for `xvfb-run`, whose X server and
 /// program would outlive a kill of the script alone.

@@ -10,7 +10,7 @@ use std::process::Command;
 
 use mimikry_sim::rays::{RayOptions, write_ray_recording};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::{binary, run_checker};
+use mimikry_system_tests::{binary, run_checker, run_ok};
 
 /// Runs a checker and asserts it passed, printing its one-line summary.
 fn check(what: &str, script: &str, args: &[&std::path::Path], extra: &str) {
@@ -71,21 +71,16 @@ fn c3d_and_bvh_of_a_take_match_its_joints_in_independent_readers() {
         let joints = dir.path().join("joints.csv");
         let bvh = dir.path().join("take.bvh");
         let c3d = dir.path().join("take.c3d");
-        let out = Command::new(binary("beholder"))
-            .arg("replay")
-            .arg(&rec)
-            .arg("--joints")
-            .arg(&joints)
-            .arg("--bvh")
-            .arg(&bvh)
-            .arg("--c3d")
-            .arg(&c3d)
-            .output()
-            .expect("beholder runs");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        run_ok(
+            Command::new(binary("beholder"))
+                .arg("replay")
+                .arg(&rec)
+                .arg("--joints")
+                .arg(&joints)
+                .arg("--bvh")
+                .arg(&bvh)
+                .arg("--c3d")
+                .arg(&c3d),
         );
         let text = std::fs::read_to_string(&bvh).expect("a BVH file");
         assert!(text.starts_with("HIERARCHY\nROOT hip\n"), "{}", &text[..40]);

@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use mimikry_protocol::{CommandAction, CounterName, DaemonKind, Message, TrackingState};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::{Studio, binary, counter};
+use mimikry_system_tests::{Studio, binary, counter, run_ok};
 
 const CAMERAS: u16 = 4;
 const RATE_HZ: f64 = 10.0;
@@ -47,22 +47,17 @@ fn pi_cameras_through_rpicam_vid_are_tracked() {
         let name = format!("cam{i}");
         let cam = rig.camera(&name).unwrap();
         let frames = dir.join(format!("frames{i}"));
-        let out = Command::new(binary("mimikry-sim"))
-            .args([
-                "frames",
-                "--rig",
-                "builtin:ring4",
-                "--motion",
-                "builtin:tpose",
-            ])
-            .args(["--camera", &name, "--frames", "1", "--out"])
-            .arg(&frames)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        run_ok(
+            Command::new(binary("mimikry-sim"))
+                .args([
+                    "frames",
+                    "--rig",
+                    "builtin:ring4",
+                    "--motion",
+                    "builtin:tpose",
+                ])
+                .args(["--camera", &name, "--frames", "1", "--out"])
+                .arg(&frames),
         );
         mimikry_geometry::write_camera_info(
             &dir.join(format!("{name}.yaml")),

@@ -5,7 +5,7 @@
 use std::process::Command;
 
 use mimikry_sim::joints_csv::read_joints_csv;
-use mimikry_system_tests::binary;
+use mimikry_system_tests::{binary, run_ok};
 
 #[test]
 fn simulated_take_to_joints() {
@@ -13,36 +13,26 @@ fn simulated_take_to_joints() {
     let rec = dir.path().join("cmu.mrec");
     let truth = dir.path().join("truth.csv");
     let joints = dir.path().join("joints.csv");
-    let out = Command::new(binary("mimikry-sim"))
-        .args([
-            "rays",
-            "--rig",
-            "builtin:ring6",
-            "--motion",
-            "/usr/share/assimp/models/BVH/01_01.bvh",
-        ])
-        .args(["--place", "-0.295,0.4235,0", "--noise-px", "0.2", "--out"])
-        .arg(&rec)
-        .arg("--truth")
-        .arg(&truth)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        Command::new(binary("mimikry-sim"))
+            .args([
+                "rays",
+                "--rig",
+                "builtin:ring6",
+                "--motion",
+                "/usr/share/assimp/models/BVH/01_01.bvh",
+            ])
+            .args(["--place", "-0.295,0.4235,0", "--noise-px", "0.2", "--out"])
+            .arg(&rec)
+            .arg("--truth")
+            .arg(&truth),
     );
-    let out = Command::new(binary("beholder"))
-        .arg("replay")
-        .arg(&rec)
-        .arg("--joints")
-        .arg(&joints)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        Command::new(binary("beholder"))
+            .arg("replay")
+            .arg(&rec)
+            .arg("--joints")
+            .arg(&joints),
     );
     let rows = read_joints_csv(&joints).unwrap();
     let truth = read_joints_csv(&truth).unwrap();

@@ -1,12 +1,15 @@
 //! Frame sources: one trait, five kinds, one module each (`rpicam:` in
 //! [`rpicam`], `v4l2:` in [`v4l2`], `sim:` and `sim-rays:` in [`sim`],
 //! `file:` in [`file`]). The rest of the spotter sees only [`FrameSource`].
+//! The free-running cameras' rules for answering a trigger (wait, repeat,
+//! stall, restart) are in [`freshness`].
 
 use mimikry_geometry::Intrinsics;
 
 use crate::leds::Lighting;
 
 pub mod file;
+pub mod freshness;
 pub mod rpicam;
 pub mod sim;
 pub mod v4l2;

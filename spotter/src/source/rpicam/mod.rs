@@ -36,6 +36,7 @@ use std::time::{Duration, Instant};
 
 use stream::{FrameMetadata, FrameReader, Yuv420Layout, detect_stride, frames_missing_between};
 
+use super::freshness::{self, Backoff, Freshness};
 use super::{CaptureRequest, FrameSource, FrameTime, GreyView, SourceError};
 
 /// The newest frame the reader thread has, and what it counted.
@@ -133,15 +134,14 @@ pub struct RpicamSource {
     run: Option<Run>,
     /// No frame since the tool last (re)started: the pause before the next
     /// start grows.
-    failures: u32,
-    next_start: Instant,
+    backoff: Backoff,
     frame: Vec<u8>,
     time: Option<FrameTime>,
     missed_before: u64,
     replaced_before: u64,
     restarts: u64,
     /// When the last new frame was taken (this run).
-    last_new_frame: Option<Instant>,
+    freshness: Freshness,
     /// Captures that got the last frame again.
     repeated: u64,
 }
@@ -253,14 +253,13 @@ impl RpicamSource {
             camera,
             settings: settings.clone(),
             run: None,
-            failures: 0,
-            next_start: Instant::now(),
+            backoff: Backoff::default(),
             frame: Vec::new(),
             time: None,
             missed_before: 0,
             replaced_before: 0,
             restarts: 0,
-            last_new_frame: None,
+            freshness: Freshness::default(),
             repeated: 0,
         };
         source.start()?;
@@ -334,7 +333,7 @@ impl RpicamSource {
             })
             .map_err(|e| self.err(format!("cannot start the log thread: {e}")))?;
         tracing::info!(command = %self.settings.command_line(self.camera), "camera started");
-        self.last_new_frame = None;
+        self.freshness.restarted();
         self.run = Some(Run {
             child,
             shared,
@@ -359,8 +358,8 @@ impl RpicamSource {
                 l.taken = l.seq;
                 std::mem::swap(&mut self.frame, &mut l.luma);
                 self.time = l.time.clone();
-                self.failures = 0;
-                self.last_new_frame = Some(Instant::now());
+                self.backoff.succeeded();
+                self.freshness.new_frame();
                 return Ok(());
             }
             if let Some(why) = &l.ended {
@@ -390,13 +389,7 @@ impl RpicamSource {
             }
             None => String::new(),
         };
-        let pause = if self.failures == 0 {
-            Duration::ZERO
-        } else {
-            Duration::from_secs_f64((0.25 * 2f64.powi(self.failures as i32 - 1)).min(5.0))
-        };
-        self.failures = self.failures.saturating_add(1);
-        self.next_start = Instant::now() + pause;
+        let pause = self.backoff.failed();
         let said = if tail.is_empty() {
             String::new()
         } else {
@@ -439,17 +432,15 @@ impl FrameSource for RpicamSource {
 
     fn capture(&mut self, _request: &CaptureRequest) -> Result<GreyView<'_>, SourceError> {
         if self.run.is_none() {
-            let now = Instant::now();
-            if now < self.next_start {
+            if let Some(left) = self.backoff.wait_left() {
                 return Err(self.err(format!(
                     "camera stopped; restarting in {:.2} s",
-                    (self.next_start - now).as_secs_f64()
+                    left.as_secs_f64()
                 )));
             }
             self.restarts += 1;
             if let Err(e) = self.start() {
-                self.failures = self.failures.saturating_add(1);
-                self.next_start = Instant::now() + Duration::from_secs(1);
+                self.backoff.failed();
                 return Err(e);
             }
         }
@@ -457,22 +448,14 @@ impl FrameSource for RpicamSource {
             r.shared.lock().seq == 0
                 && r.started.elapsed().as_secs_f64() < self.settings.start_timeout_s
         });
-        // A frame due any moment is worth a short wait; beyond that, the
-        // newest frame again (the trigger wants what the camera saw last,
-        // not one a frame period later), until none came for the stall
-        // timeout.
-        let short = Duration::from_secs_f64(0.25 / self.settings.framerate_hz.max(0.1));
-        let stall = self.settings.stall_timeout();
-        match self.wait_frame(short) {
+        let rate_hz = self.settings.framerate_hz;
+        match self.wait_frame(freshness::short_wait(rate_hz)) {
             Ok(()) => {}
             Err(None) if starting => return Err(self.err("camera starting".into())),
-            Err(None) if self.last_new_frame.is_some_and(|t| t.elapsed() < stall) => {
-                self.repeated += 1;
-            }
-            Err(None) => {
-                let why = format!("no frame for {} ms (the camera stalled)", stall.as_millis());
-                return Err(self.fail(why, false));
-            }
+            Err(None) => match self.freshness.no_new_frame(rate_hz) {
+                Ok(()) => self.repeated += 1,
+                Err(why) => return Err(self.fail(why, false)),
+            },
             Err(Some(why)) => return Err(self.fail(why, false)),
         }
         Ok(GreyView {

@@ -107,6 +107,6 @@ impl RpicamSettings {
     /// The longest wait for a frame once the camera runs: two frame periods
     /// and 100 ms.
     pub fn stall_timeout(&self) -> Duration {
-        Duration::from_secs_f64(2.0 / self.framerate_hz.max(0.1) + 0.1)
+        crate::source::freshness::stall_timeout(self.framerate_hz)
     }
 }

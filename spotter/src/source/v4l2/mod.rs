@@ -22,10 +22,11 @@
 pub mod luma;
 
 use std::collections::BTreeMap;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 pub use luma::{LumaError, PixelFormat, extract_luma};
 
+use super::freshness::{self, Backoff, Freshness};
 use super::{CameraCounters, CaptureRequest, FrameSource, FrameTime, GreyView, SourceError};
 
 /// Settings of the `v4l2:` source.
@@ -73,7 +74,7 @@ impl Default for V4l2Settings {
 impl V4l2Settings {
     /// The longest wait for a frame: two frame periods and 100 ms.
     pub fn stall_timeout(&self) -> Duration {
-        Duration::from_secs_f64(2.0 / f64::from(self.fps.max(1)) + 0.1)
+        freshness::stall_timeout(f64::from(self.fps.max(1)))
     }
 }
 
@@ -127,11 +128,10 @@ pub struct V4l2Source {
     format: PixelFormat,
     frame: Vec<u8>,
     time: Option<FrameTime>,
-    failures: u32,
-    next_open: Instant,
+    backoff: Backoff,
     counters: CameraCounters,
     /// When the last new frame was taken (since the device was opened).
-    last_new_frame: Option<Instant>,
+    freshness: Freshness,
 }
 
 impl std::fmt::Debug for V4l2Source {
@@ -278,10 +278,9 @@ impl V4l2Source {
             live: Some(live),
             frame: Vec::new(),
             time: None,
-            failures: 0,
-            next_open: Instant::now(),
+            backoff: Backoff::default(),
             counters: CameraCounters::default(),
-            last_new_frame: None,
+            freshness: Freshness::default(),
         })
     }
 
@@ -295,13 +294,7 @@ impl V4l2Source {
     /// Closes the device after `why`; the next capture opens it again.
     fn fail(&mut self, why: String) -> SourceError {
         self.live = None;
-        let pause = if self.failures == 0 {
-            Duration::ZERO
-        } else {
-            Duration::from_secs_f64((0.25 * 2f64.powi(self.failures as i32 - 1)).min(5.0))
-        };
-        self.failures = self.failures.saturating_add(1);
-        self.next_open = Instant::now() + pause;
+        let pause = self.backoff.failed();
         self.err(format!(
             "{why}; opening it again in {:.2} s",
             pause.as_secs_f64()
@@ -312,8 +305,8 @@ impl V4l2Source {
     /// last frame when none came, short of a stall).
     fn take_newest(&mut self) -> Result<(), String> {
         use v4l::io::traits::CaptureStream;
-        let stall = self.settings.stall_timeout();
-        let short_ms = (250 / self.settings.fps.max(1)).max(1) as i32;
+        let rate_hz = f64::from(self.settings.fps.max(1));
+        let short_ms = (freshness::short_wait(rate_hz).as_millis() as i32).max(1);
         let Some(live) = self.live.as_mut() else {
             return Err("not open".into());
         };
@@ -325,14 +318,9 @@ impl V4l2Source {
                 .poll(POLLIN, short_ms)
                 .map_err(|e| format!("cannot wait for a frame: {e}"))?;
             if ready == 0 {
-                if self.last_new_frame.is_some_and(|t| t.elapsed() < stall) {
-                    self.counters.repeated_frames += 1;
-                    return Ok(());
-                }
-                return Err(format!(
-                    "no frame for {} ms (the camera stalled)",
-                    stall.as_millis()
-                ));
+                self.freshness.no_new_frame(rate_hz)?;
+                self.counters.repeated_frames += 1;
+                return Ok(());
             }
         }
         let mut taken = 0;
@@ -342,7 +330,7 @@ impl V4l2Source {
                 .next()
                 .map_err(|e| format!("capture failed: {e}"))?;
             live.started = true;
-            self.last_new_frame = Some(Instant::now());
+            self.freshness.new_frame();
             taken += 1;
             let used = (meta.bytesused as usize).min(buf.len());
             let data = if used > 0 { &buf[..used] } else { buf };
@@ -402,18 +390,17 @@ impl FrameSource for V4l2Source {
 
     fn capture(&mut self, _request: &CaptureRequest) -> Result<GreyView<'_>, SourceError> {
         if self.live.is_none() {
-            let now = Instant::now();
-            if now < self.next_open {
+            if let Some(left) = self.backoff.wait_left() {
                 return Err(self.err(format!(
                     "camera closed; opening it again in {:.2} s",
-                    (self.next_open - now).as_secs_f64()
+                    left.as_secs_f64()
                 )));
             }
             self.counters.restarts += 1;
             match open_live(&self.device_path, &self.settings) {
                 Ok(live) if (live.width, live.height) == (self.width, self.height) => {
                     self.live = Some(live);
-                    self.last_new_frame = None;
+                    self.freshness.restarted();
                 }
                 Ok(live) => {
                     let why = format!(
@@ -430,7 +417,7 @@ impl FrameSource for V4l2Source {
         }
         match self.take_newest() {
             Ok(()) => {
-                self.failures = 0;
+                self.backoff.succeeded();
                 Ok(GreyView {
                     width: self.width,
                     height: self.height,
