@@ -75,6 +75,13 @@ pub struct TimingConfig {
     pub spotter_timeout_ms: f64,
     /// Status messages per second.
     pub status_rate_hz: f64,
+    /// Temporal alignment of free-running cameras' rays (those whose
+    /// spotters say when each frame was exposed): `"accurate"` (each ray
+    /// interpolated between two frames of its camera, the output instant
+    /// up to one camera frame and its readout behind the trigger),
+    /// `"low-latency"` (the freshest camera's instant, the others' rays
+    /// extrapolated to it) or `"off"`.
+    pub alignment: mimikry_reconstruction::alignment::AlignMode,
 }
 
 impl Default for TimingConfig {
@@ -89,6 +96,7 @@ impl Default for TimingConfig {
             deadline_margin_ms: 2.0,
             spotter_timeout_ms: 600.0,
             status_rate_hz: 1.0,
+            alignment: mimikry_reconstruction::alignment::AlignMode::Accurate,
         }
     }
 }

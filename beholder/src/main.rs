@@ -281,7 +281,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 &joints,
                 debug.as_deref(),
                 &cfg.processing,
-                read_options(skip_corrupt),
+                (read_options(skip_corrupt), cfg.timing.alignment),
                 mimikry_replay::Exports {
                     bvh: bvh.as_deref(),
                     c3d: c3d.as_deref(),

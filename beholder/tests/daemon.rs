@@ -176,6 +176,7 @@ fn live_spotters_tracking_and_garbage() {
                         sent_unix_ns: now_ns(),
                         message: Message::Rays(Rays {
                             captured_unix_ns,
+                            exposure: None,
                             rays: rays.iter().map(to_wire).collect(),
                         }),
                     };
@@ -207,6 +208,7 @@ fn live_spotters_tracking_and_garbage() {
                 sent_unix_ns: 1,
                 message: Message::Rays(Rays {
                     captured_unix_ns: 0,
+                    exposure: None,
                     rays: vec![],
                 }),
             })

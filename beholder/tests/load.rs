@@ -138,6 +138,7 @@ fn run(
                         sent_unix_ns: 0,
                         message: Message::Rays(Rays {
                             captured_unix_ns: 0,
+                            exposure: None,
                             rays: rays.iter().map(to_wire).collect(),
                         }),
                     },

@@ -14,6 +14,7 @@ fn protocol(c: &mut Criterion) {
         sent_unix_ns: 1,
         message: Message::Rays(Rays {
             captured_unix_ns: 1,
+            exposure: None,
             rays: (0..16)
                 .map(|i| Ray {
                     origin_m: [1.0, 2.0, 2.2],
@@ -32,6 +33,7 @@ fn protocol(c: &mut Criterion) {
         sent_unix_ns: 1,
         message: Message::Joints(Joints {
             trigger_unix_ns: 1,
+            instant_unix_ns: 1,
             state: TrackingState::Tracking,
             joints: [JointSample {
                 position_m: [0.1, 0.2, 1.3],

@@ -148,7 +148,8 @@ impl Score {
 pub struct Second {
     /// Joints messages received.
     pub frames: u64,
-    /// Trigger -> joints received, milliseconds.
+    /// The instant described (the trigger's, or the aligned one) -> joints
+    /// received, milliseconds.
     pub latencies_ms: Vec<f64>,
     /// Measured joints, summed over the frames.
     pub measured: u64,
@@ -160,9 +161,16 @@ impl Second {
     /// Takes in one Joints message received at `received_unix_ns`.
     pub fn add(&mut self, joints: &Joints, received_unix_ns: u64) {
         self.frames += 1;
-        if joints.trigger_unix_ns > 0 {
+        // From the instant the joints describe (the trigger's unless the
+        // beholder aligned free-running cameras to another).
+        let described = if joints.instant_unix_ns > 0 {
+            joints.instant_unix_ns
+        } else {
+            joints.trigger_unix_ns
+        };
+        if described > 0 {
             self.latencies_ms
-                .push(received_unix_ns.saturating_sub(joints.trigger_unix_ns) as f64 * 1e-6);
+                .push(received_unix_ns.saturating_sub(described) as f64 * 1e-6);
         }
         self.measured += joints.joints.iter().filter(|j| j.measured).count() as u64;
         self.state = Some(joints.state);
@@ -221,6 +229,7 @@ mod tests {
             trigger_unix_ns: 1,
             state: TrackingState::Tracking,
             joints,
+            instant_unix_ns: 1,
         }
     }
 
@@ -289,6 +298,7 @@ mod tests {
         for i in 0..100u64 {
             let j = Joints {
                 trigger_unix_ns: 1_000_000_000,
+                instant_unix_ns: 1_000_000_000,
                 state: TrackingState::Tracking,
                 joints: [JointSample {
                     position_m: [0.0; 3],

@@ -84,6 +84,7 @@ fn joints(state: TrackingState, last_known: usize) -> Inbound {
         0,
         Message::Joints(Joints {
             trigger_unix_ns: 0,
+            instant_unix_ns: 0,
             state,
             joints,
         }),
@@ -383,7 +384,10 @@ fn a_replay_loads_plays_and_steps() {
         std::path::Path::new(&b_csv),
         None,
         &mimikry_reconstruction::ProcessorConfig::default(),
-        mimikry_recording::ReadOptions::default(),
+        (
+            mimikry_recording::ReadOptions::default(),
+            mimikry_reconstruction::alignment::AlignMode::default(),
+        ),
         mimikry_replay::Exports {
             bvh: Some(std::path::Path::new(&b_bvh)),
             c3d: Some(std::path::Path::new(&b_c3d)),

@@ -245,8 +245,15 @@ impl SystemView {
                 match message {
                     Message::Joints(j) => {
                         self.beholder_epoch = Some(sender_epoch);
-                        let latency_ms =
-                            received_unix_ns.saturating_sub(j.trigger_unix_ns) as f64 * 1e-6;
+                        // From the instant the joints describe (the
+                        // trigger's, or the aligned output instant), as
+                        // the field counts latency.
+                        let described = if j.instant_unix_ns > 0 {
+                            j.instant_unix_ns
+                        } else {
+                            j.trigger_unix_ns
+                        };
+                        let latency_ms = received_unix_ns.saturating_sub(described) as f64 * 1e-6;
                         // A replay's frames are old; only live latency is plotted.
                         if j.trigger_unix_ns > 0 && latency_ms < 10_000.0 {
                             History::push(

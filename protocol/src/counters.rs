@@ -49,6 +49,16 @@ pub enum CounterName {
     /// Beholder: this spotter's clock minus the beholder's, microseconds,
     /// signed (see [`CounterName::signed`]).
     SpotterClockOffsetUs(u16),
+    /// Beholder: how far the output instant is behind the trigger,
+    /// microseconds (temporal alignment's accurate mode; 0 otherwise).
+    AlignmentDelayUs,
+    /// Beholder: the temporal alignment's mode: 0 accurate, 1 low latency,
+    /// 2 off.
+    AlignmentMode,
+    /// Beholder: how long before the last trigger this spotter's newest
+    /// frame was seen (its first row's mid-exposure on the beholder's
+    /// clock), microseconds; only for spotters that say when they exposed.
+    SpotterFrameAgeUs(u16),
     /// Beholder: bytes of the ray recording under way.
     RecordingBytes,
     /// Beholder: milliseconds of the ray recording under way.
@@ -108,6 +118,9 @@ impl CounterName {
             SpotterClockOffsetUs(id) => {
                 return Cow::Owned(format!("spotter_{id}_clock_offset_us"));
             }
+            AlignmentDelayUs => "alignment_delay_us",
+            AlignmentMode => "alignment_mode",
+            SpotterFrameAgeUs(id) => return Cow::Owned(format!("spotter_{id}_frame_age_us")),
             RecordingBytes => "recording_bytes",
             RecordingMs => "recording_ms",
             DroppedFrames => "dropped_frames",
@@ -189,6 +202,9 @@ mod tests {
             SpotterDeliveryUs(3),
             SpotterDeliveryUs(12),
             SpotterClockOffsetUs(3),
+            AlignmentDelayUs,
+            AlignmentMode,
+            SpotterFrameAgeUs(3),
             RecordingBytes,
             RecordingMs,
             DroppedFrames,

@@ -4,8 +4,13 @@ use crate::DecodeError;
 
 /// First four bytes of every message.
 pub const MAGIC: [u8; 4] = *b"MMKY";
-/// The protocol version this crate speaks. A peer with another version is rejected.
-pub const PROTOCOL_VERSION: u16 = 1;
+/// The protocol version this crate writes. Version 2 added the Rays'
+/// `exposure` and the Joints' `instant_unix_ns`.
+pub const PROTOCOL_VERSION: u16 = 2;
+/// The oldest version this crate reads (old recordings): its Rays and
+/// Joints decode with no exposure and the instant at the trigger; any other
+/// version is rejected.
+pub const OLDEST_READ_VERSION: u16 = 1;
 /// Size of the fixed header in bytes.
 pub const HEADER_LEN: usize = 40;
 
@@ -139,7 +144,7 @@ impl Header {
             return Err(DecodeError::BadMagic { found: magic });
         }
         let version = u16_at(4);
-        if version != PROTOCOL_VERSION {
+        if !(OLDEST_READ_VERSION..=PROTOCOL_VERSION).contains(&version) {
             return Err(DecodeError::UnsupportedVersion {
                 found: version,
                 supported: PROTOCOL_VERSION,

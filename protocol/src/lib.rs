@@ -18,7 +18,7 @@ mod messages;
 mod receive;
 
 pub use counters::CounterName;
-pub use header::{HEADER_LEN, Header, MAGIC, MessageKind, PROTOCOL_VERSION};
+pub use header::{HEADER_LEN, Header, MAGIC, MessageKind, OLDEST_READ_VERSION, PROTOCOL_VERSION};
 pub use messages::*;
 pub use receive::{BadMessageLog, LogLine};
 
@@ -304,6 +304,12 @@ pub fn decode(bytes: &[u8], limits: &DecodeLimits) -> Result<Envelope, DecodeErr
     let payload = &bytes[HEADER_LEN..];
     let kind = header.kind;
     let message = match kind {
+        MessageKind::Rays if header.version == 1 => {
+            Message::Rays(decode_payload::<RaysV1>(kind, payload)?.into())
+        }
+        MessageKind::Joints if header.version == 1 => {
+            Message::Joints(decode_payload::<JointsV1>(kind, payload)?.into())
+        }
         MessageKind::Hello => Message::Hello(decode_payload(kind, payload)?),
         MessageKind::Rays => Message::Rays(decode_payload(kind, payload)?),
         MessageKind::Trigger => Message::Trigger(decode_payload(kind, payload)?),

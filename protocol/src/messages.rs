@@ -95,10 +95,54 @@ pub struct Ray {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(test, derive(Arbitrary))]
 pub struct Rays {
-    /// Capture time on the spotter's clock, nanoseconds since the Unix epoch.
+    /// When the spotter took the trigger up and started its capture, on
+    /// its clock, nanoseconds since the Unix epoch (the beholder's clock
+    /// offset estimate uses it with the trigger's and the header's times).
     pub captured_unix_ns: u64,
     /// The rays, in no particular order.
     pub rays: Vec<Ray>,
+    /// When the frame was exposed, where the camera says (`None`: it does
+    /// not, and the frame counts as exposed at the trigger's instant).
+    pub exposure: Option<Exposure>,
+}
+
+/// When a camera frame was exposed, row by row: row `r` of `rows_px`
+/// starts exposing at `start_unix_ns + r / rows_px * readout_ns` and is
+/// exposed for `exposure_ns`, so a blob on row `r` shows where its marker
+/// was at that row's mid-exposure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct Exposure {
+    /// The first row's exposure start on the spotter's clock, nanoseconds
+    /// since the Unix epoch.
+    pub start_unix_ns: u64,
+    /// Each row's exposure time, nanoseconds.
+    pub exposure_ns: u32,
+    /// Rolling-shutter readout: the last row starts this long after the
+    /// first, nanoseconds (0: a global shutter).
+    pub readout_ns: u32,
+    /// Rows of the frame, pixels (the rows the readout spans).
+    pub rows_px: u32,
+    /// The camera's own frame counter (sequence number), for telling a new
+    /// frame from one given again.
+    pub camera_frame: u64,
+}
+
+/// Protocol version 1's Rays (old recordings): no exposure.
+#[derive(Debug, Clone, Deserialize)]
+pub(crate) struct RaysV1 {
+    captured_unix_ns: u64,
+    rays: Vec<Ray>,
+}
+
+impl From<RaysV1> for Rays {
+    fn from(v1: RaysV1) -> Rays {
+        Rays {
+            captured_unix_ns: v1.captured_unix_ns,
+            rays: v1.rays,
+            exposure: None,
+        }
+    }
 }
 
 /// Beholder -> spotters: capture the frame in the header now.
@@ -342,6 +386,29 @@ pub struct Joints {
     pub state: TrackingState,
     /// The joints, in the order of [`JOINT_NAMES`].
     pub joints: [JointSample; JOINT_COUNT],
+    /// The instant the joints describe, on the beholder's clock,
+    /// nanoseconds since the Unix epoch: the trigger's, or with temporal
+    /// alignment the output instant every camera's rays were brought to.
+    pub instant_unix_ns: u64,
+}
+
+/// Protocol version 1's Joints (old recordings): the trigger's instant.
+#[derive(Debug, Clone, Deserialize)]
+pub(crate) struct JointsV1 {
+    trigger_unix_ns: u64,
+    state: TrackingState,
+    joints: [JointSample; JOINT_COUNT],
+}
+
+impl From<JointsV1> for Joints {
+    fn from(v1: JointsV1) -> Joints {
+        Joints {
+            trigger_unix_ns: v1.trigger_unix_ns,
+            state: v1.state,
+            joints: v1.joints,
+            instant_unix_ns: v1.trigger_unix_ns,
+        }
+    }
 }
 
 /// A reconstructed point of a Debug message.

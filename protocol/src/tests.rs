@@ -22,7 +22,70 @@ fn sample_rays() -> Message {
             area_px: 12,
             mean_intensity: 200.0,
         }],
+        exposure: Some(Exposure {
+            start_unix_ns: 4,
+            exposure_ns: 1_000_000,
+            readout_ns: 23_290_000,
+            rows_px: 1232,
+            camera_frame: 77,
+        }),
     })
+}
+
+/// `env` as protocol version 1 wrote it: the header's version 1 and the
+/// payload without the last `dropped` bytes (the fields version 2 added).
+fn as_version_1(env: &Envelope, dropped: usize) -> Vec<u8> {
+    let mut bytes = encode(env).unwrap();
+    bytes.truncate(bytes.len() - dropped);
+    bytes[4..6].copy_from_slice(&1u16.to_le_bytes());
+    let len = (bytes.len() - HEADER_LEN) as u32;
+    bytes[12..16].copy_from_slice(&len.to_le_bytes());
+    bytes
+}
+
+#[test]
+fn version_1_recordings_still_decode() {
+    // Rays without an exposure (its None is one byte).
+    let Message::Rays(mut rays) = sample_rays() else {
+        unreachable!()
+    };
+    rays.exposure = None;
+    let old = as_version_1(&envelope(Message::Rays(rays.clone())), 1);
+    assert_eq!(
+        decode(&old, &limits()).unwrap().message,
+        Message::Rays(rays)
+    );
+    // Joints: the instant is the trigger's.
+    let joints = Joints {
+        trigger_unix_ns: 123,
+        state: TrackingState::Tracking,
+        joints: [JointSample {
+            position_m: [1.0, 2.0, 3.0],
+            measured: true,
+            known: true,
+        }; JOINT_COUNT],
+        instant_unix_ns: 999,
+    };
+    let old = as_version_1(&envelope(Message::Joints(joints.clone())), 8);
+    let Message::Joints(back) = decode(&old, &limits()).unwrap().message else {
+        panic!("not joints")
+    };
+    assert_eq!((back.trigger_unix_ns, back.instant_unix_ns), (123, 123));
+    assert_eq!(back.joints, joints.joints);
+    // Other messages are the same in both versions.
+    let trigger = envelope(Message::Trigger(Trigger { trigger_unix_ns: 7 }));
+    assert_eq!(
+        decode(&as_version_1(&trigger, 0), &limits()).unwrap(),
+        trigger
+    );
+    // A version 2 Rays with a version 1 header is cut short or too long:
+    // a clear error, not a wrong message.
+    let mut bytes = encode(&envelope(sample_rays())).unwrap();
+    bytes[4..6].copy_from_slice(&1u16.to_le_bytes());
+    assert!(matches!(
+        decode(&bytes, &limits()),
+        Err(DecodeError::TrailingBytes { .. })
+    ));
 }
 
 fn limits() -> DecodeLimits {
@@ -109,7 +172,7 @@ proptest! {
 fn header_layout_is_as_documented() {
     let bytes = encode(&envelope(Message::Trigger(Trigger { trigger_unix_ns: 7 }))).unwrap();
     assert_eq!(&bytes[0..4], b"MMKY");
-    assert_eq!(&bytes[4..6], &1u16.to_le_bytes());
+    assert_eq!(&bytes[4..6], &2u16.to_le_bytes());
     assert_eq!(&bytes[6..8], &3u16.to_le_bytes(), "Trigger is type 3");
     assert_eq!(&bytes[8..10], &3u16.to_le_bytes(), "spotter id");
     assert_eq!(&bytes[10..12], &[0, 0], "reserved");
@@ -154,7 +217,7 @@ fn error_unsupported_version() {
         decode(&bytes, &limits()),
         Err(DecodeError::UnsupportedVersion {
             found: 9,
-            supported: 1
+            supported: 2
         })
     );
 }

@@ -652,6 +652,10 @@ impl Daemon {
             message: Message::Rays(Rays {
                 captured_unix_ns,
                 rays,
+                exposure: self
+                    .source
+                    .frame_time()
+                    .and_then(|t| t.exposure(self.source.size().1)),
             }),
         };
         if self.send(&env) {

@@ -437,7 +437,7 @@ fn sigterm_ends_it_cleanly_and_bad_setups_fail_in_one_line() {
     for bytes in [
         &b"MMKY"[..],
         &[0u8; 64][..],
-        &b"MMKY\x01\x00\x03\x00\x00\x00"[..],
+        &b"MMKY\x02\x00\x03\x00\x00\x00"[..],
     ] {
         stand_in.publ.send(bytes, 0).unwrap();
     }

@@ -14,6 +14,7 @@ import sys
 import zmq
 
 HEADER = struct.Struct("<4sHHHHIQQQ")  # magic, version, type, spotter, reserved, size, frame, epoch, sent
+VERSION = 2
 JOINTS_TYPE = 7
 JOINT = struct.Struct("<dddBB")  # position (m), measured, known
 NAMES = [
@@ -26,7 +27,8 @@ STATES = ["idle", "matching", "tracking", "lost"]
 
 
 def decode_joints(payload: bytes):
-    """The Joints payload: trigger time (u64 ns), state (u32), 13 joints."""
+    """The Joints payload (protocol version 2): trigger time (u64 ns), state
+    (u32), 13 joints, the instant they describe (u64 ns)."""
     trigger_ns, state = struct.unpack_from("<QI", payload, 0)
     joints = []
     offset = 12
@@ -34,9 +36,11 @@ def decode_joints(payload: bytes):
         x, y, z, measured, known = JOINT.unpack_from(payload, offset)
         offset += JOINT.size
         joints.append(((x, y, z), bool(measured), bool(known)))
+    (instant_ns,) = struct.unpack_from("<Q", payload, offset)
+    offset += 8
     if offset != len(payload):
         raise ValueError(f"Joints payload of {len(payload)} bytes, expected {offset}")
-    return trigger_ns, STATES[state], joints
+    return trigger_ns, instant_ns, STATES[state], joints
 
 
 def main() -> int:
@@ -46,8 +50,8 @@ def main() -> int:
     parser.add_argument("--timeout", type=float, default=10.0)
     args = parser.parse_args()
     sock = zmq.Context().socket(zmq.SUB)
-    # Only Joints: the first 8 header bytes are magic, version 1, type 7.
-    sock.setsockopt(zmq.SUBSCRIBE, b"MMKY" + struct.pack("<HH", 1, JOINTS_TYPE))
+    # Only Joints: the first 8 header bytes are magic, version 2, type 7.
+    sock.setsockopt(zmq.SUBSCRIBE, b"MMKY" + struct.pack("<HH", VERSION, JOINTS_TYPE))
     sock.setsockopt(zmq.RCVTIMEO, int(args.timeout * 1000))
     sock.connect(args.endpoint)
     shown = 0
@@ -58,10 +62,10 @@ def main() -> int:
             print(f"no Joints from {args.endpoint} within {args.timeout} s", file=sys.stderr)
             return 1
         magic, version, kind, _spotter, _reserved, size, frame, _epoch, _sent = HEADER.unpack_from(msg)
-        if magic != b"MMKY" or version != 1 or kind != JOINTS_TYPE or size != len(msg) - HEADER.size:
+        if magic != b"MMKY" or version != VERSION or kind != JOINTS_TYPE or size != len(msg) - HEADER.size:
             print("skipping a message that is not a valid Joints message", file=sys.stderr)
             continue
-        _trigger, state, joints = decode_joints(msg[HEADER.size:])
+        _trigger, _instant, state, joints = decode_joints(msg[HEADER.size:])
         cells = []
         for name, ((x, y, z), measured, known) in zip(NAMES, joints):
             mark = "" if measured else ("*" if known else "?")

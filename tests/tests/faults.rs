@@ -250,6 +250,7 @@ fn garbage_on_the_beholders_sockets_is_counted_and_tracking_goes_on() {
         sent_unix_ns: 0,
         message: Message::Rays(mimikry_protocol::Rays {
             captured_unix_ns: 0,
+            exposure: None,
             rays: Vec::new(),
         }),
     })

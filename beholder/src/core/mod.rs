@@ -7,7 +7,6 @@
 //! builds the Status, and hands back [`Effect`]s for the shell to carry
 //! out.
 
-pub mod clock;
 pub mod deadline;
 mod recording;
 mod registry;
@@ -22,12 +21,14 @@ use std::time::Duration;
 use mimikry_protocol::{
     Command, CommandAction, Envelope, Joints, Message, RecordingKind, TrackingState,
 };
+use mimikry_reconstruction::alignment::Alignment;
 use mimikry_reconstruction::assembly::{Added, AssembledFrame, Assembler};
+use mimikry_reconstruction::temporal::AlignConfig;
 use mimikry_reconstruction::{FrameOutput, Method, Processor};
 
 use crate::config::BeholderConfig;
-pub use clock::Clocks;
 pub use deadline::Deadline;
+pub use mimikry_reconstruction::clock::Clocks;
 pub use registry::{Registry, Seen, SpotterInfo};
 pub use status::ShellCounters;
 
@@ -120,6 +121,7 @@ pub struct Core {
     triggers: BTreeMap<u64, Trigger>,
     deadline: Deadline,
     clocks: Clocks,
+    alignment: Alignment,
     spotters: Registry,
     debug: DebugData,
     /// Some while a recording is open: when it started.
@@ -162,6 +164,7 @@ impl Core {
         }
         Core {
             deadline: Deadline::new(&cfg.timing),
+            alignment: Alignment::new(cfg.timing.alignment, AlignConfig::default()),
             cfg,
             epoch,
             processor,
@@ -267,7 +270,9 @@ impl Core {
         }
         match &env.message {
             Message::Rays(r) => {
-                let added = self.assembler.add(id, env.frame, &r.rays, at);
+                let added = self
+                    .assembler
+                    .add_exposed(id, env.frame, &r.rays, r.exposure, at);
                 if matches!(added, Added::Accepted | Added::Late)
                     && let Some(t) = self.triggers.get(&env.frame)
                 {
@@ -421,6 +426,17 @@ impl Core {
         now_unix_ns: u64,
         out: &mut Vec<Effect>,
     ) {
+        let clocks = &self.clocks;
+        let aligned = self.alignment.align(&frame, trigger_unix_ns, |id| {
+            clocks
+                .offset_s(id, now_unix_ns)
+                .map(|s| (s * 1e9).round() as i64)
+        });
+        let instant_unix_ns = aligned.instant_unix_ns;
+        let frame = AssembledFrame {
+            rays: aligned.rays,
+            ..frame
+        };
         let output = self.processor.process(frame.frame, &frame.rays);
         self.matching_notice(&output);
         self.frames_done += 1;
@@ -438,6 +454,7 @@ impl Core {
             trigger_unix_ns,
             state: output.state,
             joints: output.joints,
+            instant_unix_ns,
         });
         if !self.cfg.streaming.vmc_target.is_empty() {
             out.push(Effect::Stream {
@@ -490,6 +507,7 @@ impl Core {
             self.assembler.unregister(id);
             self.deadline.forget(id);
             self.clocks.forget(id);
+            self.alignment.forget(id);
             self.status_now = true;
             let name = self
                 .spotters

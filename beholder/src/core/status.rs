@@ -60,7 +60,21 @@ impl Core {
             CounterName::FrameDeadlineUs,
             self.deadline.current().as_micros() as u64,
         ));
+        counters.push(Counter::new(
+            CounterName::AlignmentMode,
+            self.alignment.mode_code(),
+        ));
+        counters.push(Counter::new(
+            CounterName::AlignmentDelayUs,
+            (self.alignment.delay_s() * 1e6).round() as u64,
+        ));
         for (id, s) in self.spotters.iter() {
+            if let Some(age_s) = self.alignment.frame_ages_s().get(&id) {
+                counters.push(Counter::new(
+                    CounterName::SpotterFrameAgeUs(id),
+                    CounterName::signed((age_s * 1e6).round() as i64),
+                ));
+            }
             counters.push(Counter::new(
                 CounterName::SpotterOnline(id),
                 u64::from(s.online),

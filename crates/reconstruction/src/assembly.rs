@@ -24,6 +24,18 @@ pub struct AssembledFrame {
     pub reported: BTreeSet<u16>,
     /// Whether every expected spotter reported (false: the deadline passed).
     pub complete: bool,
+    /// When each spotter's frame was exposed, where its camera says.
+    pub exposures: BTreeMap<u16, FrameExposure>,
+}
+
+/// When one spotter's frame was exposed, and the row of each of its rays.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameExposure {
+    /// As the spotter sent it (its clock).
+    pub exposure: mimikry_protocol::Exposure,
+    /// The distorted row of each of this spotter's rays in
+    /// [`AssembledFrame::rays`], in their order, pixels.
+    pub rows_px: Vec<f64>,
 }
 
 /// What happened to a Rays message.
@@ -61,6 +73,7 @@ struct Pending {
     rays: Vec<RayObs>,
     reported: BTreeSet<u16>,
     opened_at: Duration,
+    exposures: BTreeMap<u16, FrameExposure>,
 }
 
 /// Assembles frames by frame number.
@@ -116,15 +129,29 @@ impl Assembler {
             rays: Vec::new(),
             reported: BTreeSet::new(),
             opened_at: now,
+            exposures: BTreeMap::new(),
         });
     }
 
-    /// Adds one spotter's rays for `frame`.
+    /// Adds one spotter's rays for `frame`, with no exposure (a camera
+    /// that does not say when it exposed).
     pub fn add(
         &mut self,
         spotter_id: u16,
         frame: u64,
         rays: &[mimikry_protocol::Ray],
+        now: Duration,
+    ) -> Added {
+        self.add_exposed(spotter_id, frame, rays, None, now)
+    }
+
+    /// Adds one spotter's rays for `frame`, and when it exposed them.
+    pub fn add_exposed(
+        &mut self,
+        spotter_id: u16,
+        frame: u64,
+        rays: &[mimikry_protocol::Ray],
+        exposure: Option<mimikry_protocol::Exposure>,
         now: Duration,
     ) -> Added {
         if self.spotters.get(&spotter_id) != Some(&true) {
@@ -143,6 +170,7 @@ impl Assembler {
             self.counters.duplicate_messages += 1;
             return Added::Duplicate;
         }
+        let mut rows_px = Vec::new();
         for r in rays {
             let d = Vector3::from(r.direction);
             let o = Point3::from(r.origin_m);
@@ -158,6 +186,11 @@ impl Assembler {
                 origin_m: o,
                 direction: Unit::new_normalize(d),
             });
+            rows_px.push(f64::from(r.distorted_px[1]));
+        }
+        if let Some(exposure) = exposure {
+            p.exposures
+                .insert(spotter_id, FrameExposure { exposure, rows_px });
         }
         Added::Accepted
     }
@@ -199,6 +232,7 @@ impl Assembler {
             rays: Vec::new(),
             reported: BTreeSet::new(),
             opened_at: Duration::ZERO,
+            exposures: BTreeMap::new(),
         });
         if complete {
             self.counters.complete_frames += 1;
@@ -211,6 +245,7 @@ impl Assembler {
             rays: p.rays,
             reported: p.reported,
             complete,
+            exposures: p.exposures,
         }
     }
 }

@@ -11,7 +11,9 @@
 
 #![forbid(unsafe_code)]
 
+pub mod alignment;
 pub mod assembly;
+pub mod clock;
 pub mod intersect;
 pub mod matching;
 pub mod temporal;

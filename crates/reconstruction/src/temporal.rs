@@ -70,17 +70,22 @@ pub struct AlignConfig {
     /// motions at 60 Hz it gave RMS 1.0 to 2.9 mm and p99 2.0 to 9.3 mm
     /// against 1.3 to 2.3 and 2.7 to 5.8 mm through two.
     pub extrapolation_frames: usize,
+    /// A ray seen within this long of the instant asked for is taken as it
+    /// is, even without a frame before it, seconds (a triggered camera's
+    /// rays at the trigger's instant; a new blob close to the instant).
+    pub exact_within_s: f64,
 }
 
 impl Default for AlignConfig {
     /// 8 rad/s, twice as near, 2.5 frame intervals, through the last two
-    /// frames.
+    /// frames, 0.2 ms taken as exact (2 mm at 10 m/s).
     fn default() -> Self {
         AlignConfig {
             max_angular_speed_rad_s: 8.0,
             ambiguity_ratio: 2.0,
             max_extrapolation: 2.5,
             extrapolation_frames: 2,
+            exact_within_s: 0.0002,
         }
     }
 }
@@ -146,16 +151,27 @@ impl Aligner {
         self.cameras.remove(&spotter_id);
     }
 
+    /// Each camera's newest frame: when its first row was seen
+    /// (mid-exposure), seconds.
+    pub fn newest_first_rows(&self) -> impl Iterator<Item = (u16, f64)> + '_ {
+        self.cameras
+            .iter()
+            .filter_map(|(id, c)| c.frames.back().map(|f| (*id, f.time_of(0.0))))
+    }
+
     /// Every camera's rays brought to instant `t_s`.
     pub fn rays_at(&self, t_s: f64) -> Vec<RayObs> {
         let mut out = Vec::new();
         for (id, cam) in &self.cameras {
             let n = cam.frames.len();
-            if n < 2 {
+            let Some(newest) = cam.frames.back() else {
                 continue;
-            }
-            let newest = &cam.frames[n - 1];
-            let interval = newest.start_s - cam.frames[n - 2].start_s;
+            };
+            let interval = if n >= 2 {
+                newest.start_s - cam.frames[n - 2].start_s
+            } else {
+                f64::INFINITY
+            };
             // Follow each blob of the newest frame back through its
             // earlier frames: (instant, direction), newest first.
             for (j, (dir, row)) in newest.rays.iter().enumerate() {
@@ -170,7 +186,9 @@ impl Aligner {
                     chain.push((f.time_of(r), d));
                     (fi, ji) = (fi - 1, prev);
                 }
-                let aligned = if chain.len() < 2 {
+                let aligned = if (t_s - chain[0].0).abs() <= self.config.exact_within_s {
+                    Some(chain[0].1)
+                } else if chain.len() < 2 {
                     None
                 } else if t_s >= chain[0].0 {
                     let beyond = (t_s - chain[0].0) / interval.max(1e-9);

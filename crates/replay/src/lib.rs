@@ -14,7 +14,10 @@ use std::time::Duration;
 use mimikry_protocol::{
     CameraPose, DebugPoint, DebugRay, DecodeLimits, JOINT_NAMES, Message, TrackingState,
 };
+use mimikry_reconstruction::alignment::{AlignMode, Alignment};
 use mimikry_reconstruction::assembly::{AssembledFrame, Assembler};
+use mimikry_reconstruction::clock::Clocks;
+use mimikry_reconstruction::temporal::AlignConfig;
 use mimikry_reconstruction::{FrameOutput, Method, Processor, ProcessorConfig};
 use mimikry_recording::{ReadOptions, Reader, RecordingError, Truncation};
 
@@ -54,11 +57,16 @@ pub struct Exports<'a> {
 /// One assembled frame of a recording, with its trigger time.
 #[derive(Debug, Clone)]
 pub struct RecordedFrame {
-    /// The assembled rays.
+    /// The assembled rays, brought to `instant_unix_ns` (its exposures
+    /// are cleared once they are).
     pub frame: AssembledFrame,
     /// The frame's trigger time, nanoseconds since the Unix epoch (the
     /// receive time of its first message where the recording has no trigger).
     pub trigger_unix_ns: u64,
+    /// The instant its rays describe (the trigger's, unless the spotters
+    /// said when they exposed and alignment is on), nanoseconds since the
+    /// Unix epoch on the beholder's clock.
+    pub instant_unix_ns: u64,
 }
 
 /// Frames of a ray recording, assembled by frame number. Messages that do
@@ -73,6 +81,8 @@ pub struct RecordingFrames {
     bad_messages: u64,
     done: bool,
     camera_poses: BTreeMap<u16, CameraPose>,
+    clocks: Clocks,
+    alignment: Alignment,
 }
 
 impl RecordingFrames {
@@ -87,7 +97,18 @@ impl RecordingFrames {
             bad_messages: 0,
             done: false,
             camera_poses: BTreeMap::new(),
+            clocks: Clocks::default(),
+            alignment: Alignment::new(AlignMode::default(), AlignConfig::default()),
         })
+    }
+
+    /// Brings the rays of free-running cameras to each frame's output
+    /// instant in `mode` (accurate by default), with the spotters' clock
+    /// offsets estimated from the recorded triggers, rays and receipt
+    /// times as the live beholder does.
+    pub fn with_alignment(mut self, mode: AlignMode) -> Self {
+        self.alignment.set_mode(mode);
+        self
     }
 
     /// The recording's metadata (TOML text).
@@ -104,6 +125,12 @@ impl RecordingFrames {
     /// records them; simulator recordings carry their rig instead).
     pub fn camera_poses(&self) -> &BTreeMap<u16, CameraPose> {
         &self.camera_poses
+    }
+
+    /// Spotter `spotter_id`'s clock minus the beholder's at `unix_ns`, as
+    /// estimated from the messages read so far, seconds.
+    pub fn clock_offset_s(&self, spotter_id: u16, unix_ns: u64) -> Option<f64> {
+        self.clocks.offset_s(spotter_id, unix_ns)
     }
 
     /// Messages that did not decode.
@@ -148,19 +175,44 @@ impl RecordingFrames {
                 Message::Rays(r) => {
                     self.ready
                         .extend(self.assembler.flush_through(env.frame.saturating_sub(1)));
-                    self.trigger_times
+                    let trigger = *self
+                        .trigger_times
                         .entry(env.frame)
                         .or_insert(record.received_unix_ns);
-                    self.assembler.add(env.spotter_id, env.frame, &r.rays, now);
+                    let added = self.assembler.add_exposed(
+                        env.spotter_id,
+                        env.frame,
+                        &r.rays,
+                        r.exposure,
+                        now,
+                    );
+                    if added == mimikry_reconstruction::assembly::Added::Accepted {
+                        self.clocks.exchange(
+                            env.spotter_id,
+                            trigger,
+                            r.captured_unix_ns,
+                            env.sent_unix_ns,
+                            record.received_unix_ns,
+                        );
+                    }
                 }
                 _ => {}
             }
         }
-        Ok(self.ready.pop_front().map(|frame| {
+        Ok(self.ready.pop_front().map(|mut frame| {
             let trigger_unix_ns = self.trigger_times.remove(&frame.frame).unwrap_or(0);
+            let clocks = &self.clocks;
+            let aligned = self.alignment.align(&frame, trigger_unix_ns, |id| {
+                clocks
+                    .offset_s(id, trigger_unix_ns)
+                    .map(|s| (s * 1e9).round() as i64)
+            });
+            frame.rays = aligned.rays;
+            frame.exposures.clear();
             RecordedFrame {
                 frame,
                 trigger_unix_ns,
+                instant_unix_ns: aligned.instant_unix_ns,
             }
         }))
     }
@@ -254,16 +306,17 @@ fn write_err(path: &Path) -> impl Fn(std::io::Error) -> OfflineError + '_ {
 
 /// `beholder replay`: processes a recording as fast as possible, starting
 /// model matching at the first frame, and writes the joints CSV (and, with
-/// `debug_dir`, every frame's intersections).
+/// `debug_dir`, every frame's intersections); free-running cameras' rays
+/// are brought to each frame's instant in `alignment`'s mode.
 pub fn replay(
     recording: &Path,
     joints_csv: &Path,
     debug_dir: Option<&Path>,
     processing: &ProcessorConfig,
-    read: ReadOptions,
+    (read, alignment): (ReadOptions, AlignMode),
     exports: Exports<'_>,
 ) -> Result<ReplaySummary, OfflineError> {
-    let mut frames = RecordingFrames::open(recording, read)?;
+    let mut frames = RecordingFrames::open(recording, read)?.with_alignment(alignment);
     let mut take: Vec<mimikry_export::skeleton::Partial> = Vec::new();
     let mut triggers: Vec<u64> = Vec::new();
     let mut processor = Processor::new(*processing, Method::Production);
@@ -290,8 +343,9 @@ pub fn replay(
     let mut first_trigger = None;
     while let Some(rf) = frames.next_frame()? {
         let out = processor.process(rf.frame.frame, &rf.frame.rays);
-        let t0 = *first_trigger.get_or_insert(rf.trigger_unix_ns);
-        let time_s = rf.trigger_unix_ns.saturating_sub(t0) as f64 * 1e-9;
+        // The instant the joints describe, after the first frame's.
+        let t0 = *first_trigger.get_or_insert(rf.instant_unix_ns);
+        let time_s = rf.instant_unix_ns.saturating_sub(t0) as f64 * 1e-9;
         csv.write(&out, time_s)?;
         if exports.bvh.is_some() || exports.c3d.is_some() {
             take.push(mimikry_export::skeleton::measured(&out.joints));
@@ -513,6 +567,7 @@ mod tests {
             };
             let rays = Rays {
                 captured_unix_ns: 0,
+                exposure: None,
                 rays: vec![ray],
             };
             record(&mut w, 7, frame, Message::Rays(rays));

@@ -104,6 +104,23 @@ struct RaysArgs {
     /// The truth joints CSV to write (millimetres).
     #[arg(long)]
     truth: PathBuf,
+    /// Camera timing: triggered (every camera sees the trigger's instant,
+    /// the ideal), pi-v2 (free-running, 23.3 ms rolling-shutter readout,
+    /// 1 ms exposure) or global-shutter (free-running, 1 ms exposure).
+    #[arg(long, default_value = "triggered", value_parser = mimikry_sim::timing::PRESETS)]
+    timing: String,
+    /// Free-running cameras' frame rate (default: --fps; the Pi v2 reads
+    /// 1640x1232 at most 41 times a second).
+    #[arg(long)]
+    camera_fps: Option<f64>,
+    /// Free-running spotters' clocks are off by up to this much either way,
+    /// milliseconds (random per camera, from --seed).
+    #[arg(long, default_value_t = 20.0)]
+    clock_offset_ms: f64,
+    /// Free-running spotters' clocks drift by up to this much either way,
+    /// parts per million.
+    #[arg(long, default_value_t = 0.0)]
+    drift_ppm: f64,
 }
 
 #[derive(Debug, Args)]
@@ -184,7 +201,27 @@ fn rays(a: RaysArgs) -> Result<()> {
         ghosts: a.ghosts,
         seed: a.motion.seed,
     };
-    let summary = write_ray_recording(&rig, &motion, a.motion.frames, &options, &a.out, &a.truth)?;
+    let summary = if a.timing == "triggered" {
+        write_ray_recording(&rig, &motion, a.motion.frames, &options, &a.out, &a.truth)?
+    } else {
+        let timings = mimikry_sim::timing::free_running(
+            &a.timing,
+            rig.cameras().len(),
+            a.camera_fps.unwrap_or(a.motion.fps),
+            a.clock_offset_ms * 1e-3,
+            a.drift_ppm,
+            a.motion.seed,
+        )?;
+        mimikry_sim::rays::write_timed_ray_recording(
+            &rig,
+            &motion,
+            a.motion.frames,
+            &options,
+            &timings,
+            &a.out,
+            &a.truth,
+        )?
+    };
     println!(
         "wrote {} frames, {} rays from {} cameras to {} (truth: {})",
         summary.frames,

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use mimikry_geometry::{Camera, DistortedPx, RayInWorld, Rig};
-use mimikry_protocol::{Envelope, Hello, Message, Ray, Rays, Trigger, encode};
+use mimikry_protocol::{Envelope, Exposure, Hello, Message, Ray, Rays, Trigger, encode};
 use mimikry_recording::{Content, FileHeader, Writer};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -13,6 +13,7 @@ use rand_distr::{Distribution, Normal};
 
 use crate::joints_csv::TruthWriter;
 use crate::occlusion::Body;
+use crate::timing::{CameraTiming, detect_timed};
 use crate::{MARKER_RADIUS_M, Markers, Motion, SimError};
 
 /// Synthetic wall clock of simulated recordings: 2026-01-01T00:00:00Z in
@@ -184,6 +185,52 @@ pub struct RaysSummary {
     pub records: u64,
 }
 
+/// The Rays message of free-running camera `cam` (spotter `id`) for the
+/// trigger at true time `t_s` of beholder frame `frame`: its newest frame
+/// complete by then (`None` before its first).
+fn timed_rays(
+    cam: &Camera,
+    id: u16,
+    timing: &CameraTiming,
+    motion: &Motion,
+    t_s: f64,
+    frame: u64,
+    options: &RayOptions,
+) -> Result<Option<Envelope>, SimError> {
+    let done_s = timing.readout_s + timing.exposure_s + DETECTION_S;
+    let k = ((t_s - done_s - timing.phase_s) * timing.rate_hz).floor();
+    if k < 0.0 {
+        return Ok(None);
+    }
+    let k = k as u64;
+    // The same camera frame gives the same rays, whatever trigger takes it.
+    let mut rng = rng_for(options.seed ^ 0x7173_6564, k + 1, usize::from(id));
+    let f = detect_timed(cam, motion, timing, k, options, &mut rng)?;
+    let on_spotter = |true_s: f64| {
+        let s = timing.on_camera_clock_s(true_s);
+        (SIM_EPOCH_UNIX_NS as i128 + 1_000_000_000 + (s * 1e9).round() as i128).max(0) as u64
+    };
+    let stamp_ns =
+        (SIM_EPOCH_UNIX_NS as i128 + 1_000_000_000 + (f.stamp_s * 1e9).round() as i128).max(0);
+    Ok(Some(Envelope {
+        spotter_id: id,
+        frame,
+        sender_epoch: sim_epoch(options.seed, id),
+        sent_unix_ns: on_spotter(t_s + 0.003),
+        message: Message::Rays(Rays {
+            captured_unix_ns: on_spotter(t_s + 0.0003),
+            rays: f.detections.iter().map(|d| to_wire(&d.detection)).collect(),
+            exposure: Some(Exposure {
+                start_unix_ns: stamp_ns as u64,
+                exposure_ns: (timing.exposure_s * 1e9).round() as u32,
+                readout_ns: (timing.readout_s * 1e9).round() as u32,
+                rows_px: cam.intrinsics.height_px,
+                camera_frame: k,
+            }),
+        }),
+    }))
+}
+
 /// Epoch of simulated spotter `spotter_id` (0 = the beholder) for `seed`.
 pub fn sim_epoch(seed: u64, spotter_id: u16) -> u64 {
     rng_for(seed, u64::MAX, usize::from(spotter_id)).random::<u64>() | 1
@@ -191,11 +238,53 @@ pub fn sim_epoch(seed: u64, spotter_id: u16) -> u64 {
 
 /// Writes a ray recording of `frames` frames (default: the whole motion)
 /// and its truth CSV. Spotter ids are the camera's 1-based position in the rig.
+/// Every camera is the ideal triggered one: it sees the trigger's instant.
 pub fn write_ray_recording(
     rig: &Rig,
     motion: &Motion,
     frames: Option<u64>,
     options: &RayOptions,
+    out: &Path,
+    truth: &Path,
+) -> Result<RaysSummary, SimError> {
+    write_recording(rig, motion, frames, options, None, out, truth)
+}
+
+/// How long after its last row a free-running simulated spotter has its
+/// rays ready (detection), seconds.
+pub const DETECTION_S: f64 = 0.002;
+
+/// As [`write_ray_recording`], with each camera running free on its own
+/// [`CameraTiming`] (one per rig camera, in order): each trigger gets the
+/// camera's newest frame complete [`DETECTION_S`] before it, its rays
+/// where the markers were at their rows' instants, its exposure stamped on
+/// the spotter's clock, and the spotter's capture and send times on that
+/// clock too (the beholder's clock is the true one), so a replay finds the
+/// clock offsets as the live beholder does. The truth is at the triggers.
+pub fn write_timed_ray_recording(
+    rig: &Rig,
+    motion: &Motion,
+    frames: Option<u64>,
+    options: &RayOptions,
+    timings: &[CameraTiming],
+    out: &Path,
+    truth: &Path,
+) -> Result<RaysSummary, SimError> {
+    if timings.len() != rig.cameras().len() {
+        return Err(SimError::Input {
+            what: "camera timings".into(),
+            reason: format!("{} for {} cameras", timings.len(), rig.cameras().len()),
+        });
+    }
+    write_recording(rig, motion, frames, options, Some(timings), out, truth)
+}
+
+fn write_recording(
+    rig: &Rig,
+    motion: &Motion,
+    frames: Option<u64>,
+    options: &RayOptions,
+    timings: Option<&[CameraTiming]>,
     out: &Path,
     truth: &Path,
 ) -> Result<RaysSummary, SimError> {
@@ -217,6 +306,28 @@ pub fn write_ray_recording(
         names.join(", "),
         rig.to_toml(),
     );
+    let metadata = match timings {
+        None => metadata,
+        Some(ts) => {
+            // Each camera's timing, in rig order (seconds, ppm).
+            let rows: Vec<String> = ts
+                .iter()
+                .map(|t| {
+                    format!(
+                        "{{ rate_hz = {}, phase_s = {}, exposure_s = {}, readout_s = {}, \
+                         clock_offset_s = {}, drift_ppm = {} }}",
+                        t.rate_hz,
+                        t.phase_s,
+                        t.exposure_s,
+                        t.readout_s,
+                        t.clock_offset_s,
+                        t.drift_ppm
+                    )
+                })
+                .collect();
+            format!("{metadata}camera_timing = [\n  {}\n]\n", rows.join(",\n  "))
+        }
+    };
     let mut writer = Writer::create(
         out,
         &FileHeader {
@@ -264,6 +375,21 @@ pub fn write_ray_recording(
             }),
         };
         writer.append(trigger_ns, &encode(&trigger).map_err(encode_err)?)?;
+        if let Some(timings) = timings {
+            for (i, (cam, timing)) in rig.cameras().iter().zip(timings).enumerate() {
+                let id = (i + 1) as u16;
+                let Some(env) = timed_rays(cam, id, timing, motion, t, frame, options)? else {
+                    continue;
+                };
+                if let Message::Rays(r) = &env.message {
+                    ray_count += r.rays.len() as u64;
+                }
+                // 0.3 ms on the way back as on the way out (the trigger
+                // taken up 0.3 ms after it was sent).
+                writer.append(trigger_ns + 3_300_000, &encode(&env).map_err(encode_err)?)?;
+            }
+            continue;
+        }
         for (i, cam) in rig.cameras().iter().enumerate() {
             let id = (i + 1) as u16;
             let mut rng = rng_for(options.seed, frame, i);
@@ -276,6 +402,7 @@ pub fn write_ray_recording(
                 sent_unix_ns: trigger_ns + 3_000_000,
                 message: Message::Rays(Rays {
                     captured_unix_ns: trigger_ns + 500_000,
+                    exposure: None,
                     rays: detections.iter().map(to_wire).collect(),
                 }),
             };

@@ -105,6 +105,69 @@ impl CameraTiming {
     }
 }
 
+/// The presets by name, as `--timing` takes them.
+pub const PRESETS: [&str; 3] = ["triggered", "pi-v2", "global-shutter"];
+
+/// Free-running cameras for a rig of `cameras`: preset `preset` (one of
+/// [`PRESETS`]) at `rate_hz`, each with a random phase within a frame
+/// period, a random clock offset within +-`max_offset_s` and a random
+/// drift within +-`drift_ppm`, from `seed`. `triggered` gives the ideal
+/// triggered cameras (no phase, offset or drift).
+pub fn free_running(
+    preset: &str,
+    cameras: usize,
+    rate_hz: f64,
+    max_offset_s: f64,
+    drift_ppm: f64,
+    seed: u64,
+) -> Result<Vec<CameraTiming>, SimError> {
+    if !(rate_hz.is_finite() && rate_hz > 0.0) {
+        return Err(SimError::Input {
+            what: "camera rate".into(),
+            reason: format!("{rate_hz} Hz is not a frame rate"),
+        });
+    }
+    let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed ^ 0x7469_6d65);
+    let mut spread = |half: f64| {
+        if half > 0.0 {
+            rand::Rng::random_range(&mut rng, -half..half)
+        } else {
+            0.0
+        }
+    };
+    (0..cameras)
+        .map(|_| {
+            let phase_s = (spread(0.5 / rate_hz) + 0.5 / rate_hz).max(0.0);
+            let base = match preset {
+                "triggered" => return Ok(CameraTiming::triggered(rate_hz)),
+                "pi-v2" => CameraTiming::pi_v2(rate_hz, phase_s),
+                "global-shutter" => CameraTiming::global_shutter(rate_hz, phase_s),
+                other => {
+                    return Err(SimError::Input {
+                        what: "timing".into(),
+                        reason: format!("{other:?} is not one of {}", PRESETS.join(", ")),
+                    });
+                }
+            };
+            if base.readout_s + base.exposure_s >= 1.0 / rate_hz {
+                return Err(SimError::Input {
+                    what: "camera rate".into(),
+                    reason: format!(
+                        "{preset} reads its rows out in {:.1} ms: at most {:.0} frames a second, not {rate_hz}",
+                        base.readout_s * 1e3,
+                        (1.0 / (base.readout_s + base.exposure_s)).floor()
+                    ),
+                });
+            }
+            Ok(CameraTiming {
+                clock_offset_s: spread(max_offset_s),
+                drift_ppm: spread(drift_ppm),
+                ..base
+            })
+        })
+        .collect()
+}
+
 /// One detection with the true instant its marker was seen.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimedDetection {

@@ -23,12 +23,14 @@ pub(crate) struct Row {
     /// frame, dropped frames, the pose's reprojection error in pixels and
     /// the 99th percentile of its delivery time (trigger to rays at the
     /// beholder, milliseconds; "-" before the beholder says) and its
-    /// clock's offset from the beholder's (milliseconds, "-" likewise).
-    pub cells: [String; 7],
+    /// clock's offset from the beholder's (milliseconds, "-" likewise),
+    /// and how long before the last trigger its newest frame was seen
+    /// (milliseconds; "-" for a camera that does not say when it exposed).
+    pub cells: [String; 8],
 }
 
 /// The table's columns.
-pub(crate) const COLUMNS: [&str; 9] = [
+pub(crate) const COLUMNS: [&str; 10] = [
     "id",
     "state",
     "pose",
@@ -38,10 +40,12 @@ pub(crate) const COLUMNS: [&str; 9] = [
     "rms px",
     "delivery ms",
     "clock ms",
+    "frame age ms",
 ];
 
 /// Every spotter: state, calibration, rate, blobs, drops, pose error,
-/// delivery time, clock offset, at
+/// delivery time, clock offset, the age of its newest frame at the last
+/// trigger (cameras that say when they exposed), at
 /// `now_s` (a spotter unheard of for `timeout_s` is offline until the
 /// beholder says).
 pub(crate) fn rows(view: &SystemView, now_s: f64, timeout_s: f64) -> Vec<Row> {
@@ -61,6 +65,11 @@ pub(crate) fn rows(view: &SystemView, now_s: f64, timeout_s: f64) -> Vec<Row> {
                 .as_ref()
                 .and_then(|b| b.signed_counter(CounterName::SpotterClockOffsetUs(*id)))
                 .map_or("-".into(), |us| format!("{:+.2}", us as f64 / 1000.0));
+            let age = view
+                .beholder
+                .as_ref()
+                .and_then(|b| b.signed_counter(CounterName::SpotterFrameAgeUs(*id)))
+                .map_or("-".into(), |us| format!("{:.1}", us as f64 / 1000.0));
             match &s.status {
                 Some(st) => Row {
                     id: *id,
@@ -83,6 +92,7 @@ pub(crate) fn rows(view: &SystemView, now_s: f64, timeout_s: f64) -> Vec<Row> {
                             .map_or("-".into(), |r| format!("{r:.2}")),
                         delivery,
                         clock,
+                        age,
                     ],
                 },
                 None => Row {

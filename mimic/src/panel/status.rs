@@ -74,10 +74,28 @@ pub(super) fn status_section(ui: &mut egui::Ui, u: &Main) {
                 us as f64 / 1000.0
             ));
         }
+        if let Some(text) = alignment_line(b) {
+            ui.small(text);
+        }
         if let Some(m) = &b.message {
             ui.small(m);
         }
     }
+}
+
+/// The temporal alignment's mode and how far behind the trigger the joints
+/// describe, from the beholder's Status.
+pub(crate) fn alignment_line(b: &mimikry_protocol::Status) -> Option<String> {
+    let mode = match b.counter(CounterName::AlignmentMode)? {
+        0 => "accurate",
+        1 => "low latency",
+        2 => return Some("cameras aligned in time: off".into()),
+        _ => "?",
+    };
+    let ms = b.counter(CounterName::AlignmentDelayUs).unwrap_or(0) as f64 / 1000.0;
+    Some(format!(
+        "cameras aligned in time: {mode}, the joints {ms:.1} ms behind the trigger"
+    ))
 }
 
 /// What the actor or the operator should do next, in `state`, with the

@@ -57,7 +57,7 @@ fn the_spotter_table_says_what_each_spotter_last_said() {
     assert_eq!(rows[0].message.as_deref(), Some("all well"));
     assert_eq!(
         rows[0].cells,
-        ["yes", "60", "12.2", "3", "0.12", "-", "-"].map(String::from)
+        ["yes", "60", "12.2", "3", "0.12", "-", "-", "-"].map(String::from)
     );
     assert_eq!(rows[0].cells.len() + 2, COLUMNS.len());
     // Heard of, no Status yet: its id and a question mark.
@@ -102,12 +102,20 @@ fn a_silent_spotter_is_offline_unless_the_beholder_says_otherwise() {
                 CounterName::SpotterClockOffsetUs(1),
                 CounterName::signed(-1_250),
             ),
+            Counter::new(CounterName::SpotterFrameAgeUs(1), 41_870),
+            Counter::new(CounterName::AlignmentMode, 0),
+            Counter::new(CounterName::AlignmentDelayUs, 48_520),
         ],
     ));
     let rows = rows_at(&view);
     assert_eq!(rows[0].state, "detecting");
     assert_eq!(rows[0].cells[5], "13.5");
     assert_eq!(rows[0].cells[6], "-1.25");
+    assert_eq!(rows[0].cells[7], "41.9");
+    assert_eq!(
+        super::status::alignment_line(view.beholder.as_ref().unwrap()).as_deref(),
+        Some("cameras aligned in time: accurate, the joints 48.5 ms behind the trigger")
+    );
     assert_eq!(rows[1].state, "offline");
     assert_eq!(super::spotters::rows(&view, 10.0, 1.0)[1].state, "offline");
 }

@@ -224,12 +224,13 @@ fn load(path: &Path, processing: mimikry_reconstruction::ProcessorConfig, tx: &S
         match next {
             Ok(Some(rf)) => {
                 let out = processor.process(rf.frame.frame, &rf.frame.rays);
-                let t0 = *first.get_or_insert(rf.trigger_unix_ns);
+                // The instant the joints describe, as `beholder replay`.
+                let t0 = *first.get_or_insert(rf.instant_unix_ns);
                 batch.push(ReplayFrame {
                     out,
                     frame: rf.frame,
                     trigger_unix_ns: rf.trigger_unix_ns,
-                    time_s: rf.trigger_unix_ns.saturating_sub(t0) as f64 * 1e-9,
+                    time_s: rf.instant_unix_ns.saturating_sub(t0) as f64 * 1e-9,
                 });
                 if batch.len() >= 120
                     && tx.send(Loaded::Frames(std::mem::take(&mut batch))).is_err()
@@ -382,6 +383,7 @@ pub fn show_frame(
             trigger_unix_ns: 0,
             state: f.out.state,
             joints: f.out.joints,
+            instant_unix_ns: 0,
         })),
         now,
     );

@@ -86,6 +86,27 @@ pub struct FrameTime {
     pub analogue_gain: Option<f32>,
     /// Frame duration, microseconds.
     pub frame_duration_us: Option<u32>,
+    /// Rolling-shutter readout, the last row's start after the first's,
+    /// microseconds (the source's setting: cameras do not say).
+    pub readout_us: Option<u32>,
+    /// The camera's frame counter (frames missed included).
+    pub sequence: Option<u64>,
+}
+
+impl FrameTime {
+    /// The Rays message's exposure of a frame of `rows_px` rows (`None`
+    /// without a sensor timestamp).
+    pub fn exposure(&self, rows_px: u32) -> Option<mimikry_protocol::Exposure> {
+        let start_of_frame = self.sensor_unix_ns?;
+        let exposure_ns = u64::from(self.exposure_us.unwrap_or(0)) * 1000;
+        Some(mimikry_protocol::Exposure {
+            start_unix_ns: start_of_frame.saturating_sub(exposure_ns),
+            exposure_ns: u32::try_from(exposure_ns).unwrap_or(u32::MAX),
+            readout_ns: self.readout_us.unwrap_or(0).saturating_mul(1000),
+            rows_px,
+            camera_frame: self.sequence.unwrap_or(0),
+        })
+    }
 }
 
 /// What a free-running camera counts of itself.
@@ -123,8 +144,8 @@ pub trait FrameSource: Send {
     ) -> Option<Result<Vec<mimikry_detection::Blob>, SourceError>> {
         None
     }
-    /// When the frame last captured was taken, if the camera says (only
-    /// `rpicam:` does so far).
+    /// When the frame last captured was taken, if the camera says
+    /// (`rpicam:` and `v4l2:`).
     fn frame_time(&self) -> Option<FrameTime> {
         None
     }

@@ -59,6 +59,7 @@ pub(super) fn rays(id: u16, epoch: u64, frame: u64) -> Envelope {
         frame,
         Message::Rays(Rays {
             captured_unix_ns: 0,
+            exposure: None,
             rays: vec![ray],
         }),
     )
@@ -505,6 +506,7 @@ fn a_replayed_frame_starts_matching_by_itself() {
         rays: vec![],
         reported: Default::default(),
         complete: true,
+        exposures: Default::default(),
     };
     c.replay_frame(frame, MS, 77, &ShellCounters::default(), &mut out);
     assert_eq!(c.tracking_state(), TrackingState::Matching);

@@ -166,6 +166,8 @@ fn frame_time(m: &FrameMetadata) -> FrameTime {
         exposure_us: m.exposure_us,
         analogue_gain: m.analogue_gain,
         frame_duration_us: m.frame_duration_us,
+        readout_us: None,
+        sequence: None,
     }
 }
 
@@ -224,7 +226,10 @@ fn read_frames(
                 l.seq += 1;
                 l.missed += missing;
                 std::mem::swap(&mut l.luma, &mut luma);
-                l.time = Some(time);
+                l.time = Some(FrameTime {
+                    sequence: Some(l.seq + l.missed),
+                    ..time
+                });
                 drop(l);
                 shared.ready.notify_all();
                 tracing::trace!(missing, "rpicam frame");
@@ -357,7 +362,10 @@ impl RpicamSource {
             if l.seq > l.taken {
                 l.taken = l.seq;
                 std::mem::swap(&mut self.frame, &mut l.luma);
-                self.time = l.time.clone();
+                self.time = l.time.clone().map(|t| FrameTime {
+                    readout_us: Some(self.settings.readout_us),
+                    ..t
+                });
                 self.backoff.succeeded();
                 self.freshness.new_frame();
                 return Ok(());

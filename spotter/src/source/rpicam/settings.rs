@@ -25,6 +25,13 @@ pub struct RpicamSettings {
     pub exposure_us: u32,
     /// Analogue gain, a factor (fixed).
     pub analogue_gain: f64,
+    /// The sensor's rolling-shutter readout in this mode (the last row's
+    /// start after the first's), microseconds: the beholder times each
+    /// ray by its row with it. The IMX219 (camera v2) at 1640x1232 reads
+    /// 1232 lines of 3448 pixels at 182.4 Mpixel/s: 23290 (Linux's
+    /// imx219.c); 0 for a global shutter (IMX296). Other sensors and
+    /// modes: rows x line length / pixel rate from their driver.
+    pub readout_us: u32,
     /// How long the first frame may take after the tool starts, seconds.
     pub start_timeout_s: f64,
     /// More arguments, last on the command line (e.g. `--hflip`,
@@ -45,6 +52,7 @@ impl Default for RpicamSettings {
             mode: "1640:1232:10:P".into(),
             exposure_us: 2000,
             analogue_gain: 2.0,
+            readout_us: 23290,
             start_timeout_s: 5.0,
             extra_args: Vec::new(),
         }

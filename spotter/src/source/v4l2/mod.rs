@@ -53,6 +53,10 @@ pub struct V4l2Settings {
     pub controls: BTreeMap<String, i64>,
     /// Memory-mapped buffers.
     pub buffers: u32,
+    /// The sensor's rolling-shutter readout (the last row's start after
+    /// the first's), microseconds; 0: a global shutter, or not known. The
+    /// beholder times each ray by its row with it.
+    pub readout_us: u32,
 }
 
 impl Default for V4l2Settings {
@@ -67,6 +71,7 @@ impl Default for V4l2Settings {
             exposure_us: None,
             controls: BTreeMap::new(),
             buffers: 3,
+            readout_us: 0,
         }
     }
 }
@@ -353,6 +358,9 @@ impl V4l2Source {
             let stamp_ns = sec * 1_000_000_000 + usec * 1000;
             self.time = Some(FrameTime {
                 sensor_unix_ns: monotonic_to_unix_ns(stamp_ns),
+                exposure_us: self.settings.exposure_us,
+                readout_us: Some(self.settings.readout_us),
+                sequence: Some(u64::from(meta.sequence)),
                 ..FrameTime::default()
             });
             // A newer buffer already filled: this one is stale.

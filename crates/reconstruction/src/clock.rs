@@ -10,9 +10,11 @@
 //! the last [`SPAN_S`] seconds. No PTP, no extra messages; chrony or PTP on
 //! the machines only make the line flat.
 //!
-//! Today `t2` is when the spotter started its capture for the trigger; once
-//! the spotters stamp frames from the camera's buffer, `t2` needs a field
-//! of its own.
+//! `t2` is when the spotter took the trigger up (the Rays'
+//! `captured_unix_ns`), not when its camera exposed the frame (the Rays'
+//! `exposure`, which the offset brings to the beholder's clock). Pure: the
+//! live beholder and a replay (from the recorded triggers, rays and
+//! receipt times) estimate alike.
 
 use std::collections::{BTreeMap, VecDeque};
 
