@@ -145,6 +145,7 @@ pub fn label(action: &CommandAction, spotter_id: u16) -> String {
         CommandAction::StartRecording { what } => format!("start recording {}", kind(*what)),
         CommandAction::StopRecording { what } => format!("stop recording {}", kind(*what)),
         CommandAction::Shutdown => "shutdown".to_string(),
+        CommandAction::SetAlignment { mode } => format!("alignment {}", mode.name()),
     };
     if spotter_id == 0 {
         what

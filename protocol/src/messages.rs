@@ -221,6 +221,55 @@ pub enum CommandAction {
     },
     /// Shut the whole system down.
     Shutdown,
+    /// Beholder: bring the cameras' rays to one instant this way from now on.
+    SetAlignment {
+        /// The mode.
+        mode: AlignMode,
+    },
+}
+
+/// How the beholder brings free-running cameras' rays to one instant (its
+/// `[timing] alignment`, and the mimic's choice).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+#[serde(rename_all = "kebab-case")]
+pub enum AlignMode {
+    /// Every ray interpolated between two frames of its camera (adds up to
+    /// one camera frame of latency).
+    #[default]
+    Accurate,
+    /// The freshest camera's instant, the others' rays extrapolated to it
+    /// (no wait for the slower cameras).
+    LowLatency,
+    /// No alignment: the rays as they came.
+    Off,
+}
+
+impl AlignMode {
+    /// Its number in the beholder's Status (`alignment_mode`).
+    pub fn code(self) -> u64 {
+        match self {
+            AlignMode::Accurate => 0,
+            AlignMode::LowLatency => 1,
+            AlignMode::Off => 2,
+        }
+    }
+
+    /// The mode of a Status's `alignment_mode`.
+    pub fn from_code(code: u64) -> Option<AlignMode> {
+        [AlignMode::Accurate, AlignMode::LowLatency, AlignMode::Off]
+            .into_iter()
+            .find(|m| m.code() == code)
+    }
+
+    /// The config's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            AlignMode::Accurate => "accurate",
+            AlignMode::LowLatency => "low-latency",
+            AlignMode::Off => "off",
+        }
+    }
 }
 
 /// A command, addressed by the header's spotter id (0 = all).

@@ -215,6 +215,7 @@ impl Machine {
             // Meant for the beholder.
             CommandAction::MatchModel
             | CommandAction::DebugData { .. }
+            | CommandAction::SetAlignment { .. }
             | CommandAction::StartRecording {
                 what: RecordingKind::Rays,
             }

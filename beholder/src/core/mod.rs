@@ -361,6 +361,10 @@ impl Core {
                 let was_recording = self.recording_since.take();
                 out.extend(was_recording.map(|_| Effect::StopRecording));
             }
+            CommandAction::SetAlignment { mode } => {
+                tracing::info!(mode = mode.name(), "alignment");
+                self.alignment.set_mode(*mode);
+            }
             CommandAction::Shutdown => {
                 tracing::info!("shutdown requested");
                 out.push(Effect::Shutdown);

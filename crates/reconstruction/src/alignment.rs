@@ -36,33 +36,8 @@ use nalgebra::Point3;
 use crate::RayObs;
 use crate::assembly::AssembledFrame;
 use crate::temporal::{AlignConfig, Aligner, TimedRays};
+pub use mimikry_protocol::AlignMode;
 use mimikry_protocol::Exposure;
-
-/// How the output instant is chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum AlignMode {
-    /// Every ray interpolated between two frames of its camera (adds up to
-    /// one camera frame of latency).
-    #[default]
-    Accurate,
-    /// The freshest camera's instant, the others' rays extrapolated to it
-    /// (no wait for the slower cameras).
-    LowLatency,
-    /// No alignment: the rays as they came.
-    Off,
-}
-
-impl AlignMode {
-    /// The config's and the Status's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            AlignMode::Accurate => "accurate",
-            AlignMode::LowLatency => "low-latency",
-            AlignMode::Off => "off",
-        }
-    }
-}
 
 /// How fast the accurate mode's delay comes down, seconds a frame (3 ms a
 /// second at 60 Hz: slow against the instants' spacing).
@@ -136,11 +111,7 @@ impl Alignment {
 
     /// The mode's number in the Status (`alignment_mode`).
     pub fn mode_code(&self) -> u64 {
-        match self.mode {
-            AlignMode::Accurate => 0,
-            AlignMode::LowLatency => 1,
-            AlignMode::Off => 2,
-        }
+        self.mode.code()
     }
 
     /// A spotter went offline.

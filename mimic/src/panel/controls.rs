@@ -2,7 +2,7 @@
 //! recording and shutdown.
 
 use bevy_egui::egui;
-use mimikry_protocol::{CommandAction, CounterName, RecordingKind};
+use mimikry_protocol::{AlignMode, CommandAction, CounterName, RecordingKind};
 
 use super::{Main, outcome_label, send};
 use crate::AppMode;
@@ -74,6 +74,7 @@ pub(super) fn controls_section(ui: &mut egui::Ui, u: &mut Main) {
             });
         }
         recording_status(ui, u);
+        alignment_control(ui, u);
         if ui
             .button(
                 egui::RichText::new("Shut down the system…")
@@ -87,6 +88,27 @@ pub(super) fn controls_section(ui: &mut egui::Ui, u: &mut Main) {
     if !live {
         ui.small("Commands need a live system; the debug layers work in a replay.");
     }
+}
+
+/// How the beholder aligns free-running cameras: accurate (interpolated,
+/// the joints one camera frame behind), low latency (extrapolated) or off.
+fn alignment_control(ui: &mut egui::Ui, u: &mut Main) {
+    let current = u
+        .view
+        .beholder
+        .as_ref()
+        .and_then(|b| b.counter(CounterName::AlignmentMode));
+    ui.horizontal(|ui| {
+        ui.label("align cameras");
+        for mode in [AlignMode::Accurate, AlignMode::LowLatency, AlignMode::Off] {
+            if ui
+                .selectable_label(current == Some(mode.code()), mode.name())
+                .clicked()
+            {
+                send(&mut u.send, 0, CommandAction::SetAlignment { mode });
+            }
+        }
+    });
 }
 
 /// What the beholder and spotters say about their recordings.

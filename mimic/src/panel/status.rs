@@ -2,7 +2,7 @@
 //! instruction for the actor.
 
 use bevy_egui::egui;
-use mimikry_protocol::{CounterName, TrackingState};
+use mimikry_protocol::{AlignMode, CounterName, TrackingState};
 
 use super::Main;
 use crate::{AppMode, Connection};
@@ -86,11 +86,11 @@ pub(super) fn status_section(ui: &mut egui::Ui, u: &Main) {
 /// The temporal alignment's mode and how far behind the trigger the joints
 /// describe, from the beholder's Status.
 pub(crate) fn alignment_line(b: &mimikry_protocol::Status) -> Option<String> {
-    let mode = match b.counter(CounterName::AlignmentMode)? {
-        0 => "accurate",
-        1 => "low latency",
-        2 => return Some("cameras aligned in time: off".into()),
-        _ => "?",
+    let mode = match AlignMode::from_code(b.counter(CounterName::AlignmentMode)?) {
+        Some(AlignMode::Off) => return Some("cameras aligned in time: off".into()),
+        Some(AlignMode::LowLatency) => "low latency",
+        Some(AlignMode::Accurate) => "accurate",
+        None => "?",
     };
     let ms = b.counter(CounterName::AlignmentDelayUs).unwrap_or(0) as f64 / 1000.0;
     Some(format!(

@@ -11,6 +11,7 @@ use super::routing;
 use super::{Core, Effect, Notice, ShellCounters};
 use crate::config::BeholderConfig;
 
+mod alignment;
 mod deadline;
 
 pub(super) const MS: Duration = Duration::from_millis(1);
