@@ -79,13 +79,22 @@ impl Score {
     }
 
     /// Takes in the joints of beholder frame `frame`; returns whether it
-    /// was scored.
+    /// was scored. The truth is at the instant the joints describe: the
+    /// frame's (its number over the motion's rate), less how far the
+    /// beholder's aligned instant is behind its trigger.
     pub fn add(&mut self, frame: u64, joints: &Joints) -> bool {
         let k = frame % self.motion.natural_frames().max(1);
         if k < self.skip_after_loop {
             return false;
         }
-        let truth = self.motion.markers_at_frame(k);
+        let behind_s = if joints.instant_unix_ns > 0 && joints.trigger_unix_ns > 0 {
+            (i128::from(joints.trigger_unix_ns) - i128::from(joints.instant_unix_ns)) as f64 * 1e-9
+        } else {
+            0.0
+        };
+        let truth = self
+            .motion
+            .markers_at_time(self.motion.time_of(k) - behind_s);
         if let Some((c, r, h)) = self.cylinder
             && truth
                 .iter()

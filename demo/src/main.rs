@@ -36,13 +36,24 @@ struct Cli {
     /// or the mimic's window closes; headless: 60).
     #[arg(long)]
     seconds: Option<f64>,
-    /// Trigger rate, hertz.
-    #[arg(long, default_value_t = 60.0)]
-    rate: f64,
+    /// Trigger rate, hertz (default: 30 for rendering spotters, which is
+    /// what six of them keep up with on two cores; 60 with --rays).
+    #[arg(long)]
+    rate: Option<f64>,
     /// Ray-level spotters (the simulation gives them the markers' pixels)
     /// instead of spotters that render and detect every frame.
     #[arg(long)]
     rays: bool,
+    /// The virtual cameras' timing: pi-v2 (free-running Raspberry Pi
+    /// cameras v2: 23.3 ms rolling-shutter readout, 1 ms exposure, their
+    /// own phases; the beholder aligns them), global-shutter (free-running)
+    /// or triggered (the ideal: every camera sees the trigger's instant).
+    #[arg(long, default_value = "pi-v2", value_parser = mimikry_sim::timing::PRESETS)]
+    timing: String,
+    /// Free-running cameras' frame rate (default: the trigger rate, at most
+    /// 40 for the Pi v2).
+    #[arg(long)]
+    camera_fps: Option<f64>,
     /// First of the beholder's four ports.
     #[arg(long, default_value_t = 7001)]
     base_port: u16,
@@ -99,11 +110,12 @@ fn spawn(name: &str, program: &Path, args: &[String], dir: &Path) -> Result<Proc
 }
 
 fn run(cli: Cli) -> Result<()> {
+    let rate = cli.rate.unwrap_or(if cli.rays { 60.0 } else { 30.0 });
     if !(3..=32).contains(&cli.cameras) {
         bail!("--cameras {}: 3 to 32 cameras", cli.cameras);
     }
-    if !(cli.rate.is_finite() && cli.rate > 0.0 && cli.rate <= 1000.0) {
-        bail!("--rate {}: 0 to 1000 Hz", cli.rate);
+    if !(rate.is_finite() && rate > 0.0 && rate <= 1000.0) {
+        bail!("--rate {}: 0 to 1000 Hz", rate);
     }
     let display = ["DISPLAY", "WAYLAND_DISPLAY"]
         .iter()
@@ -126,12 +138,20 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
     }
-    let tpose_frames = (cli.rate * 3.0) as u32;
+    let tpose_frames = (rate * 3.0) as u32;
+    let camera_fps = cli.camera_fps.unwrap_or(if cli.timing == "pi-v2" {
+        rate.min(40.0)
+    } else {
+        rate
+    });
+    if !(camera_fps.is_finite() && camera_fps > 0.0) {
+        bail!("--camera-fps {camera_fps}: a frame rate");
+    }
     let motion = Motion::load(
         &cli.motion,
         None,
         MotionOptions {
-            fps: cli.rate,
+            fps: rate,
             tpose_frames,
             ..MotionOptions::default()
         },
@@ -153,7 +173,7 @@ fn run(cli: Cli) -> Result<()> {
             port(1),
             port(2),
             port(3),
-            cli.rate
+            rate
         ),
     )?;
     let spotter_cfg = dir.join("spotter.toml");
@@ -164,14 +184,17 @@ fn run(cli: Cli) -> Result<()> {
              # On a Pi: source = \"v4l2:/dev/video0\", [leds] kind = \"bright-pi\" and the\n\
              # beholder's address in [network].\n\
              source = \"{}\"\n[network]\nrays_connect = \"{}\"\ncommands_connect = \"{}\"\n\
-             [leds]\nkind = \"none\"\n[sim]\nrig = \"builtin:ring{}\"\nmotion = {:?}\nfps = {}\ntpose_frames = {}\n",
+             [leds]\nkind = \"none\"\n[sim]\nrig = \"builtin:ring{}\"\nmotion = {:?}\nfps = {}\ntpose_frames = {}\n\
+             timing = {:?}\ncamera_fps = {}\n",
             if cli.rays { "sim-rays:" } else { "sim:" },
             port(0),
             port(1),
             cli.cameras,
             cli.motion,
-            cli.rate,
-            tpose_frames
+            rate,
+            tpose_frames,
+            cli.timing,
+            camera_fps,
         ),
     )?;
     // Pose files of an earlier run would let the spotters skip the floor
@@ -182,10 +205,15 @@ fn run(cli: Cli) -> Result<()> {
 
     let stop = mimikry_daemon::stop_on_signals().context("installing the signal handlers")?;
     println!(
-        "mimikry demo: {} {} spotters at {} Hz, motion {}, {} (logs and configs in {})",
+        "mimikry demo: {} {} spotters at {} Hz, cameras {}, motion {}, {} (logs and configs in {})",
         cli.cameras,
         if cli.rays { "ray-level" } else { "rendering" },
-        cli.rate,
+        rate,
+        if cli.timing == "triggered" {
+            "triggered".to_string()
+        } else {
+            format!("{} free-running at {camera_fps} fps", cli.timing)
+        },
         cli.motion,
         if headless {
             "headless"

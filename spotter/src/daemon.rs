@@ -341,8 +341,8 @@ impl Daemon {
                 return Ok(());
             }
             let trigger = self.receive(Duration::from_millis(20))?;
-            if let Some(frame) = trigger {
-                self.on_trigger(frame);
+            if let Some((frame, trigger_unix_ns)) = trigger {
+                self.on_trigger(frame, trigger_unix_ns);
             }
             self.poll_pose();
             if self.last_status.elapsed() >= Duration::from_secs(1) {
@@ -352,9 +352,9 @@ impl Daemon {
     }
 
     /// Drains the commands socket (waiting up to `wait` for the first
-    /// message); returns the newest trigger's frame number.
-    fn receive(&mut self, wait: Duration) -> Result<Option<u64>> {
-        let mut newest: Option<u64> = None;
+    /// message); returns the newest trigger's frame number and send time.
+    fn receive(&mut self, wait: Duration) -> Result<Option<(u64, u64)>> {
+        let mut newest: Option<(u64, u64)> = None;
         let ready = match self.sub.poll(zmq::POLLIN, wait.as_millis() as i64) {
             Ok(n) => n,
             // A signal: the main loop looks at the stop flag next.
@@ -388,11 +388,11 @@ impl Daemon {
                 self.send_hello();
             }
             match env.message {
-                Message::Trigger(_) => {
+                Message::Trigger(t) => {
                     // Only the newest is served; the frames skipped count
                     // as dropped when it is (see on_trigger).
                     self.counters.triggers += 1;
-                    newest = Some(env.frame);
+                    newest = Some((env.frame, t.trigger_unix_ns));
                 }
                 Message::Command(c) if env.spotter_id == 0 || env.spotter_id == self.cfg.id => {
                     tracing::info!(id = c.command_id, action = ?c.action, "command");
@@ -406,7 +406,7 @@ impl Daemon {
         }
     }
 
-    fn on_trigger(&mut self, frame: u64) {
+    fn on_trigger(&mut self, frame: u64, trigger_unix_ns: u64) {
         if let Some(last) = self.last_frame
             && frame > last + 1
         {
@@ -418,14 +418,15 @@ impl Daemon {
         let action = self.machine.on_trigger(self.now_s());
         match action {
             OnTrigger::Ignore => {}
-            OnTrigger::EstimatePose => self.capture_for_pose(frame),
-            OnTrigger::Detect => self.detect(frame),
+            OnTrigger::EstimatePose => self.capture_for_pose(frame, trigger_unix_ns),
+            OnTrigger::Detect => self.detect(frame, trigger_unix_ns),
         }
     }
 
-    fn capture_for_pose(&mut self, frame: u64) {
+    fn capture_for_pose(&mut self, frame: u64, trigger_unix_ns: u64) {
         let request = CaptureRequest {
             frame,
+            trigger_unix_ns,
             lighting: self.machine.state().lighting(),
         };
         let job = match self.source.capture(&request) {
@@ -510,10 +511,11 @@ impl Daemon {
         }
     }
 
-    fn detect(&mut self, frame: u64) {
+    fn detect(&mut self, frame: u64, trigger_unix_ns: u64) {
         let _span = tracing::trace_span!("detect", frame).entered();
         let request = CaptureRequest {
             frame,
+            trigger_unix_ns,
             lighting: self.machine.state().lighting(),
         };
         let captured_unix_ns = unix_ns();

@@ -217,6 +217,7 @@ pub fn calibrate_live(
         }
         let captured = source.capture(&CaptureRequest {
             frame,
+            trigger_unix_ns: 0,
             lighting: Lighting::White,
         })?;
         let view = GreyView {

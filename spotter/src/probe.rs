@@ -260,6 +260,7 @@ pub fn sample(
         index += 1;
         let request = CaptureRequest {
             frame: index,
+            trigger_unix_ns: 0,
             lighting: Lighting::Ir,
         };
         // The frame is copied out (a memcpy, far cheaper than detection) so

@@ -33,6 +33,7 @@ fn settings(width: u32, height: u32, fps: f64, standin_args: &[&str]) -> RpicamS
 fn request(frame: u64) -> CaptureRequest {
     CaptureRequest {
         frame,
+        trigger_unix_ns: 0,
         lighting: Lighting::Ir,
     }
 }

@@ -40,15 +40,18 @@ pub use mimikry_protocol::AlignMode;
 use mimikry_protocol::Exposure;
 
 /// How fast the accurate mode's delay comes down, seconds a frame (3 ms a
-/// second at 60 Hz: slow against the instants' spacing).
+/// second at 60 Hz: slow against the instants' spacing). Four times as
+/// fast (0.2 ms a frame) was tried: the ray-level demo (Pi v2 cameras at
+/// 40 fps, triggers at 60 Hz) then mislabelled one frame in 480 with a
+/// 388 mm error, three runs of three, against none.
 pub const DELAY_DECAY_S: f64 = 0.00005;
 
 /// The longest the accurate mode waits behind the trigger, seconds.
-pub const MAX_DELAY_S: f64 = 0.1;
+pub const MAX_DELAY_S: f64 = 0.25;
 
 /// A camera whose newest frame is older than this behind the trigger does
 /// not hold the accurate mode's instant back, seconds.
-const STALE_S: f64 = 0.25;
+const STALE_S: f64 = 0.5;
 
 /// One frame's rays at its output instant.
 #[derive(Debug, Clone, PartialEq)]
@@ -157,6 +160,7 @@ impl Alignment {
                     timed_rays(id, seconds(start), &e.exposure, origin_m, &rays, &e.rows_px)
                 }
                 None => TimedRays {
+                    camera_frame: None,
                     spotter_id: id,
                     start_s: trigger_s,
                     exposure_s: 0.0,
@@ -181,9 +185,13 @@ impl Alignment {
                 trigger_s
             }
             AlignMode::LowLatency | AlignMode::Accurate => {
+                // Only the cameras in this frame: a spotter that did not
+                // deliver in time (its newest frame ever older) must not
+                // hold everyone's instant back.
                 let lags = self
                     .aligner
                     .newest_first_rows()
+                    .filter(|(id, _)| frame.reported.contains(id))
                     .map(|(_, t)| trigger_s - t)
                     .filter(|lag| *lag <= STALE_S);
                 let lag = if self.mode == AlignMode::Accurate {
@@ -214,6 +222,7 @@ fn timed_rays(
     rows_px: &[f64],
 ) -> TimedRays {
     TimedRays {
+        camera_frame: Some(e.camera_frame),
         spotter_id,
         start_s,
         exposure_s: f64::from(e.exposure_ns) * 1e-9,

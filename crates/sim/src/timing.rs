@@ -168,6 +168,29 @@ pub fn free_running(
         .collect()
 }
 
+/// Frame `k`'s markers as a rolling shutter images them, for rendering:
+/// each marker `camera` sees where it was at its own row's mid-exposure,
+/// the others at mid-readout; and the occluding body at mid-readout.
+pub fn markers_as_exposed(
+    camera: &Camera,
+    motion: &Motion,
+    timing: &CameraTiming,
+    k: u64,
+) -> Result<(crate::Markers, Body), SimError> {
+    let height = f64::from(camera.intrinsics.height_px);
+    let start_s = timing.frame_start_s(k);
+    let middle = motion.markers_at_time(timing.row_time_s(start_s, height / 2.0, height));
+    let mut markers = middle;
+    let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(k);
+    let seen = detect_timed(camera, motion, timing, k, &RayOptions::default(), &mut rng)?;
+    for d in &seen.detections {
+        if let Some(i) = d.detection.marker {
+            markers[i] = motion.markers_at_time(d.seen_s)[i];
+        }
+    }
+    Ok((markers, Body::from_markers(&middle)))
+}
+
 /// One detection with the true instant its marker was seen.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimedDetection {

@@ -59,6 +59,10 @@ pub enum SourceError {
 pub struct CaptureRequest {
     /// The beholder's frame number (from the trigger).
     pub frame: u64,
+    /// When the beholder sent the trigger, its clock, nanoseconds since the
+    /// Unix epoch (0: no trigger). The virtual studio times its
+    /// free-running cameras' frames by it.
+    pub trigger_unix_ns: u64,
     /// The lights that are on: white while estimating the pose (the floor
     /// target is what the camera should see), IR while detecting.
     pub lighting: Lighting,
@@ -69,6 +73,7 @@ pub struct CaptureRequest {
 pub(crate) fn ir(frame: u64) -> CaptureRequest {
     CaptureRequest {
         frame,
+        trigger_unix_ns: 0,
         lighting: Lighting::Ir,
     }
 }

@@ -1,6 +1,16 @@
 //! The virtual studio as a camera: `sim:` renders the frame each trigger
 //! asks for (the floor target under white light, a calibration board when
 //! asked), `sim-rays:` gives the markers' blobs without a frame.
+//!
+//! With `timing = "pi-v2"` or `"global-shutter"` the camera runs free
+//! ([`mimikry_sim::timing`]): at its own rate (`camera_fps`) and phase (from
+//! the seed and the camera), each trigger gets its newest frame complete
+//! 2 ms before it, each marker where it was at its row's mid-exposure, and
+//! the frame's exposure stamped on the trigger's clock (the Rays'
+//! exposure), as a Pi camera's would be. The studio's time is the
+//! trigger's frame number over `fps`; the trigger's send time ties it to
+//! the wall clock. `triggered` (the default) shows every camera the
+//! trigger's instant.
 
 use mimikry_geometry::{Camera, Intrinsics, Rig};
 use mimikry_sim::occlusion::Body;
@@ -10,7 +20,10 @@ use mimikry_sim::render::{
 };
 use mimikry_sim::{Motion, MotionOptions};
 
-use super::{CaptureRequest, FrameSource, GreyView, SourceError};
+use mimikry_sim::rays::DETECTION_S;
+use mimikry_sim::timing::{CameraTiming, detect_timed, free_running, markers_as_exposed};
+
+use super::{CaptureRequest, FrameSource, FrameTime, GreyView, SourceError};
 use crate::leds::Lighting;
 
 /// Settings of the `sim:` source.
@@ -41,6 +54,13 @@ pub struct SimSettings {
     pub rays_only: bool,
     /// Blob-centre noise of the ray level, pixels (standard deviation).
     pub noise_px: f64,
+    /// Camera timing: `triggered` (every frame at the trigger's instant),
+    /// `pi-v2` (free-running, 23.3 ms rolling-shutter readout, 1 ms
+    /// exposure: at most 41 frames a second) or `global-shutter`
+    /// (free-running, 1 ms exposure).
+    pub timing: String,
+    /// A free-running camera's frames per second (0: `fps`).
+    pub camera_fps: f64,
 }
 
 impl Default for SimSettings {
@@ -58,6 +78,8 @@ impl Default for SimSettings {
             loop_motion: true,
             rays_only: false,
             noise_px: 0.2,
+            timing: "triggered".into(),
+            camera_fps: 0.0,
         }
     }
 }
@@ -72,6 +94,10 @@ pub struct SimSource {
     board: Option<GreyImage>,
     calibration_board: Option<Board>,
     frame: GreyImage,
+    /// A free-running camera's timing.
+    timing: Option<CameraTiming>,
+    /// When the last frame given was exposed (free-running cameras).
+    time: Option<FrameTime>,
 }
 
 impl SimSource {
@@ -103,6 +129,23 @@ impl SimSource {
         };
         let motion =
             Motion::load(&settings.motion, None, options).map_err(|e| sim(e.to_string()))?;
+        let rate_hz = if settings.camera_fps > 0.0 {
+            settings.camera_fps
+        } else {
+            settings.fps
+        };
+        let timing = free_running(
+            &settings.timing,
+            1,
+            rate_hz,
+            0.0,
+            0.0,
+            settings.seed.wrapping_add(camera_index as u64),
+        )
+        .map_err(|e| sim(format!("sim.timing: {e}")))?
+        .into_iter()
+        .next()
+        .filter(|_| settings.timing != "triggered");
         Ok(SimSource {
             camera,
             camera_index,
@@ -115,7 +158,41 @@ impl SimSource {
                 height: 0,
                 data: Vec::new(),
             },
+            timing,
+            time: None,
         })
+    }
+
+    /// A free-running camera's newest frame for `request`: its number, its
+    /// timing in the motion's time (the loop taken out), and when it was
+    /// exposed on the trigger's clock. `None`: triggered, or no trigger.
+    fn free_frame(&self, request: &CaptureRequest) -> Option<(u64, CameraTiming, FrameTime)> {
+        let timing = self.timing?;
+        if request.trigger_unix_ns == 0 {
+            return None;
+        }
+        let fps = self.settings.fps;
+        let t_s = request.frame as f64 / fps;
+        let done_s = timing.readout_s + timing.exposure_s + DETECTION_S;
+        let k = ((t_s - done_s - timing.phase_s) * timing.rate_hz)
+            .floor()
+            .max(0.0) as u64;
+        let start_s = timing.frame_start_s(k);
+        let loops = (request.frame - self.motion_frame(request.frame)) as f64 / fps;
+        let in_motion = CameraTiming {
+            phase_s: timing.phase_s - loops,
+            ..timing
+        };
+        let start_of_frame_ns = request.trigger_unix_ns as i128
+            - ((t_s - start_s - timing.exposure_s) * 1e9).round() as i128;
+        let time = FrameTime {
+            sensor_unix_ns: u64::try_from(start_of_frame_ns).ok(),
+            exposure_us: Some((timing.exposure_s * 1e6).round() as u32),
+            readout_us: Some((timing.readout_s * 1e6).round() as u32),
+            sequence: Some(k),
+            ..FrameTime::default()
+        };
+        Some((k, in_motion, time))
     }
 
     /// The true camera (for tests that compare an estimated pose).
@@ -188,11 +265,25 @@ impl FrameSource for SimSource {
                 self.board.as_ref()
             }
             Lighting::Ir | Lighting::Off => {
-                let markers = self
-                    .motion
-                    .markers_at_frame(self.motion_frame(request.frame));
-                let body = Body::from_markers(&markers);
-                let mut rng = rng_for(self.settings.seed, request.frame, self.camera_index);
+                let (markers, body, key) = match self.free_frame(request) {
+                    Some((k, timing, time)) => {
+                        let (markers, body) =
+                            markers_as_exposed(&self.camera, &self.motion, &timing, k).map_err(
+                                |e| SourceError::Sim {
+                                    reason: e.to_string(),
+                                },
+                            )?;
+                        self.time = Some(time);
+                        (markers, body, k)
+                    }
+                    None => {
+                        let markers = self
+                            .motion
+                            .markers_at_frame(self.motion_frame(request.frame));
+                        (markers, Body::from_markers(&markers), request.frame)
+                    }
+                };
+                let mut rng = rng_for(self.settings.seed, key, self.camera_index);
                 let options = FrameOptions {
                     sensor_noise: self.settings.sensor_noise,
                     ..FrameOptions::default()
@@ -215,19 +306,30 @@ impl FrameSource for SimSource {
         if !self.settings.rays_only || request.lighting == Lighting::White {
             return None;
         }
-        let markers = self
-            .motion
-            .markers_at_frame(self.motion_frame(request.frame));
-        let body = Body::from_markers(&markers);
-        let mut rng = rng_for(self.settings.seed, request.frame, self.camera_index);
         let options = mimikry_sim::rays::RayOptions {
             noise_px: self.settings.noise_px,
             seed: self.settings.seed,
             ..Default::default()
         };
+        let found = match self.free_frame(request) {
+            Some((k, timing, time)) => {
+                self.time = Some(time);
+                let mut rng = rng_for(self.settings.seed, k, self.camera_index);
+                detect_timed(&self.camera, &self.motion, &timing, k, &options, &mut rng)
+                    .map(|f| f.detections.into_iter().map(|d| d.detection).collect())
+            }
+            None => {
+                let markers = self
+                    .motion
+                    .markers_at_frame(self.motion_frame(request.frame));
+                let body = Body::from_markers(&markers);
+                let mut rng = rng_for(self.settings.seed, request.frame, self.camera_index);
+                mimikry_sim::rays::detect(&self.camera, &markers, &body, &options, &mut rng)
+            }
+        };
         Some(
-            mimikry_sim::rays::detect(&self.camera, &markers, &body, &options, &mut rng)
-                .map(|found| {
+            found
+                .map(|found: Vec<mimikry_sim::rays::Detection>| {
                     found
                         .iter()
                         .map(|d| mimikry_detection::Blob {
@@ -248,6 +350,10 @@ impl FrameSource for SimSource {
         Some(self.camera.intrinsics)
     }
 
+    fn frame_time(&self) -> Option<FrameTime> {
+        self.time.clone()
+    }
+
     fn show_calibration_board(&mut self, cols: u32, rows: u32, square_mm: f64) -> bool {
         self.calibration_board = Some(Board {
             cols,
@@ -264,6 +370,52 @@ mod tests {
     use crate::source::ir;
 
     #[test]
+    fn a_free_running_sim_camera_stamps_its_newest_frame() {
+        let settings = SimSettings {
+            rays_only: true,
+            timing: "pi-v2".into(),
+            camera_fps: 40.0,
+            ..SimSettings::default()
+        };
+        let mut s = SimSource::new(&settings).unwrap();
+        let trigger_ns = |frame: u64| 1_800_000_000_000_000_000 + frame * 16_666_667;
+        let mut seen = Vec::new();
+        for frame in 300..306 {
+            let request = CaptureRequest {
+                trigger_unix_ns: trigger_ns(frame),
+                ..ir(frame)
+            };
+            let blobs = s.detections(&request).unwrap().unwrap();
+            assert!(blobs.len() >= 5, "{}", blobs.len());
+            let e = s.frame_time().unwrap().exposure(1232).unwrap();
+            // Complete (readout, exposure, 2 ms of detection) before the
+            // trigger, and at most a camera period earlier than that.
+            let lag_s = (trigger_ns(frame) - e.start_unix_ns) as f64 * 1e-9;
+            let done_s = 0.02329 + 0.001 + 0.002;
+            assert!((done_s..done_s + 0.025 + 1e-6).contains(&lag_s), "{lag_s}");
+            assert_eq!((e.exposure_ns, e.readout_ns), (1_000_000, 23_289_000));
+            seen.push(e.camera_frame);
+        }
+        // 40 camera frames a second against 60 triggers: some come twice.
+        assert!(seen.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1));
+        assert!(seen.windows(2).any(|w| w[1] == w[0]), "{seen:?}");
+        // A bad timing is named.
+        let bad = SimSettings {
+            timing: "pi-v3".into(),
+            ..SimSettings::default()
+        };
+        let e = SimSource::new(&bad).unwrap_err().to_string();
+        assert!(e.contains("sim.timing") && e.contains("pi-v3"), "{e}");
+        let fast = SimSettings {
+            timing: "pi-v2".into(),
+            camera_fps: 60.0,
+            ..SimSettings::default()
+        };
+        let e = SimSource::new(&fast).unwrap_err().to_string();
+        assert!(e.contains("at most 41"), "{e}");
+    }
+
+    #[test]
     fn the_sim_source_renders_markers_and_the_board() {
         let mut s = SimSource::new(&SimSettings::default()).unwrap();
         assert_eq!(s.size(), (1640, 1232));
@@ -273,6 +425,7 @@ mod tests {
         let board = s
             .capture(&CaptureRequest {
                 frame: 6,
+                trigger_unix_ns: 0,
                 lighting: Lighting::White,
             })
             .unwrap();
