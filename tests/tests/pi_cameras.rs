@@ -4,7 +4,7 @@
 //! stream) on 1640x1232 frames the virtual studio rendered for its camera of
 //! `builtin:ring4`, with the rig's intrinsics and poses. The actor stands in
 //! a T-pose, so the free-running cameras need no common clock (10 frames a
-//! second, as light as four spotters under qemu on two cores allow). Rays
+//! second natively, 3 under qemu: as light as four emulated spotters allow). Rays
 //! arrive, the model is matched, and the tracked joints are compared with
 //! the truth.
 //!
@@ -20,7 +20,19 @@ use mimikry_sim::{Motion, MotionOptions};
 use mimikry_system_tests::{Studio, binary, counter, run_ok};
 
 const CAMERAS: u16 = 4;
-const RATE_HZ: f64 = 10.0;
+/// Frames a second: 10 natively; 3 under qemu, whose emulated spotters
+/// read 1640x1232 frames from the stand-in's pipe at 3 to 5 a second (at
+/// 10 the pipe backs up, the frames they get grow 0.5 s older every
+/// second, the beholder's Status shows it in `spotter_<id>_frame_age_us`,
+/// and it rightly drops rays that old; at 4 one spotter still fell
+/// behind by 0.25 s a second).
+fn rate_hz() -> f64 {
+    if std::env::var("MIMIKRY_SPOTTER").is_ok_and(|s| !s.trim().is_empty()) {
+        3.0
+    } else {
+        10.0
+    }
+}
 
 fn spotter_command() -> Command {
     match std::env::var("MIMIKRY_SPOTTER") {
@@ -36,7 +48,8 @@ fn spotter_command() -> Command {
 
 #[test]
 fn pi_cameras_through_rpicam_vid_are_tracked() {
-    let mut studio = Studio::start_beholder_only(17400, CAMERAS, RATE_HZ, "");
+    let rate = rate_hz();
+    let mut studio = Studio::start_beholder_only(17400, CAMERAS, rate, "");
     let dir = studio.dir.path().to_path_buf();
     let rig = mimikry_geometry::Rig::load(&format!("builtin:ring{CAMERAS}")).unwrap();
     let standin = format!(
@@ -73,7 +86,7 @@ fn pi_cameras_through_rpicam_vid_are_tracked() {
             format!(
                 "source = \"rpicam:\"\n[network]\nrays_connect = \"{}\"\ncommands_connect = \"{}\"\n\
                  [leds]\nkind = \"none\"\n[rpicam]\nprogram = [\"python3\", {standin:?}, \"--frames\", {:?}]\n\
-                 framerate_hz = {RATE_HZ}\nmode = \"\"\n",
+                 framerate_hz = {rate}\nmode = \"\"\n",
                 studio.port(0),
                 studio.port(1),
                 frames.to_str().unwrap(),

@@ -40,10 +40,8 @@ pub use mimikry_protocol::AlignMode;
 use mimikry_protocol::Exposure;
 
 /// How fast the accurate mode's delay comes down, seconds a frame (3 ms a
-/// second at 60 Hz: slow against the instants' spacing). Four times as
-/// fast (0.2 ms a frame) was tried: the ray-level demo (Pi v2 cameras at
-/// 40 fps, triggers at 60 Hz) then mislabelled one frame in 480 with a
-/// 388 mm error, three runs of three, against none.
+/// second at 60 Hz: slow against the instants' spacing, so they stay
+/// evenly spaced).
 pub const DELAY_DECAY_S: f64 = 0.00005;
 
 /// The longest the accurate mode waits behind the trigger, seconds.
@@ -160,7 +158,6 @@ impl Alignment {
                     timed_rays(id, seconds(start), &e.exposure, origin_m, &rays, &e.rows_px)
                 }
                 None => TimedRays {
-                    camera_frame: None,
                     spotter_id: id,
                     start_s: trigger_s,
                     exposure_s: 0.0,
@@ -222,7 +219,6 @@ fn timed_rays(
     rows_px: &[f64],
 ) -> TimedRays {
     TimedRays {
-        camera_frame: Some(e.camera_frame),
         spotter_id,
         start_s,
         exposure_s: f64::from(e.exposure_ns) * 1e-9,

@@ -41,11 +41,6 @@ pub struct TimedRays {
     /// Each ray: its unit direction and the row it was seen on (distorted
     /// pixels).
     pub rays: Vec<(Unit<Vector3<f64>>, f64)>,
-    /// The camera's frame counter, where it says: a blob is not followed
-    /// across frames the aligner did not get (a spotter that skipped a
-    /// trigger), where a straight line between its two frames would cut
-    /// a long curve.
-    pub camera_frame: Option<u64>,
 }
 
 impl TimedRays {
@@ -183,14 +178,6 @@ impl Aligner {
                 let mut chain = vec![(newest.time_of(*row), *dir)];
                 let (mut fi, mut ji) = (n - 1, j);
                 while fi > 0 {
-                    let consecutive =
-                        match (cam.frames[fi - 1].camera_frame, cam.frames[fi].camera_frame) {
-                            (Some(a), Some(b)) => b == a + 1,
-                            _ => true,
-                        };
-                    if !consecutive {
-                        break;
-                    }
                     let Some(prev) = predecessor(&cam.links[fi - 1], ji) else {
                         break;
                     };
@@ -340,7 +327,6 @@ mod tests {
             readout_s,
             height_px: 1000,
             origin_m: Point3::origin(),
-            camera_frame: None,
             rays: blobs
                 .iter()
                 .map(|&(x0, speed, row)| {

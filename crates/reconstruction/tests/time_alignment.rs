@@ -74,7 +74,6 @@ fn timed(
     f: &TimedFrame,
 ) -> TimedRays {
     TimedRays {
-        camera_frame: Some(f.index),
         spotter_id,
         start_s: f.start_s,
         exposure_s: t.exposure_s,
