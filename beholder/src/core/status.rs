@@ -62,7 +62,7 @@ impl Core {
         ));
         counters.push(Counter::new(
             CounterName::AlignmentMode,
-            self.alignment.mode_code(),
+            self.alignment.mode().code(),
         ));
         counters.push(Counter::new(
             CounterName::AlignmentDelayUs,

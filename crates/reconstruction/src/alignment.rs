@@ -110,11 +110,6 @@ impl Alignment {
         &self.frame_ages_s
     }
 
-    /// The mode's number in the Status (`alignment_mode`).
-    pub fn mode_code(&self) -> u64 {
-        self.mode.code()
-    }
-
     /// A spotter went offline.
     pub fn forget(&mut self, spotter_id: u16) {
         self.aligner.forget(spotter_id);

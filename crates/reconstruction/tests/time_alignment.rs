@@ -18,8 +18,9 @@ use mimikry_geometry::Rig;
 use mimikry_reconstruction::temporal::{AlignConfig, Aligner, TimedRays};
 use mimikry_reconstruction::{Method, Processor, ProcessorConfig, RayObs};
 use mimikry_sim::rays::{RayOptions, rng_for};
+use mimikry_sim::score::{Score, studio_placement};
 use mimikry_sim::timing::{CameraTiming, TimedFrame, detect_timed};
-use mimikry_sim::{Motion, MotionOptions, Placement};
+use mimikry_sim::{Motion, MotionOptions};
 use rand::{Rng, SeedableRng};
 
 /// Output instants per second.
@@ -33,38 +34,15 @@ enum Way {
     LowLatency,
 }
 
-#[derive(Debug, Default)]
-struct Score {
-    tracked: u64,
-    wrong_frames: u64,
-    errors_mm: Vec<f64>,
-}
-
-impl Score {
-    fn rms(&self) -> f64 {
-        (self.errors_mm.iter().map(|e| e * e).sum::<f64>() / self.errors_mm.len().max(1) as f64)
-            .sqrt()
-    }
-    fn quantile(&self, q: f64) -> f64 {
-        let mut e = self.errors_mm.clone();
-        e.sort_by(f64::total_cmp);
-        e.get(((e.len() as f64 * q).ceil() as usize).saturating_sub(1))
-            .copied()
-            .unwrap_or(f64::INFINITY)
-    }
-    fn right(&self) -> f64 {
-        1.0 - self.wrong_frames as f64 / self.tracked.max(1) as f64
-    }
-    fn line(&self) -> String {
-        format!(
-            "RMS {:6.2} mm  p99 {:6.2} mm  max {:7.2} mm  labels {:6.2} % of {} tracked",
-            self.rms(),
-            self.quantile(0.99),
-            self.quantile(1.0),
-            self.right() * 100.0,
-            self.tracked
-        )
-    }
+fn line(s: &Score) -> String {
+    format!(
+        "RMS {:6.2} mm  p99 {:6.2} mm  max {:7.2} mm  labels {:6.2} % of {} tracked",
+        s.rms(),
+        s.quantile(0.99),
+        s.quantile(1.0),
+        s.right() * 100.0,
+        s.tracked
+    )
 }
 
 fn timed(
@@ -105,27 +83,11 @@ fn run(motion_name: &str, camera_hz: f64, way: Way, seed: u64) -> Option<Score> 
         return None;
     }
     let rig = Rig::load("builtin:ring6").unwrap();
-    // Placed as in `studio.rs`: the walk's circle covers the cylinder; the
-    // CMU take starts at its edge, jumps across, out and back.
-    let c = mimikry_geometry::STUDIO_CENTRE_M;
-    let place = match motion_name {
-        "builtin:walk" => Placement {
-            x_m: c[0],
-            y_m: c[1] - 0.6,
-            yaw_deg: 0.0,
-        },
-        m if !m.starts_with("builtin:") => Placement {
-            x_m: c[0] - 0.9,
-            y_m: c[1],
-            yaw_deg: 0.0,
-        },
-        _ => Placement::default(),
-    };
     let motion = Motion::load(
         motion_name,
         None,
         MotionOptions {
-            place,
+            place: studio_placement(motion_name),
             ..MotionOptions::default()
         },
     )
@@ -211,28 +173,7 @@ fn run(motion_name: &str, camera_hz: f64, way: Way, seed: u64) -> Option<Score> 
             }
         };
         let out = processor.process(n, &rays);
-        let truth = motion.markers_at_time(t_out);
-        // Scored while the whole actor is inside the 2 m x 2 m cylinder.
-        let inside = truth
-            .iter()
-            .all(|t| (t.x - c[0]).hypot(t.y - c[1]) <= 1.0 && t.z <= 2.0);
-        if out.state != mimikry_protocol::TrackingState::Tracking || !inside {
-            continue;
-        }
-        score.tracked += 1;
-        let mut wrong = false;
-        for (j, s) in out.joints.iter().enumerate() {
-            if !s.measured {
-                continue;
-            }
-            let p = nalgebra::Point3::from(s.position_m);
-            let nearest = (0..truth.len())
-                .min_by(|&a, &b| (p - truth[a]).norm().total_cmp(&(p - truth[b]).norm()))
-                .unwrap();
-            wrong |= nearest != j;
-            score.errors_mm.push((p - truth[j]).norm() * 1000.0);
-        }
-        score.wrong_frames += u64::from(wrong);
+        score.add(out.state, &out.joints, &motion.markers_at_time(t_out));
     }
     Some(score)
 }
@@ -252,7 +193,7 @@ fn within(what: &str, s: &Score, (rms, p99, max): Limits) {
     assert!(
         s.rms() <= rms && s.quantile(0.99) <= p99 && s.quantile(1.0) <= max,
         "{what}: {} (limits RMS {rms}, p99 {p99}, max {max} mm)",
-        s.line()
+        line(s)
     );
 }
 
@@ -265,14 +206,14 @@ fn aligned_free_running_cameras_measure_as_well_as_triggered_ones() {
         println!(
             "{motion:<40}  60 Hz {:<10?} {}",
             Way::Triggered,
-            triggered.line()
+            line(&triggered)
         );
         let builtin = motion.starts_with("builtin:");
         for hz in [60.0, 40.0] {
             let mut got = Vec::new();
             for way in [Way::Unaligned, Way::Accurate, Way::LowLatency] {
                 let s = run(motion, hz, way, 11).unwrap();
-                println!("{motion:<40} {hz:>3} Hz {way:<10?} {}", s.line());
+                println!("{motion:<40} {hz:>3} Hz {way:<10?} {}", line(&s));
                 got.push(s);
             }
             let [unaligned, accurate, low_latency] = &got[..] else {
@@ -290,11 +231,11 @@ fn aligned_free_running_cameras_measure_as_well_as_triggered_ones() {
             // RMS 0.43 to 0.63 mm, p99 0.94 to 1.71, max 2.7 to 7.2 at 60
             // Hz; 0.44 to 0.90, 0.96 to 2.58, 3.2 to 14.6 at 40 Hz (the
             // walk and the CMU take the largest).
-            assert_eq!(accurate.wrong_frames, 0, "{what}: {}", accurate.line());
+            assert_eq!(accurate.wrong_frames, 0, "{what}: {}", line(accurate));
             assert!(
                 accurate.tracked + 10 >= triggered.tracked,
                 "{what}: {}",
-                accurate.line()
+                line(accurate)
             );
             if hz == 60.0 {
                 within(&format!("{what}, accurate"), accurate, (0.7, 2.0, 10.0));
@@ -307,8 +248,8 @@ fn aligned_free_running_cameras_measure_as_well_as_triggered_ones() {
             // frames and errs up to 113 mm: printed, not held.
             if builtin {
                 let s = low_latency;
-                assert_eq!(s.wrong_frames, 0, "{what}: {}", s.line());
-                assert!(s.tracked + 10 >= triggered.tracked, "{what}: {}", s.line());
+                assert_eq!(s.wrong_frames, 0, "{what}: {}", line(s));
+                assert!(s.tracked + 10 >= triggered.tracked, "{what}: {}", line(s));
                 let limits = if hz == 60.0 {
                     (3.0, 7.0, 50.0)
                 } else {

@@ -12,7 +12,6 @@
 #![expect(clippy::unwrap_used, reason = "test fixtures fail loudly")]
 
 use mimikry_geometry::Rig;
-use mimikry_protocol::TrackingState;
 use mimikry_reconstruction::alignment::AlignMode;
 use mimikry_reconstruction::{Method, Processor, ProcessorConfig};
 use mimikry_recording::ReadOptions;
@@ -20,43 +19,37 @@ use mimikry_replay::RecordingFrames;
 use mimikry_sim::rays::{
     RayOptions, SIM_EPOCH_UNIX_NS, write_ray_recording, write_timed_ray_recording,
 };
+use mimikry_sim::score::{Score, studio_placement};
 use mimikry_sim::timing::free_running;
-use mimikry_sim::{Motion, MotionOptions, Placement};
+use mimikry_sim::{Motion, MotionOptions};
 
+/// The joints' score, and what the timing adds.
 #[derive(Debug, Default)]
-struct Score {
-    tracked: u64,
-    wrong_frames: u64,
-    errors_mm: Vec<f64>,
+struct Run {
+    score: Score,
     /// The largest clock offset error seen after the first 10 s, seconds.
     offset_error_s: f64,
     /// Mean of (trigger - instant), seconds.
     delay_s: f64,
 }
 
-impl Score {
-    fn rms(&self) -> f64 {
-        (self.errors_mm.iter().map(|e| e * e).sum::<f64>() / self.errors_mm.len().max(1) as f64)
-            .sqrt()
+impl std::ops::Deref for Run {
+    type Target = Score;
+    fn deref(&self) -> &Score {
+        &self.score
     }
-    fn quantile(&self, q: f64) -> f64 {
-        let mut e = self.errors_mm.clone();
-        e.sort_by(f64::total_cmp);
-        e.get(((e.len() as f64 * q).ceil() as usize).saturating_sub(1))
-            .copied()
-            .unwrap_or(f64::INFINITY)
-    }
-    fn right(&self) -> f64 {
-        1.0 - self.wrong_frames as f64 / self.tracked.max(1) as f64
-    }
+}
+
+impl Run {
     fn line(&self) -> String {
+        let s = &self.score;
         format!(
             "RMS {:6.2} mm  p99 {:6.2}  max {:7.2}  labels {:7.3} % of {:4} tracked  delay {:5.1} ms  clocks within {:5.1} µs",
-            self.rms(),
-            self.quantile(0.99),
-            self.quantile(1.0),
-            self.right() * 100.0,
-            self.tracked,
+            s.rms(),
+            s.quantile(0.99),
+            s.quantile(1.0),
+            s.right() * 100.0,
+            s.tracked,
             self.delay_s * 1e3,
             self.offset_error_s * 1e6,
         )
@@ -64,31 +57,17 @@ impl Score {
 }
 
 /// `timing` None: triggered cameras; else (preset, camera rate).
-fn run(motion_name: &str, timing: Option<(&str, f64)>, mode: AlignMode) -> Option<Score> {
+fn run(motion_name: &str, timing: Option<(&str, f64)>, mode: AlignMode) -> Option<Run> {
     if !motion_name.starts_with("builtin:") && !std::path::Path::new(motion_name).exists() {
         println!("{motion_name} is not installed: skipped");
         return None;
     }
     let rig = Rig::load("builtin:ring6").unwrap();
-    let c = mimikry_geometry::STUDIO_CENTRE_M;
-    let place = match motion_name {
-        "builtin:walk" => Placement {
-            x_m: c[0],
-            y_m: c[1] - 0.6,
-            yaw_deg: 0.0,
-        },
-        m if !m.starts_with("builtin:") => Placement {
-            x_m: c[0] - 0.9,
-            y_m: c[1],
-            yaw_deg: 0.0,
-        },
-        _ => Placement::default(),
-    };
     let motion = Motion::load(
         motion_name,
         None,
         MotionOptions {
-            place,
+            place: studio_placement(motion_name),
             ..MotionOptions::default()
         },
     )
@@ -118,7 +97,7 @@ fn run(motion_name: &str, timing: Option<(&str, f64)>, mode: AlignMode) -> Optio
         .with_alignment(mode);
     let mut processor = Processor::new(ProcessorConfig::default(), Method::Production);
     processor.start_matching();
-    let mut score = Score::default();
+    let mut score = Run::default();
     let (mut delay_sum, mut delays) = (0.0, 0u32);
     let true_s = |ns: u64| (ns as i128 - SIM_EPOCH_UNIX_NS as i128 - 1_000_000_000) as f64 * 1e-9;
     while let Some(rf) = reader.next_frame().unwrap() {
@@ -140,27 +119,9 @@ fn run(motion_name: &str, timing: Option<(&str, f64)>, mode: AlignMode) -> Optio
         }
         delay_sum += true_s(rf.trigger_unix_ns) - t;
         delays += 1;
-        let truth = motion.markers_at_time(t);
-        let inside = truth
-            .iter()
-            .all(|p| (p.x - c[0]).hypot(p.y - c[1]) <= 1.0 && p.z <= 2.0);
-        if out.state != TrackingState::Tracking || !inside {
-            continue;
-        }
-        score.tracked += 1;
-        let mut wrong = false;
-        for (j, s) in out.joints.iter().enumerate() {
-            if !s.measured {
-                continue;
-            }
-            let p = nalgebra::Point3::from(s.position_m);
-            let nearest = (0..truth.len())
-                .min_by(|&a, &b| (p - truth[a]).norm().total_cmp(&(p - truth[b]).norm()))
-                .unwrap();
-            wrong |= nearest != j;
-            score.errors_mm.push((p - truth[j]).norm() * 1000.0);
-        }
-        score.wrong_frames += u64::from(wrong);
+        score
+            .score
+            .add(out.state, &out.joints, &motion.markers_at_time(t));
     }
     score.delay_s = delay_sum / f64::from(delays.max(1));
     Some(score)
@@ -176,7 +137,7 @@ const MOTIONS: [&str; 4] = [
 /// Limits: (RMS, p99, max) in millimetres.
 type Limits = (f64, f64, f64);
 
-fn within(what: &str, s: &Score, (rms, p99, max): Limits) {
+fn within(what: &str, s: &Run, (rms, p99, max): Limits) {
     assert!(
         s.rms() <= rms && s.quantile(0.99) <= p99 && s.quantile(1.0) <= max,
         "{what}: {} (limits RMS {rms}, p99 {p99}, max {max} mm)",

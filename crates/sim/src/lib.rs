@@ -16,6 +16,7 @@ pub mod motion;
 pub mod occlusion;
 pub mod rays;
 pub mod render;
+pub mod score;
 pub mod timing;
 
 use nalgebra::Point3;
