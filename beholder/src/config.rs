@@ -127,6 +127,25 @@ pub struct StreamingConfig {
     pub vmc_target: String,
 }
 
+/// The learned skeleton, kept across restarts.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SkeletonConfig {
+    /// Where the skeleton (segment lengths) learned at the last match is
+    /// saved, and read at start: a restarted beholder re-acquires the actor
+    /// with it from any pose, without a T-pose. Empty: not kept.
+    pub file: PathBuf,
+}
+
+impl Default for SkeletonConfig {
+    /// `skeleton.toml` in the working directory.
+    fn default() -> Self {
+        SkeletonConfig {
+            file: PathBuf::from("skeleton.toml"),
+        }
+    }
+}
+
 /// The whole configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -141,6 +160,8 @@ pub struct BeholderConfig {
     pub processing: ProcessorConfig,
     /// Live streaming to other tools.
     pub streaming: StreamingConfig,
+    /// The learned skeleton across restarts.
+    pub skeleton: SkeletonConfig,
 }
 
 /// A configuration problem (the daemons' one type: file, key, reason).

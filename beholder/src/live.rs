@@ -14,6 +14,7 @@
 
 mod net;
 mod recorder;
+mod skeleton_file;
 mod vmc;
 
 use std::path::PathBuf;
@@ -173,8 +174,29 @@ pub fn run(options: RunOptions, stop: Arc<AtomicBool>) -> Result<()> {
         thread::Builder::new()
             .name("beholder-core".into())
             .spawn(move || {
+                let mut core = Core::new(cfg.clone(), epoch, options.match_on_start);
+                // Live, the skeleton learned before a restart is kept.
+                let skeleton_file = (options.replay.is_none()
+                    && !cfg.skeleton.file.as_os_str().is_empty())
+                .then(|| cfg.skeleton.file.clone());
+                if let Some(path) = &skeleton_file {
+                    match skeleton_file::load(path) {
+                        Ok(Some(skeleton)) => {
+                            tracing::info!(path = %path.display(), "resuming with the saved skeleton");
+                            core.resume_with_skeleton(skeleton, Duration::ZERO);
+                        }
+                        Ok(None) => {}
+                        Err(text) => {
+                            tracing::error!(%text, "the saved skeleton is not used");
+                            core.set_notice(Notice::Skeleton(format!(
+                                "the saved skeleton is not used: {text}"
+                            )));
+                        }
+                    }
+                }
                 let mut shell = CoreShell {
-                    core: Core::new(cfg.clone(), epoch, options.match_on_start),
+                    core,
+                    skeleton_file,
                     recordings: cfg.recording.directory.clone(),
                     output,
                     shared,
@@ -209,6 +231,8 @@ pub fn run(options: RunOptions, stop: Arc<AtomicBool>) -> Result<()> {
 /// The `beholder-core` thread: the core and what carries out its effects.
 struct CoreShell {
     core: Core,
+    /// Where a learned skeleton is saved (live only).
+    skeleton_file: Option<PathBuf>,
     recordings: PathBuf,
     output: zmq::Socket,
     shared: Arc<Shared>,
@@ -388,6 +412,17 @@ impl CoreShell {
                 Effect::Stream { output, time_s } => {
                     if let Some(v) = &mut self.vmc {
                         v.frame(&output, time_s);
+                    }
+                }
+                Effect::SaveSkeleton(skeleton) => {
+                    if let Some(path) = &self.skeleton_file {
+                        match skeleton_file::save(path, &skeleton) {
+                            Ok(()) => tracing::info!(path = %path.display(), "skeleton saved"),
+                            Err(text) => {
+                                tracing::error!(%text, "skeleton not saved");
+                                self.core.set_notice(Notice::Skeleton(text));
+                            }
+                        }
                     }
                 }
                 Effect::Shutdown => self.shared.shutdown.store(true, Ordering::SeqCst),

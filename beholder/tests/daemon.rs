@@ -33,12 +33,13 @@ fn config(dir: &Path, base: u16) -> std::path::PathBuf {
         format!(
             "[network]\nspotters_bind = \"tcp://127.0.0.1:{}\"\ncommands_bind = \"tcp://127.0.0.1:{}\"\n\
              control_bind = \"tcp://127.0.0.1:{}\"\noutput_bind = \"tcp://127.0.0.1:{}\"\n\
-             [recording]\ndirectory = {:?}\n",
+             [recording]\ndirectory = {:?}\n[skeleton]\nfile = {:?}\n",
             base,
             base + 1,
             base + 2,
             base + 3,
-            dir.join("recordings").to_str().unwrap()
+            dir.join("recordings").to_str().unwrap(),
+            dir.join("skeleton.toml").to_str().unwrap()
         ),
     )
     .unwrap();
@@ -271,6 +272,10 @@ fn live_spotters_tracking_and_garbage() {
         tracked.len(),
         joints.len()
     );
+    // The match's skeleton was saved where the config says, as TOML with
+    // every learned segment.
+    let saved = std::fs::read_to_string(dir.path().join("skeleton.toml")).unwrap();
+    assert_eq!(saved.matches("[[segment]]").count(), 13, "{saved}");
     let frames: Vec<u64> = tracked.iter().map(|j| j.0).collect();
     let gaps = frames.windows(2).filter(|w| w[1] != w[0] + 1).count();
     assert_eq!(

@@ -266,9 +266,15 @@ impl Plugin for LinkPlugin {
 pub fn add_link_systems(app: &mut App, disconnected_after_s: f64) {
     app.insert_resource(DisconnectAfter(disconnected_after_s))
         .init_resource::<BeforeDisconnect>()
+        .init_resource::<RestartedWhileCapturing>()
         .add_systems(
             PreUpdate,
-            (receive, send_commands, watch_connection)
+            (
+                receive,
+                match_a_restarted_idle_beholder,
+                send_commands,
+                watch_connection,
+            )
                 .chain()
                 .run_if(in_state(AppMode::Live)),
         )
@@ -340,15 +346,23 @@ pub struct BeforeDisconnect {
     pub active: bool,
 }
 
+/// A beholder that restarted while capturing, until its first Joints say
+/// whether it resumed by itself.
+#[derive(Debug, Clone, Copy, Default, Resource)]
+pub struct RestartedWhileCapturing {
+    /// The epoch of the beholder that went away.
+    pub gone_epoch: Option<u64>,
+}
+
 /// A beholder that (re)appears has its debug layers off, and new spotters
 /// send no previews: ask again. A restarted beholder (a new epoch) that was
-/// matching or tracking is asked to match again, so capture goes on
-/// without anyone pressing a button.
+/// matching or tracking is watched ([`match_a_restarted_idle_beholder`]).
 pub fn resend_settings(
     layers: Res<DebugLayers>,
     preview: Res<crate::PreviewRequest>,
     view: Res<SystemView>,
     mut before: ResMut<BeforeDisconnect>,
+    mut restarted: ResMut<RestartedWhileCapturing>,
     mut send: MessageWriter<SendCommand>,
 ) {
     send.write(SendCommand {
@@ -356,11 +370,7 @@ pub fn resend_settings(
         action: layers.command(),
     });
     if before.active && before.epoch.is_some() && view.beholder_epoch != before.epoch {
-        tracing::info!("the beholder restarted while capturing: matching again");
-        send.write(SendCommand {
-            spotter_id: 0,
-            action: mimikry_protocol::CommandAction::MatchModel,
-        });
+        restarted.gone_epoch = before.epoch;
     }
     *before = BeforeDisconnect::default();
     if preview.mode != mimikry_protocol::ImageMode::Off {
@@ -368,6 +378,39 @@ pub fn resend_settings(
             spotter_id: preview.spotter_id,
             action: preview.command(),
         });
+    }
+}
+
+/// A beholder restarted while capturing whose first Joints say it is idle
+/// (it kept no skeleton) is asked to match again, so capture goes on without
+/// anyone pressing a button; one that resumed with its saved skeleton
+/// (re-acquiring or tracking) is left alone.
+pub fn match_a_restarted_idle_beholder(
+    view: Res<SystemView>,
+    mut restarted: ResMut<RestartedWhileCapturing>,
+    mut send: MessageWriter<SendCommand>,
+) {
+    let Some(gone) = restarted.gone_epoch else {
+        return;
+    };
+    let Some((epoch, state)) = view.tracking_of_epoch else {
+        return;
+    };
+    if epoch == gone {
+        return;
+    }
+    restarted.gone_epoch = None;
+    if state == mimikry_protocol::TrackingState::Idle {
+        tracing::info!("the beholder restarted while capturing: matching again");
+        send.write(SendCommand {
+            spotter_id: 0,
+            action: mimikry_protocol::CommandAction::MatchModel,
+        });
+    } else {
+        tracing::info!(
+            ?state,
+            "the restarted beholder resumed with its saved skeleton"
+        );
     }
 }
 

@@ -253,7 +253,44 @@ fn a_restarted_beholder_is_asked_to_match_again_a_reconnected_one_is_not() {
     }
     t.app.update();
     t.app.update();
-    assert!(match_sent(&t), "a restarted beholder matches again");
+    assert!(!match_sent(&t), "not before its Joints say it is idle");
+    if let Inbound::Message { envelope, .. } = joints(TrackingState::Idle, 99) {
+        t.to_mimic
+            .send(message_of_epoch(0, 2, envelope.message))
+            .unwrap();
+    }
+    t.app.update();
+    t.app.update();
+    assert!(match_sent(&t), "a restarted idle beholder matches again");
+}
+
+#[test]
+fn a_restarted_beholder_that_resumed_with_its_saved_skeleton_is_left_alone() {
+    let mut t = live_app();
+    t.to_mimic
+        .send(joints(TrackingState::Tracking, 99))
+        .unwrap();
+    t.app.update();
+    t.app.update();
+    // Silent, then a new epoch re-acquiring with its saved skeleton.
+    for _ in 0..30 {
+        t.app.update();
+    }
+    for state in [TrackingState::Lost, TrackingState::Tracking] {
+        if let Inbound::Message { envelope, .. } = joints(state, 99) {
+            t.to_mimic
+                .send(message_of_epoch(0, 2, envelope.message))
+                .unwrap();
+        }
+        t.app.update();
+        t.app.update();
+    }
+    assert!(
+        !sent(&t)
+            .iter()
+            .any(|o| o.command.action == CommandAction::MatchModel),
+        "a resumed beholder is not asked to match"
+    );
 }
 
 #[test]

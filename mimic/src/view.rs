@@ -205,6 +205,8 @@ pub struct SystemView {
     pub link_bad: u64,
     /// The beholder's start-up epoch (changes when it restarts).
     pub beholder_epoch: Option<u64>,
+    /// The epoch and tracking state of the last Joints.
+    pub tracking_of_epoch: Option<(u64, TrackingState)>,
 }
 
 impl Default for SystemView {
@@ -222,6 +224,7 @@ impl Default for SystemView {
             link_dropped: 0,
             link_bad: 0,
             beholder_epoch: None,
+            tracking_of_epoch: None,
         }
     }
 }
@@ -245,6 +248,7 @@ impl SystemView {
                 match message {
                     Message::Joints(j) => {
                         self.beholder_epoch = Some(sender_epoch);
+                        self.tracking_of_epoch = Some((sender_epoch, j.state));
                         // From the instant the joints describe (the
                         // trigger's, or the aligned output instant), as
                         // the field counts latency.

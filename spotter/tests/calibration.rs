@@ -64,6 +64,13 @@ fn intrinsics_from_opencvs_photos_match_opencvs_result() {
         "camera_matrix",
     );
     let (fx, fy, cx, cy) = (theirs[0], theirs[4], theirs[2], theirs[5]);
+    println!(
+        "fx {:+.4} %, fy {:+.4} %, cx {:+.3} px, cy {:+.3} px from OpenCV's result",
+        (ours.fx / fx - 1.0) * 100.0,
+        (ours.fy / fy - 1.0) * 100.0,
+        ours.cx - cx,
+        ours.cy - cy
+    );
     assert!(
         (ours.fx / fx - 1.0).abs() <= 0.005,
         "fx {} vs {fx}",

@@ -77,7 +77,8 @@ fn blobs_csv_of_rendered_frames() {
             )
         })
         .collect();
-    for ((name, t), limit) in truth.iter().zip([0.03, 0.05]) {
+    // Measured (deterministic): RMS 0.0036 and 0.0071 px; held at 2x.
+    for ((name, t), limit) in truth.iter().zip([0.008, 0.015]) {
         let found: Vec<_> = rows.iter().filter(|r| &r.0 == name).collect();
         assert_eq!(found.len(), t.len(), "{name}: one blob per marker");
         let mut sq = 0.0;

@@ -17,7 +17,9 @@ NAMES = [
     "right_shoulder", "right_elbow", "right_hand",
     "left_knee", "left_foot", "right_knee", "right_foot",
 ]
-TOLERANCE_MM = 0.01
+# The C3D stores 32-bit floats: measured within 0.00017 mm of the CSV on
+# every take of tests/tests/exports.rs; held at 2x.
+TOLERANCE_MM = 0.00035
 
 
 def main():

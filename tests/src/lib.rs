@@ -277,6 +277,16 @@ impl Studio {
         s
     }
 
+    /// Adds `lines` to the spotters' `[sim]` table (before they start).
+    pub fn add_to_spotters_sim(&self, lines: &str) {
+        use std::io::Write;
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(self.dir.path().join("spotter.toml"))
+            .expect("the spotters' config");
+        writeln!(f, "{lines}").expect("the spotters' config written");
+    }
+
     /// The endpoint of the beholder's port `i` (0 spotters, 1 commands, 2
     /// control, 3 output).
     pub fn port(&self, i: u16) -> String {

@@ -102,15 +102,16 @@ fn the_readmes_first_command_gives_the_numbers_the_readme_states() {
     assert!(p.tracked_frames >= 500, "{p:?}\n{stdout}");
     // The virtual cameras are free-running Pi cameras v2 (their own
     // phases, 23.3 ms rolling-shutter readout) at 30 Hz, aligned by the
-    // beholder. Measured over four 30 s runs of the release build (2-core
-    // Xeon VM, 2026-12-22): RMS 0.68 to 0.74 mm, p99 2.35 to 2.46 mm, max
-    // 10.1 to 11.1 mm, labels right in 100 % of frames, 12.2 to 12.3
+    // beholder. Measured over five 30 s runs of the release build (2-core
+    // Xeon VM, 2026-12-22): RMS 0.68 to 0.76 mm, p99 2.35 to 2.52 mm, max
+    // 10.1 to 11.6 mm, labels right in 100 % of frames, 12.2 to 12.3
     // markers (dev-profile binaries: RMS 0.75 to 0.82, max up to 18.8;
-    // triggered cameras: RMS 0.25 mm). The time issue's target is RMS 1
-    // mm; held at 1.2.
-    assert!(p.rms_mm <= 1.2, "RMS {} mm\n{stdout}", p.rms_mm);
+    // triggered cameras: RMS 0.25 mm). Held at the time issue's RMS 1 mm
+    // (1.3x the worst run), p99 5 mm (2x) and max 22 mm (1.9x; not the
+    // issue's 10 mm, which the free-running cameras miss by 0.1 to 1.6).
+    assert!(p.rms_mm <= 1.0, "RMS {} mm\n{stdout}", p.rms_mm);
     assert!(p.p99_mm <= 5.0, "p99 {} mm\n{stdout}", p.p99_mm);
-    assert!(p.max_mm <= 40.0, "max {} mm\n{stdout}", p.max_mm);
+    assert!(p.max_mm <= 22.0, "max {} mm\n{stdout}", p.max_mm);
     assert!(
         p.labels_right_percent >= 99.9,
         "labels right in {} % of frames\n{stdout}",

@@ -4,7 +4,7 @@
 //! (`tests/python/check_c3d.py`); the BVH of
 //! `beholder replay --bvh` read by `bvhio` (PyPI), whose forward kinematics
 //! must reproduce every measured joint of the joints CSV of the same take
-//! within 20 mm (`tests/python/check_bvh.py`).
+//! within 15 mm (`tests/python/check_bvh.py`; measured at most 8.9 mm).
 
 use std::process::Command;
 
@@ -109,7 +109,7 @@ fn c3d_and_bvh_of_a_take_match_its_joints_in_independent_readers() {
                 &format!("{motion_name} BVH"),
                 "check_bvh.py",
                 &[&bvh, &joints],
-                "20",
+                "15",
             );
         }
     }

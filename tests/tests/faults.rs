@@ -22,7 +22,18 @@ const RATE_HZ: f64 = 60.0;
 /// studio's 2 m cylinder (the walk's circle leaves it), where the accuracy
 /// targets are set.
 fn score(inside: bool) -> mimikry_demo::Score {
-    let motion = Motion::load(
+    let score = mimikry_demo::Score::new(walk(), 30);
+    if inside {
+        let c = mimikry_geometry::STUDIO_CENTRE_M;
+        score.within_cylinder([c[0], c[1]], 1.0, 2.0)
+    } else {
+        score
+    }
+}
+
+/// The spotters' take: the walk at the trigger rate after 3 s of T-pose.
+fn walk() -> Motion {
+    Motion::load(
         "builtin:walk",
         None,
         MotionOptions {
@@ -31,14 +42,7 @@ fn score(inside: bool) -> mimikry_demo::Score {
             ..MotionOptions::default()
         },
     )
-    .expect("the walk");
-    let score = mimikry_demo::Score::new(motion, 30);
-    if inside {
-        let c = mimikry_geometry::STUDIO_CENTRE_M;
-        score.within_cylinder([c[0], c[1]], 1.0, 2.0)
-    } else {
-        score
-    }
+    .expect("the walk")
 }
 
 /// Watches the joints for `window`: every frame number must follow the
@@ -152,9 +156,15 @@ fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
 
     let restarted = Instant::now();
     studio.start_spotter(3, true);
-    studio.wait_for("rays of the restarted spotter 3", Duration::from_secs(2), |r| {
-        matches!(&r.envelope.message, Message::Debug(d) if d.rays.iter().any(|x| x.spotter_id == 3))
-    });
+    // Measured 33 to 100 ms (a debug build's start, connect, a trigger);
+    // held at 0.3 s, a process start on a shared machine.
+    studio.wait_for(
+        "rays of the restarted spotter 3",
+        Duration::from_millis(300),
+        |r| {
+            matches!(&r.envelope.message, Message::Debug(d) if d.rays.iter().any(|x| x.spotter_id == 3))
+        },
+    );
     println!(
         "restarted spotter 3 contributes rays after {:.0} ms",
         restarted.elapsed().as_secs_f64() * 1e3
@@ -194,7 +204,8 @@ fn a_killed_and_restarted_beholder_finds_its_spotters_again() {
     let restarted = Instant::now();
     // As a supervisor (systemd, the demo) restarts it: matching at once.
     studio.start_beholder(&["--match-on-start"]);
-    let back = studio.wait_for("all six spotters back", Duration::from_secs(3), |r| {
+    // Measured 0.12 to 0.16 s; held at 0.4 s.
+    let back = studio.wait_for("all six spotters back", Duration::from_millis(400), |r| {
         matches!(&r.envelope.message, Message::Status(s)
             if s.daemon == DaemonKind::Beholder && counter(s, CounterName::SpottersOnline) == Some(6))
     });
@@ -211,8 +222,9 @@ fn a_killed_and_restarted_beholder_finds_its_spotters_again() {
             i + 1
         );
     }
-    // A new beholder knows no model: tracking again means it matched again
-    // (the simulated take restarts with the trigger numbers, in its T-pose).
+    // Tracking again: the simulated take restarts with the trigger numbers,
+    // in its T-pose, which the restarted beholder matches (its saved
+    // skeleton is the next test's business, with an actor that walks on).
     studio.wait_for(
         "tracking again",
         Duration::from_secs(40),
@@ -221,6 +233,91 @@ fn a_killed_and_restarted_beholder_finds_its_spotters_again() {
     println!(
         "tracking again {:.1} s after the restart",
         restarted.elapsed().as_secs_f64()
+    );
+}
+
+#[test]
+fn a_restarted_beholder_resumes_with_the_saved_skeleton_without_a_t_pose() {
+    let _one = SERIAL.lock();
+    // The actor on the wall clock, as a real one: the restarted beholder's
+    // frame numbers do not send it back to its T-pose.
+    let take_start_unix_ns = mimikry_system_tests::unix_ns();
+    let mut studio = Studio::start_beholder_only(17330, 6, RATE_HZ, "");
+    studio.add_to_spotters_sim(&format!("take_start_unix_ns = {take_start_unix_ns}"));
+    for i in 1..=6 {
+        studio.start_spotter(i, false);
+    }
+    studio.calibrate_and_track();
+    let saved = studio.dir.path().join("skeleton.toml");
+    assert!(saved.exists(), "the first match saved the skeleton");
+    let mut score = score(false);
+    let tpose_frames = (RATE_HZ * 3.0) as u64;
+    let natural = walk().natural_frames();
+    let take_frame = |j: &mimikry_protocol::Joints| {
+        ((j.trigger_unix_ns.saturating_sub(take_start_unix_ns)) as f64 * 1e-9 * RATE_HZ).round()
+            as u64
+    };
+    // Killed while the actor walks, 1.5 s or more out of its T-pose.
+    studio.wait_for("the actor walking", Duration::from_secs(30), |r| {
+        matches!(&r.envelope.message, Message::Joints(j)
+            if (tpose_frames + 90..natural - 300).contains(&(take_frame(j) % natural)))
+    });
+    Studio::kill(&mut studio.beholder);
+    std::thread::sleep(Duration::from_millis(500));
+    let restarted = Instant::now();
+    // As systemd restarts it: no --match-on-start, nobody asks for a match.
+    studio.start_beholder(&[]);
+    let mut first = None;
+    let mut first_joints = None;
+    studio.wait_for("tracking again", Duration::from_secs(5), |r| {
+        if matches!(r.envelope.message, Message::Joints(_)) {
+            first_joints.get_or_insert(restarted.elapsed());
+        }
+        if let Message::Joints(j) = &r.envelope.message
+            && j.state == TrackingState::Tracking
+        {
+            first = Some(take_frame(j) % natural);
+            return true;
+        }
+        false
+    });
+    let back = restarted.elapsed();
+    let first = first.expect("a tracked frame");
+    println!(
+        "tracking again {:.2} s after the restart (its first Joints after {first_joints:?}), at frame {first} of the take (its T-pose ends at {tpose_frames})",
+        back.as_secs_f64()
+    );
+    assert!(
+        first > tpose_frames,
+        "re-acquired in the T-pose (frame {first})"
+    );
+    // Measured: 0.24 s (the beholder's start and the spotters' reconnect
+    // 0.16 s, then the first frame where every marker is seen by two
+    // cameras or more fits the saved skeleton); 2x for a shared machine.
+    assert!(
+        back <= Duration::from_millis(500),
+        "tracking again after {back:?}"
+    );
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(3) {
+        if let Some(r) = studio.next(Duration::from_millis(100))
+            && let Message::Joints(j) = &r.envelope.message
+        {
+            score.add(take_frame(j), j);
+        }
+    }
+    let s = score.summary();
+    println!(
+        "after the restart: {} frames tracked, labels right {:.2} %, RMS {:.2} mm",
+        s.tracked_frames,
+        s.labels_right * 100.0,
+        s.rms_mm
+    );
+    assert!(s.tracked_frames > 150 && s.untracked_frames == 0, "{s:?}");
+    assert!(
+        s.labels_right >= 0.999,
+        "labels right {:.2} %",
+        s.labels_right * 100.0
     );
 }
 
@@ -301,8 +398,9 @@ fn garbage_on_the_beholders_sockets_is_counted_and_tracking_goes_on() {
     std::thread::sleep(Duration::from_millis(1200));
     let counted = bad_messages(&studio) - bad_before;
     println!("{sent} bad messages sent, {counted} counted, {frames} frames tracked meanwhile");
+    // Measured: every one (50 000 of 50 000).
     assert!(
-        counted as f64 >= sent as f64 * 0.99,
+        counted as f64 >= sent as f64 * 0.999,
         "{counted} of {sent} counted"
     );
     let log = std::fs::read_to_string(studio.dir.path().join("beholder.log")).unwrap_or_default();
@@ -310,8 +408,10 @@ fn garbage_on_the_beholders_sockets_is_counted_and_tracking_goes_on() {
         .lines()
         .filter(|l| l.contains("dropped a bad message"))
         .count();
+    println!("{lines} log lines for the flood");
+    // At most one a second over the 5 s flood and the 1.2 s after it.
     assert!(
-        lines <= 20,
+        lines <= 7,
         "{lines} log lines for the flood: not rate limited"
     );
     let s = score.summary();
@@ -361,19 +461,25 @@ fn a_reconnecting_mimic_and_a_subscriber_that_never_reads_leave_the_frame_rate_a
             let link = mimic::link::Link::start(&control, &output).expect("the mimic's link");
             let start = Instant::now();
             let mut joints = 0u64;
+            // The first and last frame this connection received: every
+            // frame between them arrived when their span equals the count.
+            let mut span: Option<(u64, u64)> = None;
             while start.elapsed() < Duration::from_millis(1500) {
                 match link.try_recv() {
                     Some(mimic::view::Inbound::Message { envelope, .. })
                         if matches!(envelope.message, Message::Joints(_)) =>
                     {
                         joints += 1;
+                        let first = span.map_or(envelope.frame, |(f, _)| f);
+                        span = Some((first, envelope.frame));
                     }
                     Some(_) => {}
                     None => std::thread::sleep(Duration::from_millis(5)),
                 }
             }
             drop(link);
-            received.push(joints);
+            let between = span.map_or(0, |(first, last)| last + 1 - first);
+            received.push((joints, between));
             std::thread::sleep(Duration::from_millis(500));
         }
         received
@@ -384,16 +490,21 @@ fn a_reconnecting_mimic_and_a_subscriber_that_never_reads_leave_the_frame_rate_a
     let (rate_alone, rate_beside) = (alone as f64 / 3.0, beside as f64 / 6.0);
     println!(
         "frames/s alone {rate_alone:.1}, beside a stalled subscriber and a reconnecting mimic \
-         {rate_beside:.1}; the mimic received {received:?} Joints in its 1.5 s connections"
+         {rate_beside:.1}; the mimic received (Joints, frames from first to last) {received:?} in its 1.5 s connections"
     );
     // Every frame followed the last (watch_tracking checks) and was tracked.
     assert!(
         rate_beside >= 0.97 * RATE_HZ && rate_beside >= 0.97 * rate_alone,
         "frame rate {rate_beside:.1}/s beside the slow clients, {rate_alone:.1}/s alone"
     );
+    // Every frame from the first the mimic received in a connection to its
+    // last, and the connection's 1.5 s less the subscription's start
+    // (measured: 89 frames of 90 in each).
     assert!(
-        received.iter().all(|&n| n as f64 >= 0.8 * 1.5 * RATE_HZ),
-        "the mimic received {received:?} Joints per connection"
+        received
+            .iter()
+            .all(|&(n, between)| n == between && n as f64 >= 0.9 * 1.5 * RATE_HZ),
+        "the mimic received (Joints, frames from its first to its last) {received:?} per connection"
     );
     drop(stalled);
 }

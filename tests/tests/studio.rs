@@ -80,6 +80,7 @@ fn six_rendering_spotters_estimate_their_poses_and_the_beholder_tracks() {
     let mut children = Vec::new();
     children.push(KillOnDrop::new(
         Command::new(binary("beholder"))
+            .current_dir(dir.path())
             .args(["run", "--config", beholder_cfg.to_str().unwrap()])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -208,9 +209,12 @@ fn six_rendering_spotters_estimate_their_poses_and_the_beholder_tracks() {
          RMS {rms:.2} mm, p99 {p99:.2} mm, max {max:.2} mm, labels right {:.2} %",
         right * 100.0
     );
-    assert!(rms <= 1.5, "RMS {rms:.2} mm");
-    assert!(p99 <= 4.0, "p99 {p99:.2} mm");
-    assert!(max <= 10.0, "max {max:.2} mm");
+    // Measured (2-core Xeon VM, two runs): RMS 0.23 mm, p99 0.31 to 0.34
+    // mm, max 4.76 to 4.8 mm; held at about 2x (1.7x the max) for a shared
+    // machine.
+    assert!(rms <= 0.45, "RMS {rms:.2} mm");
+    assert!(p99 <= 0.7, "p99 {p99:.2} mm");
+    assert!(max <= 8.0, "max {max:.2} mm");
     assert!(right >= 0.999, "labels right {:.2} %", right * 100.0);
 
     // The cameras layer: nothing of it before it is asked for, then every

@@ -8,6 +8,7 @@
 //! out.
 
 pub mod deadline;
+mod matching;
 mod recording;
 mod registry;
 pub mod routing;
@@ -24,7 +25,7 @@ use mimikry_protocol::{
 use mimikry_reconstruction::alignment::Alignment;
 use mimikry_reconstruction::assembly::{Added, AssembledFrame, Assembler};
 use mimikry_reconstruction::temporal::AlignConfig;
-use mimikry_reconstruction::{FrameOutput, Method, Processor};
+use mimikry_reconstruction::{FrameOutput, Method, Processor, Skeleton};
 
 use crate::config::BeholderConfig;
 pub use deadline::Deadline;
@@ -69,6 +70,9 @@ pub enum Effect {
         /// Seconds since the beholder started.
         time_s: f64,
     },
+    /// Save the skeleton learned at a match (`[skeleton] file`), so a
+    /// restarted beholder resumes with it.
+    SaveSkeleton(Skeleton),
     /// Stop the daemon.
     Shutdown,
 }
@@ -80,10 +84,14 @@ pub enum Notice {
     MatchPrompt,
     /// Matching says what it misses ("no pair of knees").
     Matching(String),
+    /// Re-acquiring the actor with the skeleton an earlier run saved.
+    Resuming,
     /// Tracking waits for every spotter's pose.
     WaitingForCalibration,
     /// A recording started, ended badly or could not start.
     Recording(String),
+    /// The skeleton's file could not be read or written.
+    Skeleton(String),
 }
 
 impl Notice {
@@ -92,14 +100,20 @@ impl Notice {
         match self {
             Notice::MatchPrompt => "stand in a T-pose facing any direction".into(),
             Notice::Matching(what) => format!("matching: {what}"),
+            Notice::Resuming => {
+                "looking for the actor of the saved skeleton (a T-pose matches anew)".into()
+            }
             Notice::WaitingForCalibration => "waiting for every spotter to be calibrated".into(),
-            Notice::Recording(text) => text.clone(),
+            Notice::Recording(text) | Notice::Skeleton(text) => text.clone(),
         }
     }
 
     /// Whether matching wrote it (and may replace or clear it).
     fn is_matching(&self) -> bool {
-        matches!(self, Notice::MatchPrompt | Notice::Matching(_))
+        matches!(
+            self,
+            Notice::MatchPrompt | Notice::Matching(_) | Notice::Resuming
+        )
     }
 }
 
@@ -128,6 +142,8 @@ pub struct Core {
     recording_since: Option<Duration>,
     acked: Option<u32>,
     notice: Option<Notice>,
+    /// The skeleton last saved (or resumed with), and when.
+    skeleton_saved: Option<(Skeleton, Duration)>,
     frames_done: u64,
     frames_since_status: u64,
     last_status: Duration,
@@ -176,6 +192,7 @@ impl Core {
             recording_since: None,
             acked: None,
             notice: None,
+            skeleton_saved: None,
             frames_done: 0,
             frames_since_status: 0,
             last_status: Duration::ZERO,
@@ -441,8 +458,11 @@ impl Core {
             rays: aligned.rays,
             ..frame
         };
+        let learned = self.processor.skeletons_learned();
         let output = self.processor.process(frame.frame, &frame.rays);
         self.matching_notice(&output);
+        let matched = self.processor.skeletons_learned() != learned;
+        self.save_skeleton(matched, at, out);
         self.frames_done += 1;
         self.frames_since_status += 1;
         tracing::trace!(frame = frame.frame, state = ?output.state, rays = frame.rays.len(), "processed");
@@ -480,20 +500,6 @@ impl Core {
             sent_unix_ns: now_unix_ns,
             message,
         }))
-    }
-
-    /// While the actor stands for matching, the notice says what the
-    /// matcher misses; once matched, it is cleared. Another notice (a
-    /// recording under way, say) is not overwritten.
-    fn matching_notice(&mut self, output: &FrameOutput) {
-        let ours = self.notice.as_ref().is_some_and(Notice::is_matching);
-        if let Some(f) = output.match_failure {
-            if self.notice.is_none() || ours {
-                self.notice = Some(Notice::Matching(f.explain()));
-            }
-        } else if output.state == TrackingState::Tracking && ours {
-            self.notice = None;
-        }
     }
 
     fn housekeeping(

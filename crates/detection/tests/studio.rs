@@ -72,7 +72,9 @@ fn score(image: &GreyImage, truth: &[BlobTruth]) -> (f64, f64, usize, usize) {
 #[test]
 fn centroids_of_small_to_large_markers() {
     let (cam, points) = grid_scene();
-    for (noise, rms_limit) in [(0.0, 0.03), (FrameOptions::default().sensor_noise, 0.05)] {
+    // Measured (deterministic): RMS 0.0038 px without noise, 0.0074 px
+    // with the default sensor noise; held at 2x.
+    for (noise, rms_limit) in [(0.0, 0.008), (FrameOptions::default().sensor_noise, 0.015)] {
         let options = FrameOptions {
             sensor_noise: noise,
             ..FrameOptions::default()

@@ -60,6 +60,33 @@ pub struct FrameOutput {
     pub match_failure: Option<MatchFailure>,
 }
 
+/// Every joint of `pose`, if it has every one.
+fn whole(pose: [Option<Point3<f64>>; 13]) -> Option<[Point3<f64>; 13]> {
+    let mut out = [Point3::origin(); 13];
+    for (o, p) in out.iter_mut().zip(pose) {
+        *o = p?;
+    }
+    Some(out)
+}
+
+/// The threeway points and the twoway points above the floor: two rays of
+/// mirrored markers (left and right foot, seen by two cameras) also meet in
+/// the body's middle plane, some below the floor, where the lowest point
+/// would pass for a foot.
+fn with_twoway(three: &[Point3<f64>], intersections: &Intersections) -> Vec<Point3<f64>> {
+    three
+        .iter()
+        .copied()
+        .chain(
+            intersections
+                .twoway
+                .iter()
+                .map(|p| p.position_m)
+                .filter(|p| p.z >= -BELOW_FLOOR_M),
+        )
+        .collect()
+}
+
 /// The processing state machine (thesis figure 5.13, plus Lost).
 #[derive(Debug, Clone)]
 pub struct Processor {
@@ -67,6 +94,11 @@ pub struct Processor {
     method: Method,
     state: TrackingState,
     tracker: Option<Tracker>,
+    /// A skeleton learned before (another run's), not yet tracking: the
+    /// labels are re-acquired with it from any pose.
+    resumed: Option<Skeleton>,
+    /// Skeletons learned from a T-pose so far.
+    learned: u64,
     last: [Option<Point3<f64>>; 13],
     frame_period_s: f64,
 }
@@ -79,6 +111,8 @@ impl Processor {
             method,
             state: TrackingState::Idle,
             tracker: None,
+            resumed: None,
+            learned: 0,
             last: [None; 13],
             frame_period_s: 1.0 / 60.0,
         }
@@ -102,6 +136,20 @@ impl Processor {
     pub fn start_matching(&mut self) {
         self.state = TrackingState::Matching;
         self.tracker = None;
+        self.resumed = None;
+    }
+
+    /// Resumes with a skeleton learned before (saved by an earlier run, the
+    /// actor anywhere in any pose): Lost until one frame's threeway points
+    /// fit it (11 joints or more, as [`tracking::reacquire`] finds them),
+    /// then tracking without a T-pose. A T-pose
+    /// that does not fit it meanwhile is matched and learned anew (another
+    /// actor).
+    pub fn resume_with_skeleton(&mut self, skeleton: Skeleton) {
+        self.state = TrackingState::Lost;
+        self.tracker = None;
+        self.resumed = Some(skeleton);
+        self.last = [None; 13];
     }
 
     /// Back to Idle (e.g. a spotter lost its calibration).
@@ -109,9 +157,16 @@ impl Processor {
         self.state = TrackingState::Idle;
     }
 
-    /// The learned skeleton, once matched.
+    /// The learned skeleton, once matched (the trackers follow its slow
+    /// changes).
     pub fn skeleton(&self) -> Option<&Skeleton> {
         self.tracker.as_ref().map(Tracker::skeleton)
+    }
+
+    /// How many skeletons were learned from a T-pose so far: a new one is
+    /// another actor's, or the same actor matched again.
+    pub fn skeletons_learned(&self) -> u64 {
+        self.learned
     }
 
     /// Re-acquires the labels from `three` with the learned skeleton;
@@ -157,21 +212,7 @@ impl Processor {
         if intersections.twoway.is_empty() {
             return Err(failure);
         }
-        // No marker is under the floor: two rays of mirrored markers (left
-        // and right foot, seen by two cameras) also meet in the body's
-        // middle plane, some below the floor, where the lowest point would
-        // pass for a foot.
-        let all: Vec<Point3<f64>> = three
-            .iter()
-            .copied()
-            .chain(
-                intersections
-                    .twoway
-                    .iter()
-                    .map(|p| p.position_m)
-                    .filter(|p| p.z >= -BELOW_FLOOR_M),
-            )
-            .collect();
+        let all = with_twoway(three, intersections);
         let Ok(ids) = matching::match_tpose(&all, cfg) else {
             return Err(failure);
         };
@@ -182,6 +223,19 @@ impl Processor {
             None => Ok(pose),
             Some(j) => Err(MatchFailure::Unconfirmed { joint: j as u8 }),
         }
+    }
+
+    /// Tracking from `pose` with `skeleton`.
+    fn start_tracking(&mut self, skeleton: Skeleton, pose: [Point3<f64>; 13]) {
+        self.tracker = Some(Tracker::new(
+            self.config.tracking,
+            skeleton,
+            pose,
+            self.frame_period_s,
+        ));
+        self.resumed = None;
+        self.last = pose.map(Some);
+        self.state = TrackingState::Tracking;
     }
 
     /// Processes one assembled frame.
@@ -198,18 +252,37 @@ impl Processor {
             TrackingState::Idle => {}
             TrackingState::Matching => match self.match_tpose(&intersections, &three) {
                 Ok(pose) => {
-                    self.tracker = Some(Tracker::new(
-                        self.config.tracking,
-                        Skeleton::from_pose(&pose),
-                        pose,
-                        self.frame_period_s,
-                    ));
-                    self.last = pose.map(Some);
+                    self.start_tracking(Skeleton::from_pose(&pose), pose);
+                    self.learned += 1;
                     measured = [true; 13];
-                    self.state = TrackingState::Tracking;
                 }
                 Err(f) => match_failure = Some(f),
             },
+            TrackingState::Lost if self.tracker.is_none() => {
+                if let Some(skeleton) = self.resumed {
+                    let tolerance = self.config.tracking.segment_tolerance_m;
+                    // Every joint as the saved skeleton has them (the
+                    // tracker starts from a whole pose, as from a T-pose):
+                    // from the threeway points, else with the twoway ones
+                    // too (a walking actor's foot is often seen by two
+                    // cameras only); else a T-pose that does not fit it
+                    // (another actor), matched and learned.
+                    let reacquired = tracking::reacquire(&three, &skeleton, tolerance)
+                        .and_then(whole)
+                        .or_else(|| {
+                            let all = with_twoway(&three, &intersections);
+                            tracking::reacquire(&all, &skeleton, tolerance).and_then(whole)
+                        });
+                    if let Some(pose) = reacquired {
+                        self.start_tracking(skeleton, pose);
+                        measured = [true; 13];
+                    } else if let Ok(pose) = self.match_tpose(&intersections, &three) {
+                        self.start_tracking(Skeleton::from_pose(&pose), pose);
+                        self.learned += 1;
+                        measured = [true; 13];
+                    }
+                }
+            }
             TrackingState::Tracking => {
                 if let Some(t) = &mut self.tracker {
                     let mut step = t.step(&intersections);

@@ -10,7 +10,7 @@
 use mimikry_geometry::Rig;
 use mimikry_protocol::TrackingState;
 use mimikry_reconstruction::intersect::{self, IntersectConfig, Method, PointEstimate};
-use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, TrackMethod, joint};
+use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, Skeleton, TrackMethod, joint};
 use mimikry_sim::occlusion::Body;
 use mimikry_sim::rays::{RayOptions, detect, rng_for};
 use mimikry_sim::{Motion, MotionOptions, Placement};
@@ -36,6 +36,11 @@ struct Scenario {
     dead: Option<(usize, u64, u64)>,
     /// The processor's configuration (the tracker among it).
     config: ProcessorConfig,
+    /// The first frame processed.
+    from_frame: u64,
+    /// A skeleton saved by an earlier run: resumed with it instead of
+    /// matching.
+    saved: Option<Skeleton>,
 }
 
 impl Scenario {
@@ -74,6 +79,8 @@ impl Scenario {
             hide: None,
             dead: None,
             config: ProcessorConfig::default(),
+            from_frame: 0,
+            saved: None,
         }
     }
 }
@@ -98,10 +105,17 @@ struct Stats {
     swaps: u64,
     matched_at: Option<u64>,
     measured_joints: u64,
+    /// Joint-frames (tracked, in the cylinder) whose marker two cameras or
+    /// more saw, and of those the ones reported as measured.
+    seen_twice: u64,
+    seen_twice_measured: u64,
     /// Per frame: (frame, state, measured flags, per-joint error).
     log: Vec<FrameLog>,
     /// The first frames' reasons matching failed.
     match_failures: Vec<String>,
+    /// The skeleton at the end, and when tracking started.
+    skeleton: Option<Skeleton>,
+    first_skeleton: Option<Skeleton>,
 }
 
 impl Stats {
@@ -118,6 +132,11 @@ impl Stats {
     }
     fn max_mm(&self) -> f64 {
         self.errors_m.iter().copied().fold(0.0, f64::max) * 1e3
+    }
+    /// The share of joints seen by two cameras or more that the tracker
+    /// reported as measured: a tracker that declines hard joints is low.
+    fn measured_share(&self) -> f64 {
+        self.seen_twice_measured as f64 / self.seen_twice.max(1) as f64
     }
     fn right_fraction(&self) -> f64 {
         self.all_right as f64 / self.tracked.max(1) as f64
@@ -149,7 +168,7 @@ impl Stats {
     }
     fn summary(&self) -> String {
         format!(
-            "frames {} matched at {:?} tracked {} labels right {:.4} swaps {} | error rms {:.3} mm p99 {:.3} mm max {:.3} mm over {} measured joints",
+            "frames {} matched at {:?} tracked {} labels right {:.4} swaps {} | error rms {:.3} mm p99 {:.3} mm max {:.3} mm over {} measured joints, {:.4} of those seen twice measured",
             self.frames,
             self.matched_at,
             self.tracked,
@@ -158,20 +177,23 @@ impl Stats {
             self.rms_mm(),
             self.percentile_mm(0.99),
             self.max_mm(),
-            self.measured_joints
+            self.measured_joints,
+            self.measured_share()
         )
     }
 }
 
+/// One frame's rays, the truth, and per marker how many cameras saw it.
 fn frame_rays(
     rig: &Rig,
     motion: &Motion,
     k: u64,
     s: &Scenario,
-) -> (Vec<RayObs>, mimikry_sim::Markers) {
+) -> (Vec<RayObs>, mimikry_sim::Markers, [u8; 13]) {
     let markers = motion.markers_at_frame(k);
     let body = Body::from_markers(&markers);
     let mut rays = Vec::new();
+    let mut seen_by = [0u8; 13];
     for (i, cam) in rig.cameras().iter().enumerate() {
         if s.dead
             .is_some_and(|(c, from, to)| c == i && (from..to).contains(&k))
@@ -186,6 +208,9 @@ fn frame_rays(
             {
                 continue;
             }
+            if let Some(m) = d.marker {
+                seen_by[m] += 1;
+            }
             rays.push(RayObs {
                 spotter_id: (i + 1) as u16,
                 origin_m: d.ray.origin_m,
@@ -193,7 +218,7 @@ fn frame_rays(
             });
         }
     }
-    (rays, markers)
+    (rays, markers, seen_by)
 }
 
 fn run(s: &Scenario) -> Stats {
@@ -207,10 +232,13 @@ fn run(s: &Scenario) -> Stats {
     let motion = Motion::load(s.motion, None, options).unwrap();
     let frames = s.frames.unwrap_or_else(|| motion.natural_frames());
     let mut p = Processor::new(s.config, Method::Production).with_frame_rate_hz(s.fps);
-    p.start_matching();
+    match s.saved {
+        Some(skeleton) => p.resume_with_skeleton(skeleton),
+        None => p.start_matching(),
+    }
     let mut st = Stats::default();
-    for k in 0..frames {
-        let (rays, truth) = frame_rays(rig, &motion, k, s);
+    for k in s.from_frame..frames {
+        let (rays, truth, seen_by) = frame_rays(rig, &motion, k, s);
         let out = p.process(k + 1, &rays);
         if let Some(f) = out.match_failure
             && st.match_failures.len() < 5
@@ -228,8 +256,9 @@ fn run(s: &Scenario) -> Stats {
         if inside {
             st.frames += 1;
         }
-        if out.state == TrackingState::Tracking {
-            st.matched_at.get_or_insert(k);
+        if out.state == TrackingState::Tracking && st.matched_at.is_none() {
+            st.matched_at = Some(k);
+            st.first_skeleton = p.skeleton().copied();
         }
         for (j, js) in out.joints.iter().enumerate() {
             errs[j] = (nalgebra::Point3::from(js.position_m) - truth[j]).norm();
@@ -238,6 +267,12 @@ fn run(s: &Scenario) -> Stats {
         if out.state == TrackingState::Tracking && inside {
             st.tracked += 1;
             let mut right = true;
+            for (js, &n) in out.joints.iter().zip(&seen_by) {
+                if n >= 2 {
+                    st.seen_twice += 1;
+                    st.seen_twice_measured += u64::from(js.measured);
+                }
+            }
             for (js, &e) in out.joints.iter().zip(&errs) {
                 if js.measured {
                     st.measured_joints += 1;
@@ -274,6 +309,7 @@ fn run(s: &Scenario) -> Stats {
         });
         st.log.push((k, out.state, measured, errs, inside, sits_on));
     }
+    st.skeleton = p.skeleton().copied();
     st
 }
 
@@ -295,14 +331,35 @@ fn assert_accuracy(name: &str, st: &Stats) {
         "{name}: p99 {:.3} mm",
         st.percentile_mm(0.99)
     );
-    assert!(st.max_mm() <= 10.0, "{name}: max {:.3} mm", st.max_mm());
+    // Measured: the worst 3.6 mm on the built-in motions and the CMU clip,
+    // 6.4 mm on the hard ones.
+    assert!(st.max_mm() <= 7.0, "{name}: max {:.3} mm", st.max_mm());
     assert!(
         st.right_fraction() >= 0.999,
         "{name}: labels right in {:.4} of tracked frames",
         st.right_fraction()
     );
     assert_eq!(st.swaps, 0, "{name}: left/right swaps");
+    // The jump's landings leave head and chest unmeasured together for a
+    // few frames though cameras see them (measured 0.970 at 100 Hz): held
+    // lower, a known weakness.
+    let least = if name.starts_with("builtin:jump") {
+        0.95
+    } else {
+        MEASURED_SHARE
+    };
+    assert!(
+        st.measured_share() >= least,
+        "{name}: {:.4} of the joints seen by two cameras or more measured",
+        st.measured_share()
+    );
 }
+
+/// The share of joint-frames (tracked, in the cylinder) seen by two cameras
+/// or more that must be reported as measured: a tracker that declines hard
+/// joints does not pass. Measured (deterministic): 0.9988 to 1 on the
+/// built-in and hard motions and the CMU clip, but the jump (0.970).
+const MEASURED_SHARE: f64 = 0.99;
 
 #[test]
 fn builtin_motions_meet_the_accuracy_targets() {
@@ -377,6 +434,14 @@ fn boxing_clip_at_100_and_60_hz() {
             right_of_all(&reference),
             st.first_wrong_frames(12)
         );
+        // Of the joints seen by two cameras or more, measured: 0.948 at
+        // 100 Hz, 0.984 at 60 Hz (the thesis's nearest neighbour 0.797 and
+        // 0.978).
+        assert!(
+            st.measured_share() >= 0.93,
+            "{name}: {:.4} of the joints seen twice measured",
+            st.measured_share()
+        );
     }
 }
 
@@ -405,6 +470,76 @@ fn matching_works_for_any_facing_and_body_size() {
 }
 
 #[test]
+fn a_saved_skeleton_resumes_tracking_anywhere_without_a_t_pose() {
+    // The skeleton one run learned from the actor's T-pose and its first
+    // second of motion, given to a new processor (a restarted beholder)
+    // while the actor is in the middle of a motion, far from any T-pose.
+    let learned = |motion| {
+        let mut first = Scenario::new(motion);
+        first.frames = Some(120);
+        run(&first).skeleton.expect("matched and learned")
+    };
+    let saved = learned("builtin:walk");
+    for (motion, from_frame) in [
+        ("builtin:walk", 250),
+        ("builtin:walk", 400),
+        ("builtin:walk", 550),
+        ("builtin:wave", 500),
+        ("builtin:kick", 300),
+        ("builtin:spin", 300),
+        ("builtin:cross", 400),
+        ("builtin:turn", 450),
+        ("builtin:squat", 300),
+        (CMU_CLIP, 900),
+    ] {
+        let saved = learned(motion);
+        let mut s = Scenario::new(motion);
+        s.from_frame = from_frame;
+        s.saved = Some(saved);
+        let st = run(&s);
+        let name = format!("{motion} resumed at frame {from_frame}");
+        println!("{name}: {}", st.summary());
+        // The first frame where every marker is seen, by two cameras or
+        // more: measured at most 7 frames.
+        assert!(
+            st.matched_at.is_some_and(|k| k <= from_frame + 15),
+            "{name}: not tracking within 0.25 s: {}",
+            st.summary()
+        );
+        assert!(
+            st.right_fraction() >= 0.999 && st.swaps == 0,
+            "{name}: {}; first wrong frames: {}",
+            st.summary(),
+            st.first_wrong_frames(8)
+        );
+        // Resumed with the saved skeleton, not learned anew from a pose
+        // taken for a T-pose.
+        assert_eq!(st.first_skeleton, Some(saved), "{name}");
+    }
+    // Another actor (2.00 m instead of 1.75) in a T-pose does not fit the
+    // saved skeleton: matched and learned anew.
+    let mut other = Scenario::new("builtin:walk");
+    other.scale = 2.0 / 1.75;
+    other.frames = Some(240);
+    other.saved = Some(saved);
+    let st = run(&other);
+    println!("another actor: {}", st.summary());
+    assert!(
+        st.matched_at.is_some_and(|k| k < 90) && st.right_fraction() >= 0.999,
+        "another actor: {}",
+        st.summary()
+    );
+    assert!(
+        st.first_skeleton.is_some_and(
+            |k| k.lengths.iter().sum::<f64>() > 1.1 * saved.lengths.iter().sum::<f64>()
+        ),
+        "another actor's skeleton learned: {:?} vs {:?}",
+        st.first_skeleton,
+        saved
+    );
+}
+
+#[test]
 fn robust_to_dropouts_and_ghosts() {
     for motion in [
         "builtin:walk",
@@ -420,13 +555,21 @@ fn robust_to_dropouts_and_ghosts() {
         let st = run(&s);
         println!("{motion} with dropouts and ghosts: {}", st.summary());
         assert!(st.matched_at.is_some(), "{motion}: {}", st.summary());
+        // Measured (deterministic): at least 99.58 % (the squat; the CMU
+        // clip 99.84 %, the others 100 %), 0.9991 of the joints seen twice
+        // measured.
         let right = st.all_right as f64 / (st.frames - st.matched_at.unwrap()) as f64;
         assert!(
-            right >= 0.99,
+            right >= 0.993,
             "{motion}: labels right in {right:.4} of frames: {}",
             st.summary()
         );
         assert_eq!(st.swaps, 0, "{motion}");
+        assert!(
+            st.measured_share() >= MEASURED_SHARE,
+            "{motion}: {:.4} of the joints seen twice measured",
+            st.measured_share()
+        );
     }
 }
 
@@ -600,7 +743,7 @@ fn production_finds_the_same_points_as_the_reference() {
         .unwrap();
         let (mut frames, mut points, mut twoway, mut left_out) = (0, 0, 0, 0);
         for k in (0..600).step_by(3) {
-            let (rays, _) = frame_rays(&rig, &m, k, &s);
+            let (rays, _, _) = frame_rays(&rig, &m, k, &s);
             let cfg = IntersectConfig::default();
             let a = intersect::intersect(&rays, &cfg, Method::Reference);
             let b = intersect::intersect(&rays, &cfg, Method::Production);
@@ -658,7 +801,7 @@ fn least_squares_beats_the_centroid() {
     .unwrap();
     let mut errs = [Vec::new(), Vec::new()];
     for k in (0..600).step_by(3) {
-        let (rays, truth) = frame_rays(&rig, &m, k, &s);
+        let (rays, truth, _) = frame_rays(&rig, &m, k, &s);
         for (slot, estimate) in [
             (0, PointEstimate::Centroid),
             (1, PointEstimate::LeastSquares),
@@ -768,6 +911,20 @@ fn four_cameras_match_and_track() {
                 st.right_fraction(),
                 st.swaps,
                 st.first_wrong_frames(8)
+            );
+            // The 99th percentile, which a single mislabelled frame leaves
+            // alone: measured ring4 1.36 to 1.47 mm, the corner room 3.99
+            // to 4.63 mm (RMS 1.74 to 1.82 where every label is right).
+            let p99 = if room == "ring4" { 2.2 } else { 7.0 };
+            assert!(
+                st.percentile_mm(0.99) <= p99,
+                "{name}: p99 {:.3} mm",
+                st.percentile_mm(0.99)
+            );
+            assert!(
+                st.measured_share() >= MEASURED_SHARE,
+                "{name}: {:.4} of the joints seen twice measured",
+                st.measured_share()
             );
         }
     }

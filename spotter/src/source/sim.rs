@@ -61,6 +61,12 @@ pub struct SimSettings {
     pub timing: String,
     /// A free-running camera's frames per second (0: `fps`).
     pub camera_fps: f64,
+    /// The take's start on the trigger's clock, Unix nanoseconds: each
+    /// trigger shows the take at its own instant since then, so a restarted
+    /// beholder, whose frame numbers start again, does not send the actor
+    /// back to its T-pose (as a real actor does not go back). 0: the take
+    /// follows the trigger's frame number.
+    pub take_start_unix_ns: u64,
 }
 
 impl Default for SimSettings {
@@ -80,6 +86,7 @@ impl Default for SimSettings {
             noise_px: 0.2,
             timing: "triggered".into(),
             camera_fps: 0.0,
+            take_start_unix_ns: 0,
         }
     }
 }
@@ -172,13 +179,14 @@ impl SimSource {
             return None;
         }
         let fps = self.settings.fps;
-        let t_s = request.frame as f64 / fps;
+        let t_s = self.take_time_s(request);
         let done_s = timing.readout_s + timing.exposure_s + DETECTION_S;
         let k = ((t_s - done_s - timing.phase_s) * timing.rate_hz)
             .floor()
             .max(0.0) as u64;
         let start_s = timing.frame_start_s(k);
-        let loops = (request.frame - self.motion_frame(request.frame)) as f64 / fps;
+        let take_frame = self.take_frame(request);
+        let loops = (take_frame - self.motion_frame(take_frame)) as f64 / fps;
         let in_motion = CameraTiming {
             phase_s: timing.phase_s - loops,
             ..timing
@@ -193,6 +201,22 @@ impl SimSource {
             ..FrameTime::default()
         };
         Some((k, in_motion, time))
+    }
+
+    /// The take's time trigger `request` shows, seconds: its frame number
+    /// over `fps`, or with `take_start_unix_ns` its instant since then.
+    fn take_time_s(&self, request: &CaptureRequest) -> f64 {
+        let start = self.settings.take_start_unix_ns;
+        if start > 0 && request.trigger_unix_ns > 0 {
+            request.trigger_unix_ns.saturating_sub(start) as f64 * 1e-9
+        } else {
+            request.frame as f64 / self.settings.fps
+        }
+    }
+
+    /// The take's frame trigger `request` shows.
+    fn take_frame(&self, request: &CaptureRequest) -> u64 {
+        (self.take_time_s(request) * self.settings.fps).round() as u64
     }
 
     /// The true camera (for tests that compare an estimated pose).
@@ -279,7 +303,7 @@ impl FrameSource for SimSource {
                     None => {
                         let markers = self
                             .motion
-                            .markers_at_frame(self.motion_frame(request.frame));
+                            .markers_at_frame(self.motion_frame(self.take_frame(request)));
                         (markers, Body::from_markers(&markers), request.frame)
                     }
                 };
@@ -321,7 +345,7 @@ impl FrameSource for SimSource {
             None => {
                 let markers = self
                     .motion
-                    .markers_at_frame(self.motion_frame(request.frame));
+                    .markers_at_frame(self.motion_frame(self.take_frame(request)));
                 let body = Body::from_markers(&markers);
                 let mut rng = rng_for(self.settings.seed, request.frame, self.camera_index);
                 mimikry_sim::rays::detect(&self.camera, &markers, &body, &options, &mut rng)

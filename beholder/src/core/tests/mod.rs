@@ -13,6 +13,7 @@ use crate::config::BeholderConfig;
 
 mod alignment;
 mod deadline;
+mod skeleton;
 
 pub(super) const MS: Duration = Duration::from_millis(1);
 pub(super) const EPOCH: u64 = 99;

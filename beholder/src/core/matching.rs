@@ -1,0 +1,64 @@
+//! Matching as the user sees it: the notice while the actor stands for
+//! it, and the skeleton it learns, saved so a restart resumes with it.
+
+use std::time::Duration;
+
+use mimikry_protocol::TrackingState;
+use mimikry_reconstruction::{FrameOutput, Skeleton};
+
+use super::{Core, Effect, Notice};
+
+/// An adapted skeleton that moved by more than this (metres) ...
+const ADAPTED_M: f64 = 0.002;
+/// ... is saved again at most this often.
+const RESAVE_EVERY: Duration = Duration::from_secs(10);
+
+impl Core {
+    /// Resumes with a skeleton an earlier run saved: the actor is
+    /// re-acquired from any pose ([`mimikry_reconstruction::Processor::resume_with_skeleton`]).
+    pub fn resume_with_skeleton(&mut self, skeleton: Skeleton, at: Duration) {
+        self.processor.resume_with_skeleton(skeleton);
+        self.skeleton_saved = Some((skeleton, at));
+        self.notice = Some(Notice::Resuming);
+    }
+
+    /// The skeleton is handed out to be saved when one was learned from a
+    /// T-pose (`matched`), and, as the trackers follow slow changes of it,
+    /// when it moved by more than [`ADAPTED_M`] in a segment and the last
+    /// save is [`RESAVE_EVERY`] old.
+    pub(super) fn save_skeleton(&mut self, matched: bool, at: Duration, out: &mut Vec<Effect>) {
+        let Some(&skeleton) = self.processor.skeleton() else {
+            return;
+        };
+        let save = match self.skeleton_saved {
+            None => true,
+            Some((saved, saved_at)) => {
+                let moved_m = saved
+                    .lengths
+                    .iter()
+                    .zip(skeleton.lengths)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                matched || (moved_m > ADAPTED_M && at.saturating_sub(saved_at) >= RESAVE_EVERY)
+            }
+        };
+        if save {
+            self.skeleton_saved = Some((skeleton, at));
+            out.push(Effect::SaveSkeleton(skeleton));
+        }
+    }
+
+    /// While the actor stands for matching, the notice says what the
+    /// matcher misses; once matched, it is cleared. Another notice (a
+    /// recording under way, say) is not overwritten.
+    pub(super) fn matching_notice(&mut self, output: &FrameOutput) {
+        let ours = self.notice.as_ref().is_some_and(Notice::is_matching);
+        if let Some(f) = output.match_failure {
+            if self.notice.is_none() || ours {
+                self.notice = Some(Notice::Matching(f.explain()));
+            }
+        } else if output.state == TrackingState::Tracking && ours {
+            self.notice = None;
+        }
+    }
+}
