@@ -440,6 +440,53 @@ mod tests {
     }
 
     #[test]
+    fn on_the_take_clock_a_trigger_shows_its_instant_not_its_number() {
+        let start_ns = 1_800_000_000_000_000_000;
+        let settings = SimSettings {
+            rays_only: true,
+            take_start_unix_ns: start_ns,
+            ..SimSettings::default()
+        };
+        let mut on_clock = SimSource::new(&settings).unwrap();
+        let mut by_number = SimSource::new(&SimSettings {
+            rays_only: true,
+            ..SimSettings::default()
+        })
+        .unwrap();
+        // A restarted beholder's trigger 3, sent 5 s into the take, shows
+        // what trigger 300 (5 s at 60 fps) shows by number.
+        let late = CaptureRequest {
+            trigger_unix_ns: start_ns + 5_000_000_000,
+            ..ir(3)
+        };
+        let centres = |blobs: Vec<mimikry_detection::Blob>| {
+            let mut c: Vec<(i64, i64)> = blobs
+                .iter()
+                .map(|b| {
+                    (
+                        (b.centre.x * 10.0).round() as i64,
+                        (b.centre.y * 10.0).round() as i64,
+                    )
+                })
+                .collect();
+            c.sort_unstable();
+            c
+        };
+        let seen = centres(on_clock.detections(&late).unwrap().unwrap());
+        let at_300 = centres(by_number.detections(&ir(300)).unwrap().unwrap());
+        let at_3 = centres(by_number.detections(&ir(3)).unwrap().unwrap());
+        assert_eq!(seen.len(), at_300.len());
+        assert_ne!(seen, at_3, "the take did not start again");
+        // The same markers, up to the pixel noise (its seed is the trigger).
+        for (a, b) in seen.iter().zip(&at_300) {
+            assert!(
+                (a.0 - b.0).abs() <= 20 && (a.1 - b.1).abs() <= 20,
+                "{a:?} {b:?}"
+            );
+        }
+    }
+
+    #[test]
     fn the_sim_source_renders_markers_and_the_board() {
         let mut s = SimSource::new(&SimSettings::default()).unwrap();
         assert_eq!(s.size(), (1640, 1232));
