@@ -140,11 +140,11 @@ impl Processor {
     }
 
     /// Resumes with a skeleton learned before (saved by an earlier run, the
-    /// actor anywhere in any pose): Lost until one frame's threeway points
-    /// fit it (11 joints or more, as [`tracking::reacquire`] finds them),
-    /// then tracking without a T-pose. A T-pose
-    /// that does not fit it meanwhile is matched and learned anew (another
-    /// actor).
+    /// actor anywhere in any pose): Lost until one frame's threeway points,
+    /// or its threeway and twoway points together, give all 13 joints as
+    /// the skeleton has them ([`tracking::reacquire`]), then tracking
+    /// without a T-pose. A T-pose meanwhile is matched and learned anew
+    /// (another actor).
     pub fn resume_with_skeleton(&mut self, skeleton: Skeleton) {
         self.state = TrackingState::Lost;
         self.tracker = None;
