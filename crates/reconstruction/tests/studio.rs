@@ -1018,3 +1018,42 @@ fn matching_says_which_markers_it_misses() {
         st.match_failures
     );
 }
+
+#[test]
+fn resuming_anywhere_in_the_walk_labels_every_frame_right() {
+    // A restart can come at any instant: resumed from every sixth frame of
+    // the walk, at the studio's centre and on its circle, 200 frames each,
+    // every tracked frame (inside the cylinder or not) with every measured
+    // joint within 3 cm of its own truth.
+    for place in [Placement::default(), Scenario::new("builtin:walk").place] {
+        let mut first = Scenario::new("builtin:walk");
+        first.place = place;
+        first.frames = Some(120);
+        let saved = run(&first).skeleton.expect("matched");
+        for from in (100..700).step_by(6) {
+            let mut s = Scenario::new("builtin:walk");
+            s.place = place;
+            s.from_frame = from;
+            s.frames = Some(from + 200);
+            s.saved = Some(saved);
+            let st = run(&s);
+            let wrong: Vec<String> = st
+                .log
+                .iter()
+                .filter(|l| l.1 == TrackingState::Tracking)
+                .filter_map(|l| {
+                    let bad: Vec<String> = (0..13)
+                        .filter(|&j| l.2[j] && l.3[j] > 0.03)
+                        .map(|j| format!("{j}:{:.0}", l.3[j] * 1e3))
+                        .collect();
+                    (!bad.is_empty()).then(|| format!("{} {bad:?}", l.0))
+                })
+                .collect();
+            assert!(
+                st.matched_at.is_some_and(|k| k <= from + 30) && wrong.is_empty(),
+                "{place:?}, resumed at {from}: first tracked {:?}, wrong frames {wrong:?}",
+                st.matched_at
+            );
+        }
+    }
+}
