@@ -469,16 +469,19 @@ fn matching_works_for_any_facing_and_body_size() {
     }
 }
 
+/// The skeleton a run of `first`'s T-pose and first second of motion
+/// learned (a run that is then stopped, as a beholder is).
+fn learned_skeleton(mut first: Scenario) -> Skeleton {
+    first.frames = Some(120);
+    run(&first).skeleton.expect("matched and learned")
+}
+
 #[test]
 fn a_saved_skeleton_resumes_tracking_anywhere_without_a_t_pose() {
     // The skeleton one run learned from the actor's T-pose and its first
     // second of motion, given to a new processor (a restarted beholder)
     // while the actor is in the middle of a motion, far from any T-pose.
-    let learned = |motion| {
-        let mut first = Scenario::new(motion);
-        first.frames = Some(120);
-        run(&first).skeleton.expect("matched and learned")
-    };
+    let learned = |motion| learned_skeleton(Scenario::new(motion));
     let saved = learned("builtin:walk");
     for (motion, from_frame) in [
         ("builtin:walk", 250),
@@ -1028,8 +1031,7 @@ fn resuming_anywhere_in_the_walk_labels_every_frame_right() {
     for place in [Placement::default(), Scenario::new("builtin:walk").place] {
         let mut first = Scenario::new("builtin:walk");
         first.place = place;
-        first.frames = Some(120);
-        let saved = run(&first).skeleton.expect("matched");
+        let saved = learned_skeleton(first);
         for from in (100..700).step_by(6) {
             let mut s = Scenario::new("builtin:walk");
             s.place = place;

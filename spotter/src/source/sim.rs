@@ -185,7 +185,7 @@ impl SimSource {
             .floor()
             .max(0.0) as u64;
         let start_s = timing.frame_start_s(k);
-        let take_frame = self.take_frame(request);
+        let take_frame = (t_s * fps).round() as u64;
         let loops = (take_frame - self.motion_frame(take_frame)) as f64 / fps;
         let in_motion = CameraTiming {
             phase_s: timing.phase_s - loops,
