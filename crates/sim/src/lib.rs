@@ -3,8 +3,9 @@
 //! A [`Motion`] moves an actor with 13 markers (procedural motions, BVH clips
 //! with a marker map, or joints CSV files); a [`mimikry_geometry::Rig`] of
 //! cameras watches it. From them this crate makes what real spotters would:
-//! ray recordings ([`rays`]), grey camera frames and floor-target images
-//! ([`render`]), each with its ground truth. Deterministic for a seed; no
+//! ray recordings ([`rays`]), a wand wave and an L-frame ([`wand`]), grey
+//! camera frames and floor-target images ([`render`]), each with its ground
+//! truth. Deterministic for a seed; no
 //! clocks, sockets or threads.
 
 #![forbid(unsafe_code)]
@@ -18,6 +19,7 @@ pub mod rays;
 pub mod render;
 pub mod score;
 pub mod timing;
+pub mod wand;
 
 use nalgebra::Point3;
 

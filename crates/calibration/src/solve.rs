@@ -1,0 +1,191 @@
+//! The whole calibration: initial poses, bundle adjustment, world frame, report.
+
+use mimikry_geometry::Intrinsics;
+use nalgebra::{Isometry3, Point3};
+
+use crate::bundle::{BundleOptions, Focal, adjust};
+use crate::initial::chain_poses;
+use crate::report::report;
+use crate::world::{LFrame, LFrameView, find_l_frame, world_from_centres, world_from_l_frame};
+use crate::{CalibrationError, Report, Wand, WandSample};
+
+/// One camera to calibrate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraInput {
+    /// The spotter's name.
+    pub name: String,
+    /// Its intrinsics (the samples' views are undistorted with them).
+    pub intrinsics: Intrinsics,
+    /// Its pose from the floor target, where it has one.
+    pub floor_target_world_from_camera: Option<Isometry3<f64>>,
+    /// Its pose before this calibration, for the report's comparison.
+    pub previous_world_from_camera: Option<Isometry3<f64>>,
+}
+
+/// How the world frame is set.
+#[derive(Debug, Clone, PartialEq)]
+pub enum WorldFrame {
+    /// From an L-frame of three markers on the floor.
+    LFrame {
+        /// Its arms.
+        frame: LFrame,
+        /// The cameras' views of it.
+        views: Vec<LFrameView>,
+    },
+    /// From the floor target's poses (at least three cameras must have one).
+    FloorTarget,
+    /// The first camera at the origin (tests and debugging).
+    FirstCamera,
+}
+
+/// The calibration's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveOptions {
+    /// Samples two cameras must share for one to be placed from the other.
+    pub min_shared_samples: usize,
+    /// The bundle adjustment's settings.
+    pub bundle: BundleOptions,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            min_shared_samples: 30,
+            bundle: BundleOptions::default(),
+        }
+    }
+}
+
+/// A solved calibration.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    /// Each camera's pose in the world frame (the order of the inputs).
+    pub world_from_camera: Vec<Isometry3<f64>>,
+    /// The figures.
+    pub report: Report,
+    /// Per sample, per view: whether the solve kept it (false: an outlier,
+    /// or its sample had fewer than two views left).
+    pub kept: Vec<Vec<bool>>,
+}
+
+/// Calibrates `cameras` from the wand `samples`: initial poses from the
+/// floor target if every camera has one, else chained from essential
+/// matrices (rooted at the camera with most samples); bundle adjustment;
+/// the world frame; the report.
+pub fn solve(
+    cameras: &[CameraInput],
+    samples: &[WandSample],
+    wand: &Wand,
+    world: &WorldFrame,
+    options: &SolveOptions,
+) -> Result<Calibration, CalibrationError> {
+    if cameras.len() < 2 {
+        return Err(CalibrationError::Input {
+            reason: format!(
+                "a wand calibration needs two cameras, got {}",
+                cameras.len()
+            ),
+        });
+    }
+    let names: Vec<String> = cameras.iter().map(|c| c.name.clone()).collect();
+    let mut per_camera = vec![0usize; cameras.len()];
+    for v in samples.iter().flat_map(|s| &s.views) {
+        match per_camera.get_mut(v.camera) {
+            Some(count) => *count += 1,
+            None => {
+                return Err(CalibrationError::Input {
+                    reason: format!("a view of camera {} of {}", v.camera, cameras.len()),
+                });
+            }
+        }
+    }
+    let (initial, fixed) = if let Some(poses) = cameras
+        .iter()
+        .map(|c| c.floor_target_world_from_camera.map(|p| p.inverse()))
+        .collect::<Option<Vec<_>>>()
+    {
+        (poses, 0)
+    } else {
+        let root = (0..cameras.len())
+            .max_by_key(|&c| per_camera[c])
+            .unwrap_or(0);
+        (
+            chain_poses(&names, samples, wand, root, options.min_shared_samples)?,
+            root,
+        )
+    };
+    let focal: Vec<Focal> = cameras
+        .iter()
+        .map(|c| Focal {
+            fx: c.intrinsics.fx,
+            fy: c.intrinsics.fy,
+        })
+        .collect();
+    let bundle = adjust(&initial, &focal, samples, wand, fixed, &options.bundle)?;
+    let (world_from_solve, frame_name, arms) = match world {
+        WorldFrame::LFrame { frame, views } => {
+            let found = find_l_frame(&bundle.camera_from_world, views, frame)?;
+            let [corner, long, short] = found.markers;
+            let arms = [
+                1000.0 * (long - corner).norm(),
+                1000.0 * (short - corner).norm(),
+            ];
+            (world_from_l_frame(&found)?, "l_frame", Some(arms))
+        }
+        WorldFrame::FloorTarget => {
+            let (solved, target): (Vec<Point3<f64>>, Vec<Point3<f64>>) = cameras
+                .iter()
+                .zip(&bundle.camera_from_world)
+                .filter_map(|(c, solved)| {
+                    let target = c.floor_target_world_from_camera?;
+                    Some((
+                        Point3::from(solved.inverse().translation.vector),
+                        Point3::from(target.translation.vector),
+                    ))
+                })
+                .unzip();
+            (world_from_centres(&solved, &target)?, "floor_target", None)
+        }
+        // The world is camera 0's frame: world_from_solve = camera0_from_solve.
+        WorldFrame::FirstCamera => (bundle.camera_from_world[0], "first_camera", None),
+    };
+    let camera_from_world: Vec<Isometry3<f64>> = bundle
+        .camera_from_world
+        .iter()
+        .map(|c| c * world_from_solve.inverse())
+        .collect();
+    let intrinsics: Vec<Intrinsics> = cameras.iter().map(|c| c.intrinsics).collect();
+    let previous: Vec<Option<Isometry3<f64>>> = cameras
+        .iter()
+        .map(|c| c.previous_world_from_camera)
+        .collect();
+    let bundle = bundle_in_world(bundle, &world_from_solve);
+    let report = report(
+        &names,
+        &intrinsics,
+        &camera_from_world,
+        &previous,
+        samples,
+        wand,
+        &bundle,
+        frame_name,
+        arms,
+    );
+    Ok(Calibration {
+        world_from_camera: camera_from_world.iter().map(|c| c.inverse()).collect(),
+        report,
+        kept: bundle.kept,
+    })
+}
+
+/// The bundle's wands moved into the world frame.
+fn bundle_in_world(
+    mut bundle: crate::bundle::Bundle,
+    world_from_solve: &Isometry3<f64>,
+) -> crate::bundle::Bundle {
+    for w in bundle.wands.iter_mut().flatten() {
+        w.first = world_from_solve * w.first;
+        w.direction = world_from_solve.rotation * w.direction;
+    }
+    bundle
+}

@@ -1,0 +1,349 @@
+//! A wand waved through the volume, and an L-frame on the floor: what a wand
+//! calibration records.
+//!
+//! The wave is deterministic: the wand's middle follows a Lissajous curve
+//! through the volume (incommensurate periods, so a minute covers it), its
+//! direction turns through every orientation a hand gives it (from lying
+//! flat to upright), and now and then it is hidden (turned away, carried
+//! behind the body) for about half a second.
+
+use std::path::Path;
+
+use mimikry_geometry::{DistortedPx, Rig, STUDIO_CENTRE_M};
+use mimikry_protocol::{Envelope, Hello, Message, Rays, Trigger, encode};
+use mimikry_recording::{Content, FileHeader, Writer};
+use nalgebra::{Point3, Vector3};
+use rand::Rng;
+use rand::seq::SliceRandom;
+use rand_distr::{Distribution, Normal};
+
+use crate::SimError;
+use crate::rays::{Detection, SIM_EPOCH_UNIX_NS, apparent_radius_px, rng_for, sim_epoch, to_wire};
+
+/// The wave's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WandWave {
+    /// The markers' offsets along the wand, metres (the first at 0).
+    pub offsets_m: Vec<f64>,
+    /// Half the volume's extent along x and y around the studio centre, metres.
+    pub half_width_m: f64,
+    /// Lowest and highest height of the wand's middle, metres.
+    pub height_range_m: (f64, f64),
+}
+
+impl Default for WandWave {
+    fn default() -> Self {
+        WandWave {
+            offsets_m: vec![0.0, 0.15, 0.5],
+            half_width_m: 1.3,
+            height_range_m: (0.25, 1.95),
+        }
+    }
+}
+
+/// Period of one hidden stretch and how long it lasts, seconds.
+const HIDDEN_EVERY_S: f64 = 9.7;
+const HIDDEN_FOR_S: f64 = 0.5;
+
+impl WandWave {
+    /// Whether the wand is hidden at `t_s`.
+    pub fn hidden_at(&self, t_s: f64) -> bool {
+        (t_s + 3.0).rem_euclid(HIDDEN_EVERY_S) < HIDDEN_FOR_S
+    }
+
+    /// The markers at `t_s` in the world frame, metres (also while hidden).
+    pub fn markers_at(&self, t_s: f64) -> Vec<Point3<f64>> {
+        let tau = std::f64::consts::TAU;
+        let (low, high) = self.height_range_m;
+        let middle = Point3::new(
+            STUDIO_CENTRE_M[0] + self.half_width_m * (tau * t_s / 14.1 + 0.4).sin(),
+            STUDIO_CENTRE_M[1] + self.half_width_m * (tau * t_s / 18.7 + 1.1).sin(),
+            (low + high) / 2.0 + (high - low) / 2.0 * (tau * t_s / 8.9).sin(),
+        );
+        let yaw = tau * t_s / 11.3 + 0.7 * (tau * t_s / 3.1).sin();
+        let pitch = 1.2 * (tau * t_s / 6.7 + 0.3).sin();
+        let direction = Vector3::new(
+            yaw.cos() * pitch.cos(),
+            yaw.sin() * pitch.cos(),
+            pitch.sin(),
+        );
+        let length = self.offsets_m.last().copied().unwrap_or(0.0);
+        self.offsets_m
+            .iter()
+            .map(|s| middle + direction * (s - length / 2.0))
+            .collect()
+    }
+}
+
+impl WandWave {
+    /// What each camera of `rig` detects of the wave sampled at `rate_hz`
+    /// for `seconds` ([`observe`]): per instant, per camera; nothing while
+    /// the wand is hidden.
+    pub fn blobs(
+        &self,
+        rig: &Rig,
+        seconds: f64,
+        rate_hz: f64,
+        noise_px: f64,
+        rng: &mut impl Rng,
+    ) -> Vec<Vec<Option<Vec<DistortedPx>>>> {
+        let frames = (seconds * rate_hz).round().max(0.0) as u64;
+        (0..frames)
+            .map(|i| {
+                let t_s = i as f64 / rate_hz;
+                if self.hidden_at(t_s) {
+                    vec![None; rig.cameras().len()]
+                } else {
+                    observe(rig, &self.markers_at(t_s), noise_px, rng)
+                }
+            })
+            .collect()
+    }
+}
+
+/// The L-frame's marker centres: the corner at the origin, one 1 m along +x,
+/// one 0.5 m along +y (what the world frame is defined by).
+pub fn l_frame_markers() -> [Point3<f64>; 3] {
+    [
+        Point3::origin(),
+        Point3::new(1.0, 0.0, 0.0),
+        Point3::new(0.0, 0.5, 0.0),
+    ]
+}
+
+/// Blobs closer than this merge into one in a real detector, pixels.
+pub const MERGE_PX: f64 = 6.0;
+
+/// What each camera of `rig` detects of `points`: their distorted pixels
+/// with Gaussian noise of `noise_px` per axis, or `None` where a point is
+/// behind the camera or off its image, or two points are too close to be
+/// told apart ([`MERGE_PX`]).
+pub fn observe(
+    rig: &Rig,
+    points: &[Point3<f64>],
+    noise_px: f64,
+    rng: &mut impl Rng,
+) -> Vec<Option<Vec<DistortedPx>>> {
+    // A sigma that is not a finite, non-negative number means no noise.
+    let noise = Normal::new(0.0, noise_px.max(0.0)).ok();
+    let jitter = move |rng: &mut _| noise.as_ref().map_or(0.0, |n| n.sample(rng));
+    rig.cameras()
+        .iter()
+        .map(|camera| {
+            let pixels = camera
+                .project_world_to_distorted_px(points)
+                .into_iter()
+                .map(|px| px.filter(|p| camera.intrinsics.contains(*p)))
+                .collect::<Option<Vec<_>>>()?;
+            for (i, a) in pixels.iter().enumerate() {
+                if pixels[i + 1..]
+                    .iter()
+                    .any(|b| (a.x - b.x).hypot(a.y - b.y) < MERGE_PX)
+                {
+                    return None;
+                }
+            }
+            Some(
+                pixels
+                    .into_iter()
+                    .map(|p| DistortedPx {
+                        x: p.x + jitter(rng),
+                        y: p.y + jitter(rng),
+                    })
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+/// A wand calibration's recording: the L-frame alone, a pause, the wave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WandRecording {
+    /// The wave.
+    pub wave: WandWave,
+    /// How long the L-frame lies there before the wave, seconds.
+    pub l_frame_s: f64,
+    /// Nothing in view between (the L-frame taken away), seconds.
+    pub pause_s: f64,
+    /// How long the wand is waved, seconds.
+    pub wave_s: f64,
+    /// Frames per second (every camera triggered).
+    pub rate_hz: f64,
+    /// Gaussian pixel noise per axis, pixels.
+    pub noise_px: f64,
+    /// Random seed.
+    pub seed: u64,
+}
+
+impl Default for WandRecording {
+    fn default() -> Self {
+        WandRecording {
+            wave: WandWave::default(),
+            l_frame_s: 2.0,
+            pause_s: 1.0,
+            wave_s: 60.0,
+            rate_hz: 60.0,
+            noise_px: 0.2,
+            seed: 1,
+        }
+    }
+}
+
+/// Writes `recording` as the rig's spotters would send it (a Hello each,
+/// then per frame a Trigger and each camera's Rays, their distorted pixels
+/// with noise, in random order); the truth is the rig (in the metadata).
+/// Returns the frames written.
+pub fn write_wand_recording(
+    rig: &Rig,
+    recording: &WandRecording,
+    out: &Path,
+) -> Result<u64, SimError> {
+    let output_err = |reason: String| SimError::Output {
+        path: out.display().to_string(),
+        reason,
+    };
+    if !(recording.rate_hz.is_finite() && recording.rate_hz > 0.0) {
+        return Err(SimError::Input {
+            what: "wand recording rate".into(),
+            reason: format!("must be positive, got {} Hz", recording.rate_hz),
+        });
+    }
+    let metadata = format!(
+        "producer = \"mimikry-sim wand {}\"\nfps = {}\nl_frame_s = {}\npause_s = {}\nwave_s = {}\nnoise_px = {}\n\
+         seed = {}\nwand_mm = {:?}\n# spotter id n is camera n of the rig, in order\nrig = '''\n{}'''\n",
+        env!("CARGO_PKG_VERSION"),
+        recording.rate_hz,
+        recording.l_frame_s,
+        recording.pause_s,
+        recording.wave_s,
+        recording.noise_px,
+        recording.seed,
+        recording
+            .wave
+            .offsets_m
+            .iter()
+            .map(|m| m * 1000.0)
+            .collect::<Vec<_>>(),
+        rig.to_toml(),
+    );
+    let mut writer = Writer::create(
+        out,
+        &FileHeader {
+            content: Content::Rays,
+            metadata,
+        },
+    )?;
+    for (i, cam) in rig.cameras().iter().enumerate() {
+        let id = (i + 1) as u16;
+        let hello = Envelope {
+            spotter_id: id,
+            frame: 0,
+            sender_epoch: sim_epoch(recording.seed, id),
+            sent_unix_ns: SIM_EPOCH_UNIX_NS,
+            message: Message::Hello(Hello {
+                name: cam.name.clone(),
+                width_px: cam.intrinsics.width_px,
+                height_px: cam.intrinsics.height_px,
+                software_version: env!("CARGO_PKG_VERSION").to_string(),
+                calibrated: true,
+            }),
+        };
+        writer.append(
+            SIM_EPOCH_UNIX_NS,
+            &encode(&hello).map_err(|e| output_err(e.to_string()))?,
+        )?;
+    }
+    let frames = ((recording.l_frame_s + recording.pause_s + recording.wave_s) * recording.rate_hz)
+        .round() as u64;
+    let l_frame_frames = (recording.l_frame_s * recording.rate_hz).round() as u64;
+    let wave_from = ((recording.l_frame_s + recording.pause_s) * recording.rate_hz).round() as u64;
+    for k in 0..frames {
+        let frame = k + 1;
+        let trigger_ns =
+            SIM_EPOCH_UNIX_NS + 1_000_000_000 + (k as f64 / recording.rate_hz * 1e9).round() as u64;
+        let trigger = Envelope {
+            spotter_id: 0,
+            frame,
+            sender_epoch: sim_epoch(recording.seed, 0),
+            sent_unix_ns: trigger_ns,
+            message: Message::Trigger(Trigger {
+                trigger_unix_ns: trigger_ns,
+            }),
+        };
+        writer.append(
+            trigger_ns,
+            &encode(&trigger).map_err(|e| output_err(e.to_string()))?,
+        )?;
+        let points: Vec<Point3<f64>> = if k < l_frame_frames {
+            l_frame_markers().to_vec()
+        } else if k >= wave_from {
+            let t_s = (k - wave_from) as f64 / recording.rate_hz;
+            if recording.wave.hidden_at(t_s) {
+                Vec::new()
+            } else {
+                recording.wave.markers_at(t_s)
+            }
+        } else {
+            Vec::new()
+        };
+        // A camera that cannot see every point sends none (as `observe`).
+        let seen = observe(
+            rig,
+            &points,
+            recording.noise_px,
+            &mut rng_for(recording.seed, frame, usize::MAX),
+        );
+        for (i, (cam, seen)) in rig.cameras().iter().zip(seen).enumerate() {
+            let id = (i + 1) as u16;
+            let mut rng = rng_for(recording.seed, frame, i);
+            let mut detections = Vec::new();
+            for (px, p) in seen.unwrap_or_default().into_iter().zip(&points) {
+                detections.push(Detection {
+                    distorted_px: px,
+                    ray: cam.ray_in_world(px)?,
+                    marker: None,
+                    radius_px: apparent_radius_px(cam, cam.camera_from_world_point(p).z),
+                });
+            }
+            detections.shuffle(&mut rng);
+            let env = Envelope {
+                spotter_id: id,
+                frame,
+                sender_epoch: sim_epoch(recording.seed, id),
+                sent_unix_ns: trigger_ns + 3_000_000,
+                message: Message::Rays(Rays {
+                    captured_unix_ns: trigger_ns + 500_000,
+                    exposure: None,
+                    rays: detections.iter().map(to_wire).collect(),
+                }),
+            };
+            writer.append(
+                trigger_ns + 3_200_000,
+                &encode(&env).map_err(|e| output_err(e.to_string()))?,
+            )?;
+        }
+    }
+    Ok(frames)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_wave_keeps_the_wand_rigid_inside_the_volume_and_hides_it_now_and_then() {
+        let wave = WandWave::default();
+        let mut hidden = 0;
+        let frames = 60 * 60;
+        for i in 0..frames {
+            let t = f64::from(i) / 60.0;
+            let m = wave.markers_at(t);
+            assert!(((m[2] - m[0]).norm() - 0.5).abs() < 1e-12);
+            assert!(((m[1] - m[0]).norm() - 0.15).abs() < 1e-12);
+            assert!(m.iter().all(|p| p.z > 0.0 && p.z < 2.3), "{m:?} at {t} s");
+            hidden += usize::from(wave.hidden_at(t));
+        }
+        let share = hidden as f64 / f64::from(frames);
+        assert!((0.03..0.08).contains(&share), "hidden {share}");
+    }
+}
