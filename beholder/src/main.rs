@@ -94,6 +94,27 @@ enum Command {
         #[arg(long, global = true, default_value_t = 2.0)]
         wait: f64,
     },
+    /// Calibrate every camera together from a recorded wand wave: the
+    /// L-frame lying still first (its markers set the world frame), then the
+    /// wand waved through the volume. Writes NAME.pose.toml per spotter and
+    /// report.toml (grade, ray and wand-length errors, per-camera figures)
+    /// into --out; pose files already there move to --out/previous/.
+    CalibrateWand {
+        /// The ray recording (.mrec).
+        recording: PathBuf,
+        /// Directory of the spotters' camera_info YAML files, NAME.yaml.
+        #[arg(long)]
+        intrinsics: PathBuf,
+        /// The wand's markers along it, millimetres from the first.
+        #[arg(long, default_value = "0,150,500")]
+        wand_mm: String,
+        /// Where the pose files and the report go.
+        #[arg(long)]
+        out: PathBuf,
+        /// Skip corrupt records instead of stopping at the first.
+        #[arg(long)]
+        skip_corrupt: bool,
+    },
     /// Print the default configuration (every key, documented).
     PrintDefaultConfig,
 }
@@ -299,6 +320,56 @@ fn real_main(cli: Cli) -> Result<()> {
                 s.bad_messages,
                 joints.display()
             );
+            Ok(())
+        }
+        Command::CalibrateWand {
+            recording,
+            intrinsics,
+            wand_mm,
+            out,
+            skip_corrupt,
+        } => {
+            let wand = mimikry_calibration::Wand::from_mm_list(&wand_mm).context("--wand-mm")?;
+            let s = beholder::calibrate_wand::calibrate_wand(
+                &beholder::calibrate_wand::CalibrateWand {
+                    recording,
+                    intrinsics_dir: intrinsics,
+                    wand,
+                    out_dir: out,
+                    read: read_options(skip_corrupt),
+                },
+            )?;
+            let r = &s.report;
+            println!(
+                "{:?}: mean ray error {:.3} mm, wand length {:.3} mm RMS, reprojection {:.3} px RMS; \
+                 {} wand samples ({} used), L-frame still for {} frames, arms {}",
+                r.grade,
+                r.mean_ray_error_mm,
+                r.wand_length_rms_mm,
+                r.reprojection_rms_px,
+                s.samples,
+                r.samples_used,
+                s.l_frame_instants,
+                r.l_frame_arms_mm
+                    .map_or("-".to_string(), |[a, b]| format!("{a:.2} and {b:.2} mm")),
+            );
+            for c in &r.cameras {
+                println!(
+                    "  {}: {} samples, {:.0} % of the image covered, {:.3} px RMS{}",
+                    c.name,
+                    c.samples_used,
+                    100.0 * c.coverage,
+                    c.reprojection_rms_px,
+                    c.moved_from_previous_mm
+                        .zip(c.turned_from_previous_deg)
+                        .map_or(String::new(), |(mm, deg)| format!(
+                            ", moved {mm:.2} mm and {deg:.3} deg since the previous"
+                        ))
+                );
+            }
+            for path in &s.written {
+                println!("wrote {}", path.display());
+            }
             Ok(())
         }
         Command::RaysCsv {

@@ -1,10 +1,12 @@
 //! Recordings in, frames and files out: the pipeline behind `beholder
 //! replay` and `beholder rays-csv`, the frame source of `beholder run
 //! --replay`, and the mimic's replays and exports (so no application
-//! depends on another). No sockets, threads or clocks: files in, files and
-//! frames out.
+//! depends on another); the blobs a wand calibration reads ([`blobs`]).
+//! No sockets, threads or clocks: files in, files and frames out.
 
 #![forbid(unsafe_code)]
+
+pub mod blobs;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io::Write;

@@ -38,6 +38,39 @@ enum Command {
     /// Render a chessboard as one camera sees it (the floor target, or random
     /// intrinsic-calibration views), with its true pose and corners beside it.
     Board(BoardArgs),
+    /// Write a wand calibration's ray recording: the L-frame on the floor
+    /// (markers at 0,0 / 1000,0 / 0,500 mm), a pause, then the wand
+    /// (markers 0, 150 and 500 mm along it) waved through the volume; with
+    /// --intrinsics, each camera's camera_info YAML beside it.
+    Wand(WandArgs),
+}
+
+#[derive(Debug, Args)]
+struct WandArgs {
+    /// Rig: builtin:ring6 or another built-in, or a rig TOML file.
+    #[arg(long)]
+    rig: String,
+    /// How long the wand is waved, seconds.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// How long the L-frame is seen first, seconds.
+    #[arg(long, default_value_t = 2.0)]
+    l_frame_s: f64,
+    /// Frames per second.
+    #[arg(long, default_value_t = 60.0)]
+    fps: f64,
+    /// Gaussian pixel noise per axis, pixels.
+    #[arg(long, default_value_t = 0.2)]
+    noise_px: f64,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The ray recording to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// A directory to write each camera's intrinsics to, as NAME.yaml.
+    #[arg(long)]
+    intrinsics: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -180,11 +213,49 @@ fn main() {
         Command::Rays(a) => rays(a),
         Command::Frames(a) => frames(a),
         Command::Board(a) => board(a),
+        Command::Wand(a) => wand(a),
     };
     if let Err(e) = result {
         eprintln!("mimikry-sim: {e:#}");
         std::process::exit(1);
     }
+}
+
+fn wand(a: WandArgs) -> Result<()> {
+    let rig = Rig::load(&a.rig)?;
+    for (name, v) in [
+        ("--seconds", a.seconds),
+        ("--l-frame-s", a.l_frame_s),
+        ("--fps", a.fps),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{name} must be positive, got {v}");
+        }
+    }
+    if !(a.noise_px.is_finite() && a.noise_px >= 0.0) {
+        bail!("--noise-px must be zero or positive, got {}", a.noise_px);
+    }
+    let recording = mimikry_sim::wand::WandRecording {
+        l_frame_s: a.l_frame_s,
+        wave_s: a.seconds,
+        rate_hz: a.fps,
+        noise_px: a.noise_px,
+        seed: a.seed,
+        ..Default::default()
+    };
+    let frames = mimikry_sim::wand::write_wand_recording(&rig, &recording, &a.out)?;
+    if let Some(dir) = &a.intrinsics {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for c in rig.cameras() {
+            mimikry_geometry::write_camera_info(
+                &dir.join(format!("{}.yaml", c.name)),
+                &c.name,
+                &c.intrinsics,
+            )?;
+        }
+    }
+    println!("{frames} frames written to {}", a.out.display());
+    Ok(())
 }
 
 fn rays(a: RaysArgs) -> Result<()> {

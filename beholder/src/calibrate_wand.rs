@@ -1,0 +1,201 @@
+//! `beholder calibrate-wand`: a recorded wand calibration solved offline.
+//!
+//! Reads the spotters' 2D detections from a ray recording (the L-frame
+//! lying still first, then the wave), each spotter's intrinsics from
+//! `DIR/<name>.yaml`, solves every camera together
+//! (`mimikry-calibration`) and writes `<name>.pose.toml` per spotter and
+//! `report.toml` into the output directory. Pose files already there are
+//! moved to `previous/` first (the report compares against them; copying
+//! them back rolls the calibration back).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use mimikry_calibration::recorded::{Instant, l_frame_views, split_l_frame};
+use mimikry_calibration::world::LFrame;
+use mimikry_calibration::{
+    CameraInput, IdentifyOptions, Report, SolveOptions, Wand, WorldFrame, samples_from_blobs, solve,
+};
+use mimikry_geometry::{DistortedPx, PoseFile, read_camera_info};
+use mimikry_recording::ReadOptions;
+use mimikry_replay::blobs::recorded_blobs;
+
+/// What `calibrate-wand` is given.
+#[derive(Debug, Clone)]
+pub struct CalibrateWand {
+    /// The ray recording.
+    pub recording: PathBuf,
+    /// The directory of the spotters' camera_info YAML files.
+    pub intrinsics_dir: PathBuf,
+    /// The wand.
+    pub wand: Wand,
+    /// Where the pose files and the report go.
+    pub out_dir: PathBuf,
+    /// How the recording is read.
+    pub read: ReadOptions,
+}
+
+/// What it did.
+#[derive(Debug, Clone)]
+pub struct CalibrateWandSummary {
+    /// The report (also written as `report.toml`).
+    pub report: Report,
+    /// Instants of the L-frame stretch.
+    pub l_frame_instants: usize,
+    /// Wand samples found in the wave.
+    pub samples: usize,
+    /// The files written.
+    pub written: Vec<PathBuf>,
+}
+
+/// Runs the calibration.
+pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
+    let blobs = recorded_blobs(&args.recording, args.read)
+        .with_context(|| format!("reading {}", args.recording.display()))?;
+    if let Some(t) = &blobs.truncation {
+        tracing::warn!(recording = %args.recording.display(), "{t}");
+    }
+    let mut ids: Vec<u16> = blobs
+        .frames
+        .iter()
+        .flat_map(|f| f.blobs_px.keys().copied())
+        .collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut cameras = Vec::with_capacity(ids.len());
+    for id in &ids {
+        let Some(name) = blobs.names.get(id) else {
+            bail!(
+                "{}: spotter {id} sent rays but no Hello, so its name (and intrinsics file) is unknown",
+                args.recording.display()
+            );
+        };
+        let yaml = args.intrinsics_dir.join(format!("{name}.yaml"));
+        let (_, intrinsics) =
+            read_camera_info(&yaml).with_context(|| format!("spotter {id} ({name})"))?;
+        let pose_path = args.out_dir.join(format!("{name}.pose.toml"));
+        let previous = if pose_path.exists() {
+            let pose = PoseFile::read(&pose_path)?;
+            Some(
+                pose.world_from_camera()
+                    .map_err(|reason| anyhow::anyhow!("{}: {reason}", pose_path.display()))?,
+            )
+        } else {
+            None
+        };
+        cameras.push(CameraInput {
+            name: name.clone(),
+            intrinsics,
+            floor_target_world_from_camera: None,
+            previous_world_from_camera: previous,
+        });
+    }
+    if cameras.len() < 2 {
+        bail!(
+            "{}: rays of {} spotter(s); a wand calibration needs two or more",
+            args.recording.display(),
+            cameras.len()
+        );
+    }
+    let instants: Vec<Instant> = blobs
+        .frames
+        .iter()
+        .map(|f| {
+            ids.iter()
+                .map(|id| {
+                    f.blobs_px.get(id).map(|px| {
+                        px.iter()
+                            .map(|p| DistortedPx { x: p[0], y: p[1] })
+                            .collect()
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let split = split_l_frame(instants);
+    let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
+    let views = l_frame_views(&intrinsics, &split.l_frame_px);
+    if views.len() < 2 {
+        bail!(
+            "{}: the take does not start with the L-frame seen still by two cameras ({} did); \
+             lay it on the floor and start the recording before waving",
+            args.recording.display(),
+            views.len()
+        );
+    }
+    let (samples, rejections) = samples_from_blobs(
+        &intrinsics,
+        split.wave,
+        &args.wand,
+        &IdentifyOptions::default(),
+    );
+    tracing::info!(samples = samples.len(), ?rejections, "wand samples");
+    let world = WorldFrame::LFrame {
+        frame: LFrame::default(),
+        views,
+    };
+    let calibration = solve(
+        &cameras,
+        &samples,
+        &args.wand,
+        &world,
+        &SolveOptions::default(),
+    )
+    .with_context(|| format!("calibrating from {}", args.recording.display()))?;
+    std::fs::create_dir_all(&args.out_dir)
+        .with_context(|| format!("creating {}", args.out_dir.display()))?;
+    keep_previous(&args.out_dir, &cameras)?;
+    let mut written = Vec::new();
+    let board = format!(
+        "wand {}",
+        args.wand
+            .offsets_mm()
+            .iter()
+            .map(|v| format!("{v}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    for ((camera, pose), figures) in cameras
+        .iter()
+        .zip(&calibration.world_from_camera)
+        .zip(&calibration.report.cameras)
+    {
+        let path = args.out_dir.join(format!("{}.pose.toml", camera.name));
+        PoseFile::new(pose, figures.reprojection_rms_px, &board, 0.0).write(&path)?;
+        written.push(path);
+    }
+    let report_path = args.out_dir.join("report.toml");
+    let text = calibration
+        .report
+        .to_toml()
+        .context("writing the report as TOML")?;
+    std::fs::write(&report_path, text)
+        .with_context(|| format!("writing {}", report_path.display()))?;
+    written.push(report_path);
+    Ok(CalibrateWandSummary {
+        report: calibration.report,
+        l_frame_instants: split.l_frame_instants,
+        samples: samples.len(),
+        written,
+    })
+}
+
+/// Moves the cameras' pose files (and the report) in `dir` to `dir/previous/`.
+fn keep_previous(dir: &Path, cameras: &[CameraInput]) -> Result<()> {
+    let previous = dir.join("previous");
+    let names = cameras
+        .iter()
+        .map(|c| format!("{}.pose.toml", c.name))
+        .chain(std::iter::once("report.toml".to_string()));
+    for name in names {
+        let from = dir.join(&name);
+        if from.exists() {
+            std::fs::create_dir_all(&previous)
+                .with_context(|| format!("creating {}", previous.display()))?;
+            let to = previous.join(&name);
+            std::fs::rename(&from, &to)
+                .with_context(|| format!("moving {} to {}", from.display(), to.display()))?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,172 @@
+//! The wand calibration end to end, every process the real binary:
+//! `mimikry-sim wand` records ring6's spotters watching the L-frame and a
+//! 60 s wave at 60 Hz with 0.2 px noise; `beholder calibrate-wand` solves
+//! it; the pose files it writes are read back and compared with the rig's
+//! truth, and by an independent reader (`tests/python/check_wand_poses.py`:
+//! the true poses built from the rig's positions and look-at points in
+//! Python, a grid through the volume projected with OpenCV through both),
+//! a second run keeps the first's files in `previous/` and reports how far
+//! each camera moved, and bad input gives one clear error.
+
+use std::path::Path;
+use std::process::Command;
+
+use mimikry_geometry::{PoseFile, Rig};
+use mimikry_system_tests::{binary, run_checker, run_ok};
+
+fn calibrate(recording: &Path, intrinsics: &Path, out: &Path) -> String {
+    let output = run_ok(
+        Command::new(binary("beholder"))
+            .arg("calibrate-wand")
+            .arg(recording)
+            .arg("--intrinsics")
+            .arg(intrinsics)
+            .arg("--out")
+            .arg(out),
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout).to_string();
+    println!("{stdout}");
+    stdout
+}
+
+#[test]
+fn a_recorded_wave_calibrates_ring6_within_a_millimetre_and_a_hundredth_of_a_degree() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let recording = dir.path().join("wand.mrec");
+    let intrinsics = dir.path().join("intrinsics");
+    let out = dir.path().join("calibration");
+    run_ok(
+        Command::new(binary("mimikry-sim"))
+            .args([
+                "wand",
+                "--rig",
+                "builtin:ring6",
+                "--seconds",
+                "60",
+                "--noise-px",
+                "0.2",
+                "--seed",
+                "7",
+            ])
+            .arg("--out")
+            .arg(&recording)
+            .arg("--intrinsics")
+            .arg(&intrinsics),
+    );
+    let stdout = calibrate(&recording, &intrinsics, &out);
+    assert!(
+        stdout.starts_with("Excellent") || stdout.starts_with("Exceptional"),
+        "{stdout}"
+    );
+    let rig = Rig::load("builtin:ring6").expect("ring6");
+    let mut worst = (0.0f64, 0.0f64);
+    for camera in rig.cameras() {
+        let path = out.join(format!("{}.pose.toml", camera.name));
+        let pose = PoseFile::read(&path).expect("a pose file");
+        let found = pose.world_from_camera().expect("a pose");
+        let truth = camera.world_from_camera();
+        let centre_mm = 1000.0 * (found.translation.vector - truth.translation.vector).norm();
+        let angle_deg = found.rotation.angle_to(&truth.rotation).to_degrees();
+        println!(
+            "{}: {centre_mm:.3} mm, {angle_deg:.5} deg, {:.3} px RMS",
+            camera.name, pose.reprojection_rms_px
+        );
+        assert_eq!(pose.board, "wand 0,150,500");
+        worst = (worst.0.max(centre_mm), worst.1.max(angle_deg));
+    }
+    assert!(
+        worst.0 <= 1.0 && worst.1 <= 0.01,
+        "worst {:.3} mm, {:.5} deg",
+        worst.0,
+        worst.1
+    );
+    let rig_toml = dir.path().join("rig.toml");
+    std::fs::write(&rig_toml, rig.to_toml()).expect("rig written");
+    let checked = run_checker(
+        "check_wand_poses.py",
+        [
+            rig_toml.as_os_str(),
+            out.as_os_str(),
+            intrinsics.as_os_str(),
+        ],
+    );
+    let line = String::from_utf8_lossy(&checked.stdout).to_string();
+    println!("OpenCV: worst centre mm, angle deg, px over the volume: {line}");
+    assert!(
+        checked.status.success(),
+        "{line}{}",
+        String::from_utf8_lossy(&checked.stderr)
+    );
+    let worst_px: f64 = line
+        .split_whitespace()
+        .nth(2)
+        .and_then(|v| v.parse().ok())
+        .expect("three numbers");
+    assert!(worst_px <= 0.3, "{line}");
+    let report = std::fs::read_to_string(out.join("report.toml")).expect("report.toml");
+    assert!(report.contains("world_frame = \"l_frame\""), "{report}");
+
+    // Again: the first calibration moves to previous/, the report compares.
+    let stdout = calibrate(&recording, &intrinsics, &out);
+    for camera in rig.cameras() {
+        assert!(
+            out.join("previous")
+                .join(format!("{}.pose.toml", camera.name))
+                .exists()
+        );
+    }
+    assert!(out.join("previous/report.toml").exists());
+    let moved: Vec<f64> = stdout
+        .lines()
+        .filter_map(|l| l.split(", moved ").nth(1))
+        .filter_map(|rest| rest.split(' ').next()?.parse().ok())
+        .collect();
+    assert_eq!(moved.len(), 6, "{stdout}");
+    assert!(moved.iter().all(|mm| *mm < 0.01), "{moved:?}");
+}
+
+#[test]
+fn a_missing_intrinsics_file_is_one_clear_error() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let recording = dir.path().join("wand.mrec");
+    let intrinsics = dir.path().join("intrinsics");
+    run_ok(
+        Command::new(binary("mimikry-sim"))
+            .args(["wand", "--rig", "builtin:ring4", "--seconds", "5"])
+            .arg("--out")
+            .arg(&recording)
+            .arg("--intrinsics")
+            .arg(&intrinsics),
+    );
+    std::fs::remove_file(intrinsics.join("cam3.yaml")).expect("removed");
+    let output = Command::new(binary("beholder"))
+        .arg("calibrate-wand")
+        .arg(&recording)
+        .arg("--intrinsics")
+        .arg(&intrinsics)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .expect("beholder runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("cam3.yaml") && stderr.contains("spotter 3"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    for bad in ["0,250,500", "0,150"] {
+        let output = Command::new(binary("beholder"))
+            .arg("calibrate-wand")
+            .arg(&recording)
+            .args(["--intrinsics", "x", "--out", "y", "--wand-mm", bad])
+            .output()
+            .expect("beholder runs");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{stderr}");
+        assert!(
+            stderr.contains("--wand-mm") && stderr.contains("wand:"),
+            "{stderr}"
+        );
+    }
+}
