@@ -3,14 +3,14 @@
 //! report) for a ring of cameras and a wave of wand samples at 0.2 px noise.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use mimikry_calibration::world::{LFrame, LFrameView};
+use mimikry_calibration::recorded::l_frame_views;
+use mimikry_calibration::world::LFrame;
 use mimikry_calibration::{
     CameraInput, IdentifyOptions, SolveOptions, Wand, WandSample, WorldFrame, samples_from_blobs,
     solve,
 };
 use mimikry_geometry::ring_rig;
 use mimikry_sim::wand::{WandWave, l_frame_markers, observe};
-use nalgebra::Vector2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -28,27 +28,14 @@ fn calibration(c: &mut Criterion) {
             samples_from_blobs(&intrinsics, blobs, &wand, &IdentifyOptions::default());
         wave.truncate(samples);
         assert_eq!(wave.len(), samples, "the wave gave too few samples");
-        let l_frame: Vec<LFrameView> = observe(&rig, &l_frame_markers(), 0.05, &mut rng)
-            .into_iter()
-            .enumerate()
-            .filter_map(|(camera, px)| {
-                let k = intrinsics[camera];
-                let normalized = px?
-                    .iter()
-                    .map(|p| k.undistort(*p).ok().map(|n| Vector2::new(n.x, n.y)))
-                    .collect::<Option<Vec<_>>>()?;
-                Some(LFrameView { camera, normalized })
-            })
-            .collect();
+        let l_frame = l_frame_views(
+            &intrinsics,
+            &observe(&rig, &l_frame_markers(), 0.05, &mut rng),
+        );
         let inputs: Vec<CameraInput> = rig
             .cameras()
             .iter()
-            .map(|c| CameraInput {
-                name: c.name.clone(),
-                intrinsics: c.intrinsics,
-                floor_target_world_from_camera: None,
-                previous_world_from_camera: None,
-            })
+            .map(|c| CameraInput::new(c.name.clone(), c.intrinsics))
             .collect();
         let world = WorldFrame::LFrame {
             frame: LFrame::default(),

@@ -22,6 +22,18 @@ pub struct CameraInput {
     pub previous_world_from_camera: Option<Isometry3<f64>>,
 }
 
+impl CameraInput {
+    /// A camera with only its intrinsics (no floor-target or previous pose).
+    pub fn new(name: impl Into<String>, intrinsics: Intrinsics) -> CameraInput {
+        CameraInput {
+            name: name.into(),
+            intrinsics,
+            floor_target_world_from_camera: None,
+            previous_world_from_camera: None,
+        }
+    }
+}
+
 /// How the world frame is set.
 #[derive(Debug, Clone, PartialEq)]
 pub enum WorldFrame {

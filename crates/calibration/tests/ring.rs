@@ -1,6 +1,7 @@
 //! Wand calibration of the virtual studio's rings against the truth: a 60 s
 //! wave at 60 Hz, 0.2 px noise, the L-frame seen for 2 s before it.
 
+use mimikry_calibration::recorded;
 use mimikry_calibration::report::triangulation_figures;
 use mimikry_calibration::world::{LFrame, LFrameView};
 use mimikry_calibration::{
@@ -9,7 +10,7 @@ use mimikry_calibration::{
 };
 use mimikry_geometry::{DistortedPx, Rig, builtin_rig};
 use mimikry_sim::wand::{WandWave, l_frame_markers, observe};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -42,28 +43,14 @@ fn l_frame_views(rig: &Rig, frames: usize, rng: &mut ChaCha8Rng) -> Vec<LFrameVi
             }
         }
     }
-    sums.into_iter()
-        .enumerate()
-        .filter_map(|(camera, px)| {
-            let k = rig.cameras()[camera].intrinsics;
-            let normalized = px?
-                .iter()
-                .map(|p| k.undistort(*p).map(|n| Vector2::new(n.x, n.y)).ok())
-                .collect::<Option<Vec<_>>>()?;
-            Some(LFrameView { camera, normalized })
-        })
-        .collect()
+    let intrinsics: Vec<_> = rig.cameras().iter().map(|c| c.intrinsics).collect();
+    recorded::l_frame_views(&intrinsics, &sums)
 }
 
 fn inputs(rig: &Rig) -> Vec<CameraInput> {
     rig.cameras()
         .iter()
-        .map(|c| CameraInput {
-            name: c.name.clone(),
-            intrinsics: c.intrinsics,
-            floor_target_world_from_camera: None,
-            previous_world_from_camera: None,
-        })
+        .map(|c| CameraInput::new(c.name.clone(), c.intrinsics))
         .collect()
 }
 

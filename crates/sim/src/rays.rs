@@ -231,6 +231,38 @@ fn timed_rays(
     }))
 }
 
+/// Writes each rig camera's Hello (spotter id n is camera n, calibrated) at
+/// the start of a simulated recording `out`.
+pub(crate) fn write_hellos(
+    writer: &mut Writer,
+    rig: &Rig,
+    seed: u64,
+    out: &Path,
+) -> Result<(), SimError> {
+    for (i, cam) in rig.cameras().iter().enumerate() {
+        let id = (i + 1) as u16;
+        let hello = Envelope {
+            spotter_id: id,
+            frame: 0,
+            sender_epoch: sim_epoch(seed, id),
+            sent_unix_ns: SIM_EPOCH_UNIX_NS,
+            message: Message::Hello(Hello {
+                name: cam.name.clone(),
+                width_px: cam.intrinsics.width_px,
+                height_px: cam.intrinsics.height_px,
+                software_version: env!("CARGO_PKG_VERSION").to_string(),
+                calibrated: true,
+            }),
+        };
+        let bytes = encode(&hello).map_err(|e| SimError::Output {
+            path: out.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        writer.append(SIM_EPOCH_UNIX_NS, &bytes)?;
+    }
+    Ok(())
+}
+
 /// Epoch of simulated spotter `spotter_id` (0 = the beholder) for `seed`.
 pub fn sim_epoch(seed: u64, spotter_id: u16) -> u64 {
     rng_for(seed, u64::MAX, usize::from(spotter_id)).random::<u64>() | 1
@@ -340,23 +372,7 @@ fn write_recording(
         path: out.display().to_string(),
         reason: e.to_string(),
     };
-    for (i, cam) in rig.cameras().iter().enumerate() {
-        let id = (i + 1) as u16;
-        let hello = Envelope {
-            spotter_id: id,
-            frame: 0,
-            sender_epoch: sim_epoch(options.seed, id),
-            sent_unix_ns: SIM_EPOCH_UNIX_NS,
-            message: Message::Hello(Hello {
-                name: cam.name.clone(),
-                width_px: cam.intrinsics.width_px,
-                height_px: cam.intrinsics.height_px,
-                software_version: env!("CARGO_PKG_VERSION").to_string(),
-                calibrated: true,
-            }),
-        };
-        writer.append(SIM_EPOCH_UNIX_NS, &encode(&hello).map_err(encode_err)?)?;
-    }
+    write_hellos(&mut writer, rig, options.seed, out)?;
     let mut ray_count = 0;
     for k in 0..frames {
         let frame = k + 1;

@@ -10,7 +10,7 @@
 use std::path::Path;
 
 use mimikry_geometry::{DistortedPx, Rig, STUDIO_CENTRE_M};
-use mimikry_protocol::{Envelope, Hello, Message, Rays, Trigger, encode};
+use mimikry_protocol::{Envelope, Message, Rays, Trigger, encode};
 use mimikry_recording::{Content, FileHeader, Writer};
 use nalgebra::{Point3, Vector3};
 use rand::Rng;
@@ -18,7 +18,9 @@ use rand::seq::SliceRandom;
 use rand_distr::{Distribution, Normal};
 
 use crate::SimError;
-use crate::rays::{Detection, SIM_EPOCH_UNIX_NS, apparent_radius_px, rng_for, sim_epoch, to_wire};
+use crate::rays::{
+    Detection, SIM_EPOCH_UNIX_NS, apparent_radius_px, rng_for, sim_epoch, to_wire, write_hellos,
+};
 
 /// The wave's settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -233,26 +235,7 @@ pub fn write_wand_recording(
             metadata,
         },
     )?;
-    for (i, cam) in rig.cameras().iter().enumerate() {
-        let id = (i + 1) as u16;
-        let hello = Envelope {
-            spotter_id: id,
-            frame: 0,
-            sender_epoch: sim_epoch(recording.seed, id),
-            sent_unix_ns: SIM_EPOCH_UNIX_NS,
-            message: Message::Hello(Hello {
-                name: cam.name.clone(),
-                width_px: cam.intrinsics.width_px,
-                height_px: cam.intrinsics.height_px,
-                software_version: env!("CARGO_PKG_VERSION").to_string(),
-                calibrated: true,
-            }),
-        };
-        writer.append(
-            SIM_EPOCH_UNIX_NS,
-            &encode(&hello).map_err(|e| output_err(e.to_string()))?,
-        )?;
-    }
+    write_hellos(&mut writer, rig, recording.seed, out)?;
     let frames = ((recording.l_frame_s + recording.pause_s + recording.wave_s) * recording.rate_hz)
         .round() as u64;
     let l_frame_frames = (recording.l_frame_s * recording.rate_hz).round() as u64;
