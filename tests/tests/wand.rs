@@ -126,7 +126,7 @@ fn a_recorded_wave_calibrates_ring6_within_a_millimetre_and_a_hundredth_of_a_deg
 }
 
 #[test]
-fn a_missing_intrinsics_file_is_one_clear_error() {
+fn a_missing_intrinsics_file_a_take_without_the_l_frame_and_a_bad_wand_are_one_clear_error_each() {
     let dir = tempfile::tempdir().expect("a temporary directory");
     let recording = dir.path().join("wand.mrec");
     let intrinsics = dir.path().join("intrinsics");
@@ -138,6 +138,45 @@ fn a_missing_intrinsics_file_is_one_clear_error() {
             .arg("--intrinsics")
             .arg(&intrinsics),
     );
+    // A take that does not start with the L-frame (an actor's walk).
+    let walk = dir.path().join("walk.mrec");
+    run_ok(
+        Command::new(binary("mimikry-sim"))
+            .args([
+                "rays",
+                "--rig",
+                "builtin:ring4",
+                "--motion",
+                "builtin:walk",
+                "--frames",
+                "30",
+            ])
+            .arg("--out")
+            .arg(&walk)
+            .arg("--truth")
+            .arg(dir.path().join("truth.csv")),
+    );
+    let output = Command::new(binary("beholder"))
+        .arg("calibrate-wand")
+        .arg(&walk)
+        .arg("--intrinsics")
+        .arg(&intrinsics)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .expect("beholder runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("L-frame") && stderr.contains("walk.mrec"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        !dir.path().join("out").exists(),
+        "nothing written on an error"
+    );
+
     std::fs::remove_file(intrinsics.join("cam3.yaml")).expect("removed");
     let output = Command::new(binary("beholder"))
         .arg("calibrate-wand")

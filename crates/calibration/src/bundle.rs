@@ -71,11 +71,13 @@ pub struct WandPose {
 /// What the bundle adjustment found.
 #[derive(Debug, Clone)]
 pub struct Bundle {
-    /// Each camera's pose, in the frame of the camera held fixed.
+    /// Each camera's pose, in the frame of the initial poses (the camera
+    /// held fixed stays where it was).
     pub camera_from_world: Vec<Isometry3<f64>>,
     /// Each sample's wand; `None` for a sample fewer than two cameras kept.
     pub wands: Vec<Option<WandPose>>,
-    /// Per sample, per view: whether the view was kept.
+    /// Per sample, per view: whether the view was kept (false: an outlier,
+    /// or its sample was left with fewer than two views).
     pub kept: Vec<Vec<bool>>,
     /// Levenberg-Marquardt iterations, all solves together.
     pub iterations: usize,
@@ -352,6 +354,7 @@ impl State<'_> {
             }
             if self.kept[s].iter().filter(|k| **k).count() < 2 {
                 self.wands[s] = None;
+                self.kept[s].fill(false);
             }
         }
         dropped
@@ -444,6 +447,7 @@ pub fn adjust(
         }
         if kept[s].iter().filter(|k| **k).count() < 2 {
             wands[s] = None;
+            kept[s].fill(false);
         }
     }
     let mut state = State {

@@ -67,7 +67,8 @@ pub struct CameraReport {
     pub name: String,
     /// Wand samples whose view from this camera the solve kept.
     pub samples_used: usize,
-    /// Views of this camera dropped as outliers.
+    /// Views of this camera dropped: outliers, and views of samples left
+    /// with fewer than two cameras.
     pub views_dropped: usize,
     /// Share of the image's 8 x 6 grid cells with a kept marker, 0 to 1.
     pub coverage: f64,

@@ -161,11 +161,6 @@ pub fn solve(
         // The world is camera 0's frame: world_from_solve = camera0_from_solve.
         WorldFrame::FirstCamera => (bundle.camera_from_world[0], "first_camera", None),
     };
-    let camera_from_world: Vec<Isometry3<f64>> = bundle
-        .camera_from_world
-        .iter()
-        .map(|c| c * world_from_solve.inverse())
-        .collect();
     let intrinsics: Vec<Intrinsics> = cameras.iter().map(|c| c.intrinsics).collect();
     let previous: Vec<Option<Isometry3<f64>>> = cameras
         .iter()
@@ -175,7 +170,7 @@ pub fn solve(
     let report = report(
         &names,
         &intrinsics,
-        &camera_from_world,
+        &bundle.camera_from_world,
         &previous,
         samples,
         wand,
@@ -184,17 +179,25 @@ pub fn solve(
         arms,
     );
     Ok(Calibration {
-        world_from_camera: camera_from_world.iter().map(|c| c.inverse()).collect(),
+        world_from_camera: bundle
+            .camera_from_world
+            .iter()
+            .map(|c| c.inverse())
+            .collect(),
         report,
         kept: bundle.kept,
     })
 }
 
-/// The bundle's wands moved into the world frame.
+/// The bundle's cameras and wands moved into the world frame.
 fn bundle_in_world(
     mut bundle: crate::bundle::Bundle,
     world_from_solve: &Isometry3<f64>,
 ) -> crate::bundle::Bundle {
+    let solve_from_world = world_from_solve.inverse();
+    for c in &mut bundle.camera_from_world {
+        *c *= solve_from_world;
+    }
     for w in bundle.wands.iter_mut().flatten() {
         w.first = world_from_solve * w.first;
         w.direction = world_from_solve.rotation * w.direction;
