@@ -169,6 +169,20 @@ enum Action {
     },
     /// Shut the whole system down.
     Shutdown,
+    /// Start or end a wand calibration: spotters without a pose send their
+    /// blobs' pixels (record them with start-recording rays, then
+    /// calibrate-wand).
+    Wand {
+        /// on or off.
+        #[arg(value_enum)]
+        switch: Switch,
+    },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Switch {
+    On,
+    Off,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -223,6 +237,9 @@ impl Action {
                 cameras: *cameras,
             },
             Action::Shutdown => CommandAction::Shutdown,
+            Action::Wand { switch } => CommandAction::Wand {
+                on: matches!(switch, Switch::On),
+            },
         }
     }
 }

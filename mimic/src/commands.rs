@@ -146,6 +146,7 @@ pub fn label(action: &CommandAction, spotter_id: u16) -> String {
         CommandAction::StopRecording { what } => format!("stop recording {}", kind(*what)),
         CommandAction::Shutdown => "shutdown".to_string(),
         CommandAction::SetAlignment { mode } => format!("alignment {}", mode.name()),
+        CommandAction::Wand { on } => format!("wand calibration {}", on_off(*on)),
     };
     if spotter_id == 0 {
         what

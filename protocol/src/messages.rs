@@ -226,6 +226,16 @@ pub enum CommandAction {
         /// The mode.
         mode: AlignMode,
     },
+    /// Spotters: a wand calibration starts (`on`) or ends. A spotter
+    /// without a pose then detects and sends its blobs (IR LEDs on, state
+    /// `wanding`): each Ray's `distorted_px` is the blob, its `origin_m`
+    /// zero and its `direction` in the camera frame (the spotter has no
+    /// world frame yet), and the beholder records them without
+    /// triangulating them. Spotters with a pose go on detecting as before.
+    Wand {
+        /// Start (true) or end (false).
+        on: bool,
+    },
 }
 
 /// How the beholder brings free-running cameras' rays to one instant (its

@@ -633,8 +633,9 @@ impl Daemon {
         }
     }
 
-    /// Sends the rays of `blobs` (when the spotter has a pose) and returns
-    /// the blob centres for the preview.
+    /// Sends the rays of `blobs` (world rays with a pose; without one, in a
+    /// wand calibration, the pixels with camera-frame directions) and
+    /// returns the blob centres for the preview.
     fn send_rays(
         &mut self,
         frame: u64,
@@ -642,8 +643,11 @@ impl Daemon {
         blobs: &[mimikry_detection::Blob],
     ) -> Option<Vec<[f32; 2]>> {
         self.counters.blobs_since_status += blobs.len() as u64;
-        let camera = self.camera.as_ref()?;
-        let rays = crate::rays::rays(camera, blobs);
+        let rays = match (&self.camera, self.machine.state()) {
+            (Some(camera), _) => crate::rays::rays(camera, blobs),
+            (None, State::Wanding) => crate::rays::camera_frame_rays(&self.intrinsics, blobs),
+            (None, _) => return None,
+        };
         tracing::trace!(frame, rays = rays.len(), "rays");
         let blob_px: Vec<[f32; 2]> = rays.iter().map(|r| r.distorted_px).collect();
         let env = Envelope {

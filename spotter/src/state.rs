@@ -19,6 +19,9 @@ pub enum State {
     EstimatingPose,
     /// Finding markers and sending rays (IR LEDs on).
     Detecting,
+    /// No pose, a wand calibration running: finding markers and sending
+    /// their pixels (IR LEDs on).
+    Wanding,
     /// Shutting down (LEDs off).
     Exiting,
 }
@@ -30,6 +33,7 @@ impl State {
             State::Idle => "idle",
             State::EstimatingPose => "estimating_pose",
             State::Detecting => "detecting",
+            State::Wanding => "wanding",
             State::Exiting => "exiting",
         }
     }
@@ -39,7 +43,7 @@ impl State {
         match self {
             State::Idle | State::Exiting => Lighting::Off,
             State::EstimatingPose => Lighting::White,
-            State::Detecting => Lighting::Ir,
+            State::Detecting | State::Wanding => Lighting::Ir,
         }
     }
 }
@@ -212,6 +216,16 @@ impl Machine {
                 what: RecordingKind::Frames,
             } => effects.push(Effect::StopFrameRecording),
             CommandAction::Shutdown => self.exit(&mut effects),
+            // Only a spotter without a pose changes: one with a pose detects anyway.
+            CommandAction::Wand { on: true } if self.state == State::Idle => {
+                self.message = Some("wand calibration: sending blob pixels".into());
+                self.go(State::Wanding, &mut effects);
+            }
+            CommandAction::Wand { on: false } if self.state == State::Wanding => {
+                self.message = None;
+                self.go(State::Idle, &mut effects);
+            }
+            CommandAction::Wand { .. } => {}
             // Meant for the beholder.
             CommandAction::MatchModel
             | CommandAction::DebugData { .. }
@@ -244,7 +258,7 @@ impl Machine {
     /// What a trigger arriving at `now_s` (caller's clock) should do.
     pub fn on_trigger(&mut self, now_s: f64) -> OnTrigger {
         match self.state {
-            State::Detecting => OnTrigger::Detect,
+            State::Detecting | State::Wanding => OnTrigger::Detect,
             State::EstimatingPose if !self.pose_in_flight && now_s >= self.retry_after_s => {
                 self.pose_in_flight = true;
                 OnTrigger::EstimatePose
@@ -311,6 +325,39 @@ mod tests {
         assert!(fx.contains(&Effect::Lights(Lighting::Off)));
         assert_eq!(m.state(), State::Exiting);
         assert_eq!(m.on_trigger(2.0), OnTrigger::Ignore);
+    }
+
+    #[test]
+    fn a_spotter_without_a_pose_detects_while_a_wand_calibration_runs() {
+        let mut m = Machine::new(false, 160);
+        let fx = m.on_command(1, &CommandAction::Wand { on: true });
+        assert_eq!(fx, vec![Effect::Lights(Lighting::Ir)]);
+        assert_eq!(m.state(), State::Wanding);
+        assert_eq!(m.state().name(), "wanding");
+        assert_eq!(m.on_trigger(0.1), OnTrigger::Detect);
+        assert!(!m.calibrated());
+        let fx = m.on_command(2, &CommandAction::Wand { on: false });
+        assert_eq!(fx, vec![Effect::Lights(Lighting::Off)]);
+        assert_eq!(m.state(), State::Idle);
+        assert_eq!(m.on_trigger(0.2), OnTrigger::Ignore);
+        // Pose estimation can start from the wand mode.
+        m.on_command(3, &CommandAction::Wand { on: true });
+        m.on_command(4, &CommandAction::EstimatePose);
+        assert_eq!(m.state(), State::EstimatingPose);
+        // A spotter with a pose detects anyway: the wand mode changes nothing.
+        let mut posed = Machine::new(true, 160);
+        assert!(
+            posed
+                .on_command(5, &CommandAction::Wand { on: true })
+                .is_empty()
+        );
+        assert!(
+            posed
+                .on_command(6, &CommandAction::Wand { on: false })
+                .is_empty()
+        );
+        assert_eq!(posed.state(), State::Detecting);
+        assert_eq!(posed.acked(), Some(6));
     }
 
     #[test]

@@ -6,7 +6,9 @@
 //! the true poses built from the rig's positions and look-at points in
 //! Python, a grid through the volume projected with OpenCV through both),
 //! a second run keeps the first's files in `previous/` and reports how far
-//! each camera moved, and bad input gives one clear error.
+//! each camera moved, and bad input gives one clear error. Live: spotters
+//! without a pose, told `Wand { on: true }`, send their blobs' pixels and
+//! the beholder records them.
 
 use std::path::Path;
 use std::process::Command;
@@ -208,4 +210,68 @@ fn a_missing_intrinsics_file_a_take_without_the_l_frame_and_a_bad_wand_are_one_c
             "{stderr}"
         );
     }
+}
+
+#[test]
+fn spotters_without_a_pose_send_their_pixels_while_wanding_and_the_beholder_records_them() {
+    use mimikry_protocol::{CommandAction, RecordingKind};
+    use mimikry_system_tests::Studio;
+    use std::time::{Duration, Instant};
+
+    let studio = Studio::start(17350, 4, 30.0, "[recording]\ndirectory = \"recordings\"\n");
+    // Every spotter acknowledges the wand mode once it has registered.
+    let start = Instant::now();
+    loop {
+        let acks = studio.send(CommandAction::Wand { on: true });
+        let spotters = acks.iter().filter(|a| a.spotter_id != 0).count();
+        if spotters == 4 {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "{spotters} of 4 spotters acknowledged"
+        );
+    }
+    studio.send(CommandAction::StartRecording {
+        what: RecordingKind::Rays,
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    studio.send(CommandAction::StopRecording {
+        what: RecordingKind::Rays,
+    });
+    studio.send(CommandAction::Wand { on: false });
+    let dir = studio.dir.path().join("recordings");
+    let file = std::fs::read_dir(&dir)
+        .expect("the recordings directory")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "mrec"))
+        .expect("a recording");
+    let blobs =
+        mimikry_replay::blobs::recorded_blobs(&file, mimikry_recording::ReadOptions::default())
+            .expect("the recording reads");
+    let rig = Rig::load("builtin:ring4").expect("ring4");
+    let mut per_spotter = [0usize; 4];
+    for frame in &blobs.frames {
+        for (id, pixels) in &frame.blobs_px {
+            let k = rig.cameras()[usize::from(*id) - 1].intrinsics;
+            assert!(
+                pixels.iter().all(|p| p[0] >= 0.0
+                    && p[1] >= 0.0
+                    && p[0] < f64::from(k.width_px)
+                    && p[1] < f64::from(k.height_px)),
+                "spotter {id} sent pixels off its image: {pixels:?}"
+            );
+            per_spotter[usize::from(*id) - 1] += pixels.len();
+        }
+    }
+    println!(
+        "{} frames recorded, blobs per spotter {per_spotter:?}, names {:?}",
+        blobs.frames.len(),
+        blobs.names
+    );
+    assert!(blobs.frames.len() >= 30, "{} frames", blobs.frames.len());
+    // The walk's 13 markers, most of them seen by every camera.
+    assert!(per_spotter.iter().all(|n| *n >= 30 * 8), "{per_spotter:?}");
+    assert_eq!(blobs.names.len(), 4, "{:?}", blobs.names);
 }

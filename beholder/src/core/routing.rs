@@ -58,6 +58,7 @@ pub fn for_spotters(action: &CommandAction) -> bool {
                 what: RecordingKind::Frames
             }
             | CommandAction::Shutdown
+            | CommandAction::Wand { .. }
     )
 }
 
