@@ -23,19 +23,20 @@ pub fn relative_pose(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> Result<Isometry3
     let mut errors: Vec<f64> = pairs.iter().map(|(a, b)| sampson(&e, a, b)).collect();
     let mut sorted = errors.clone();
     sorted.sort_by(f64::total_cmp);
-    let limit = 9.0 * sorted[sorted.len() / 2];
+    let limit = (9.0 * sorted[sorted.len() / 2]).max(1e-12);
     let inliers: Vec<_> = pairs
         .iter()
         .zip(errors.drain(..))
         .filter(|(_, err)| *err <= limit)
         .map(|(p, _)| *p)
         .collect();
-    let e = if inliers.len() >= 8 {
-        essential(&inliers).ok_or("the eight-point system is degenerate")?
+    let (e, used) = if inliers.len() >= 8 {
+        let e = essential(&inliers).ok_or("the eight-point system is degenerate")?;
+        (e, inliers.as_slice())
     } else {
-        e
+        (e, pairs)
     };
-    decompose(&e, &inliers).ok_or_else(|| "no decomposition puts the points in front".to_string())
+    decompose(&e, used).ok_or_else(|| "no decomposition puts the points in front".to_string())
 }
 
 /// Hartley's normalisation: the points moved to their centroid and scaled

@@ -11,13 +11,18 @@ pub struct Wand {
     offsets_m: Vec<f64>,
 }
 
+/// How far a wand's markers, reversed, must lie from where they are (a
+/// fraction of its length, the largest difference), so that each camera
+/// can tell its ends apart.
+pub const MIN_ASYMMETRY: f64 = 0.25;
+
 /// The wand of the docs: markers 0, 150 and 500 mm along it.
 pub const DEFAULT_WAND_MM: [f64; 3] = [0.0, 150.0, 500.0];
 
 impl Wand {
     /// A wand with markers at `offsets_m` (metres along the wand from its
     /// first marker): at least three, the first at 0, strictly increasing,
-    /// and asymmetric (reversed, the positions differ by at least 10 % of
+    /// and asymmetric (reversed, the positions differ by at least 25 % of
     /// the length somewhere), so that each camera can tell its ends apart.
     pub fn new(offsets_m: Vec<f64>) -> Result<Wand, CalibrationError> {
         let bad = |reason: String| Err(CalibrationError::Wand { reason });
@@ -44,9 +49,10 @@ impl Wand {
             ));
         }
         let wand = Wand { offsets_m };
-        if wand.asymmetry() < 0.1 {
+        // `identify` tells the ends apart with 12 % of tolerance either way.
+        if wand.asymmetry() < MIN_ASYMMETRY {
             return bad(format!(
-                "markers at {:?} mm look the same from either end (asymmetry {:.3}, needs 0.1)",
+                "markers at {:?} mm look too alike from either end (asymmetry {:.3}, needs {MIN_ASYMMETRY})",
                 wand.offsets_mm(),
                 wand.asymmetry()
             ));
@@ -361,7 +367,14 @@ mod tests {
     #[test]
     fn a_wand_must_have_three_increasing_asymmetric_markers() {
         assert!(Wand::from_mm_list("0,150,500").is_ok());
-        for bad in ["0,500", "0,250,500", "10,150,500", "0,500,150", "0,x,500"] {
+        for bad in [
+            "0,500",
+            "0,250,500",
+            "0,200,500",
+            "10,150,500",
+            "0,500,150",
+            "0,x,500",
+        ] {
             let err = Wand::from_mm_list(bad).expect_err(bad);
             assert!(matches!(err, CalibrationError::Wand { .. }), "{bad}: {err}");
         }
