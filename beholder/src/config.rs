@@ -162,6 +162,9 @@ pub struct BeholderConfig {
     pub streaming: StreamingConfig,
     /// The learned skeleton across restarts.
     pub skeleton: SkeletonConfig,
+    /// Continuous calibration: a knocked or drifting camera noticed and
+    /// its correction solved from the tracked markers.
+    pub continuous: mimikry_calibration::continuous::WatchOptions,
 }
 
 /// A configuration problem (the daemons' one type: file, key, reason).
@@ -177,7 +180,11 @@ impl BeholderConfig {
              # [network]: ZeroMQ endpoints; spotters connect to spotters_bind (PUSH) and\n\
              # commands_bind (SUB), the mimic to control_bind (PUSH) and output_bind (SUB).\n\
              # [processing.intersect] estimate: \"least_squares\" or \"centroid\" (the thesis).\n\
-             # [streaming] vmc_target: \"HOST:PORT\" of a VMC receiver (OSC over UDP, usually 39539); empty: off.\n\n{body}"
+             # [streaming] vmc_target: \"HOST:PORT\" of a VMC receiver (OSC over UDP, usually 39539); empty: off.\n\
+             # [continuous]: while tracking, a camera whose rays pass the tracked markers by more than\n\
+             # refine_residual_mm (median over window_s seconds) is refined: its correction solved from\n\
+             # resolve_rays rays matched to the markers (within match_gate_mm); past moved_residual_mm\n\
+             # it is reported moved and its rays are left out until then.\n\n{body}"
         )
     }
 
@@ -246,6 +253,23 @@ impl BeholderConfig {
                 format!("expected HOST:PORT, got {vmc:?}"),
             );
         }
+        let c = &self.continuous;
+        for (key, v) in [
+            ("continuous.window_s", c.window_s),
+            ("continuous.refine_residual_mm", c.refine_residual_mm),
+            ("continuous.moved_residual_mm", c.moved_residual_mm),
+            ("continuous.match_gate_mm", c.match_gate_mm),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, format!("must be positive, got {v}"));
+            }
+        }
+        if c.resolve_rays < 6 {
+            return bad(
+                "continuous.resolve_rays",
+                format!("must be at least 6, got {}", c.resolve_rays),
+            );
+        }
         let i = &self.processing.intersect;
         for (key, v) in [
             (
@@ -296,6 +320,9 @@ mod tests {
         std::fs::write(&path, "[streaming]\nvmc_target = \"nowhere\"\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("streaming.vmc_target"), "{e}");
+        std::fs::write(&path, "[continuous]\nmoved_residual_mm = 0\n").unwrap();
+        let e = BeholderConfig::load(&path).unwrap_err().to_string();
+        assert!(e.contains("continuous.moved_residual_mm"), "{e}");
         std::fs::write(&path, "[processing.intersect]\nestimate = \"median\"\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("estimate") || e.contains("median"), "{e}");

@@ -55,6 +55,19 @@ pub enum CounterName {
     /// Beholder: the temporal alignment's mode: 0 accurate, 1 low latency,
     /// 2 off.
     AlignmentMode,
+    /// Beholder: the median distance of this spotter's rays from the
+    /// tracked markers over the continuous calibration's window,
+    /// micrometres (while tracking, with enough rays matched).
+    SpotterResidualUm(u16),
+    /// Beholder: 1 while continuous calibration holds this spotter's
+    /// camera for moved and has not yet re-solved it, else 0.
+    SpotterMoved(u16),
+    /// Beholder: the rotation of the correction continuous calibration
+    /// applies to this spotter's rays, millidegrees (0: none).
+    SpotterCorrectionMdeg(u16),
+    /// Beholder: how far that correction moves the spotter's camera
+    /// centre, micrometres.
+    SpotterCorrectionUm(u16),
     /// Beholder: how long before the last trigger this spotter's newest
     /// frame was seen (its first row's mid-exposure on the beholder's
     /// clock), microseconds; only for spotters that say when they exposed.
@@ -121,6 +134,12 @@ impl CounterName {
             AlignmentDelayUs => "alignment_delay_us",
             AlignmentMode => "alignment_mode",
             SpotterFrameAgeUs(id) => return Cow::Owned(format!("spotter_{id}_frame_age_us")),
+            SpotterResidualUm(id) => return Cow::Owned(format!("spotter_{id}_residual_um")),
+            SpotterMoved(id) => return Cow::Owned(format!("spotter_{id}_moved")),
+            SpotterCorrectionMdeg(id) => {
+                return Cow::Owned(format!("spotter_{id}_correction_mdeg"));
+            }
+            SpotterCorrectionUm(id) => return Cow::Owned(format!("spotter_{id}_correction_um")),
             RecordingBytes => "recording_bytes",
             RecordingMs => "recording_ms",
             DroppedFrames => "dropped_frames",
@@ -205,6 +224,10 @@ mod tests {
             AlignmentDelayUs,
             AlignmentMode,
             SpotterFrameAgeUs(3),
+            SpotterResidualUm(3),
+            SpotterMoved(3),
+            SpotterCorrectionMdeg(3),
+            SpotterCorrectionUm(3),
             RecordingBytes,
             RecordingMs,
             DroppedFrames,

@@ -9,16 +9,19 @@
 
 pub mod deadline;
 mod matching;
+mod notice;
 mod recording;
 mod registry;
 pub mod routing;
 mod status;
 #[cfg(test)]
 mod tests;
+mod watch;
 
 use std::collections::BTreeMap;
 use std::time::Duration;
 
+use mimikry_calibration::continuous::Watch;
 use mimikry_protocol::{
     Command, CommandAction, Envelope, Joints, Message, RecordingKind, TrackingState,
 };
@@ -30,6 +33,7 @@ use mimikry_reconstruction::{FrameOutput, Method, Processor, Skeleton};
 use crate::config::BeholderConfig;
 pub use deadline::Deadline;
 pub use mimikry_reconstruction::clock::Clocks;
+pub use notice::Notice;
 pub use registry::{Registry, Seen, SpotterInfo};
 pub use status::ShellCounters;
 
@@ -77,46 +81,6 @@ pub enum Effect {
     Shutdown,
 }
 
-/// The message the Status carries for the user.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Notice {
-    /// Matching waits for the actor.
-    MatchPrompt,
-    /// Matching says what it misses ("no pair of knees").
-    Matching(String),
-    /// Re-acquiring the actor with the skeleton an earlier run saved.
-    Resuming,
-    /// Tracking waits for every spotter's pose.
-    WaitingForCalibration,
-    /// A recording started, ended badly or could not start.
-    Recording(String),
-    /// The skeleton's file could not be read or written.
-    Skeleton(String),
-}
-
-impl Notice {
-    /// The text in the Status.
-    pub fn text(&self) -> String {
-        match self {
-            Notice::MatchPrompt => "stand in a T-pose facing any direction".into(),
-            Notice::Matching(what) => format!("matching: {what}"),
-            Notice::Resuming => {
-                "looking for the actor of the saved skeleton (a T-pose matches anew)".into()
-            }
-            Notice::WaitingForCalibration => "waiting for every spotter to be calibrated".into(),
-            Notice::Recording(text) | Notice::Skeleton(text) => text.clone(),
-        }
-    }
-
-    /// Whether matching wrote it (and may replace or clear it).
-    fn is_matching(&self) -> bool {
-        matches!(
-            self,
-            Notice::MatchPrompt | Notice::Matching(_) | Notice::Resuming
-        )
-    }
-}
-
 /// Debug data the mimic asked for.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 struct DebugData {
@@ -136,6 +100,8 @@ pub struct Core {
     deadline: Deadline,
     clocks: Clocks,
     alignment: Alignment,
+    /// Continuous calibration: each camera's rays against the tracked markers.
+    watch: Watch,
     spotters: Registry,
     debug: DebugData,
     /// Some while a recording is open: when it started.
@@ -181,6 +147,7 @@ impl Core {
         Core {
             deadline: Deadline::new(&cfg.timing),
             alignment: Alignment::new(cfg.timing.alignment, AlignConfig::default()),
+            watch: Watch::new(cfg.continuous),
             cfg,
             epoch,
             processor,
@@ -454,12 +421,12 @@ impl Core {
                 .map(|s| (s * 1e9).round() as i64)
         });
         let instant_unix_ns = aligned.instant_unix_ns;
-        let frame = AssembledFrame {
-            rays: aligned.rays,
-            ..frame
-        };
+        let mut rays = aligned.rays;
+        let sent = self.corrected_rays(&mut rays);
+        let frame = AssembledFrame { rays, ..frame };
         let learned = self.processor.skeletons_learned();
         let output = self.processor.process(frame.frame, &frame.rays);
+        self.watch_cameras(at, &sent, &output);
         self.matching_notice(&output);
         let matched = self.processor.skeletons_learned() != learned;
         self.save_skeleton(matched, at, out);
@@ -518,6 +485,7 @@ impl Core {
             self.deadline.forget(id);
             self.clocks.forget(id);
             self.alignment.forget(id);
+            self.watch.forget(id);
             self.status_now = true;
             let name = self
                 .spotters

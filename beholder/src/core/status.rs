@@ -92,6 +92,7 @@ impl Core {
                 ));
             }
         }
+        self.watch_counters(&mut counters);
         if let Some(since) = self.recording_since {
             counters.push(Counter::new(
                 CounterName::RecordingBytes,

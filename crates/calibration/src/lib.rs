@@ -20,12 +20,17 @@
 //! 5. [`report`]: per camera samples, image coverage and reprojection RMS;
 //!    overall the mean ray error, the wand-length error and a grade.
 //!
+//! Beside it, [`continuous`]: while tracking, each camera's rays held
+//! against the tracked markers, a knocked or drifting camera noticed and
+//! its correction solved from them.
+//!
 //! Pure: no clocks, threads or files; the caller reads the recording and
 //! writes the pose files.
 
 #![forbid(unsafe_code)]
 
 pub mod bundle;
+pub mod continuous;
 pub mod initial;
 mod projection;
 pub mod recorded;

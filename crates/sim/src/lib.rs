@@ -5,12 +5,13 @@
 //! cameras watches it. From them this crate makes what real spotters would:
 //! ray recordings ([`rays`]), a wand wave and an L-frame ([`wand`]), grey
 //! camera frames and floor-target images ([`render`]), each with its ground
-//! truth. Deterministic for a seed; no
+//! truth; a camera knocked or drifting after its pose was taken ([`bump`]). Deterministic for a seed; no
 //! clocks, sockets or threads.
 
 #![forbid(unsafe_code)]
 
 pub mod body;
+pub mod bump;
 pub mod bvh;
 pub mod joints_csv;
 pub mod motion;

@@ -15,7 +15,8 @@ pub(crate) struct Row {
     /// Its name, or its id before its Hello.
     pub name: String,
     /// Its state, "offline" when the beholder says so, "?" before a Status,
-    /// with ", camera failing" while its camera does not deliver.
+    /// with ", camera failing" while its camera does not deliver and
+    /// ", moved" while the beholder holds its camera for moved.
     pub state: String,
     /// The spotter's own words (shown on hover).
     pub message: Option<String>,
@@ -25,12 +26,15 @@ pub(crate) struct Row {
     /// beholder, milliseconds; "-" before the beholder says) and its
     /// clock's offset from the beholder's (milliseconds, "-" likewise),
     /// and how long before the last trigger its newest frame was seen
-    /// (milliseconds; "-" for a camera that does not say when it exposed).
-    pub cells: [String; 8],
+    /// (milliseconds; "-" for a camera that does not say when it exposed),
+    /// and how far its rays pass the tracked markers (the median,
+    /// millimetres; "-" while not tracking) with the correction the
+    /// beholder applies to them, if it re-solved the camera.
+    pub cells: [String; 9],
 }
 
 /// The table's columns.
-pub(crate) const COLUMNS: [&str; 10] = [
+pub(crate) const COLUMNS: [&str; 11] = [
     "id",
     "state",
     "pose",
@@ -41,11 +45,13 @@ pub(crate) const COLUMNS: [&str; 10] = [
     "delivery ms",
     "clock ms",
     "frame age ms",
+    "rays mm",
 ];
 
 /// Every spotter: state, calibration, rate, blobs, drops, pose error,
 /// delivery time, clock offset, the age of its newest frame at the last
-/// trigger (cameras that say when they exposed), at
+/// trigger (cameras that say when they exposed), its rays' residual and
+/// correction (continuous calibration), at
 /// `now_s` (a spotter unheard of for `timeout_s` is offline until the
 /// beholder says).
 pub(crate) fn rows(view: &SystemView, now_s: f64, timeout_s: f64) -> Vec<Row> {
@@ -70,6 +76,13 @@ pub(crate) fn rows(view: &SystemView, now_s: f64, timeout_s: f64) -> Vec<Row> {
                 .as_ref()
                 .and_then(|b| b.signed_counter(CounterName::SpotterFrameAgeUs(*id)))
                 .map_or("-".into(), |us| format!("{:.1}", us as f64 / 1000.0));
+            let beholder_says = |name| view.beholder.as_ref().and_then(|b| b.counter(name));
+            let moved = beholder_says(CounterName::SpotterMoved(*id)) == Some(1);
+            let rays = rays_cell(
+                beholder_says(CounterName::SpotterResidualUm(*id)),
+                beholder_says(CounterName::SpotterCorrectionMdeg(*id)),
+                beholder_says(CounterName::SpotterCorrectionUm(*id)),
+            );
             match &s.status {
                 Some(st) => Row {
                     id: *id,
@@ -79,6 +92,8 @@ pub(crate) fn rows(view: &SystemView, now_s: f64, timeout_s: f64) -> Vec<Row> {
                     } else if s.counter(CounterName::CameraFailing) == Some(1) {
                         // A camera that stopped delivering is what to see first.
                         format!("{}, camera failing", st.state)
+                    } else if moved {
+                        format!("{}, moved", st.state)
                     } else {
                         st.state.clone()
                     },
@@ -93,6 +108,7 @@ pub(crate) fn rows(view: &SystemView, now_s: f64, timeout_s: f64) -> Vec<Row> {
                         delivery,
                         clock,
                         age,
+                        rays,
                     ],
                 },
                 None => Row {
@@ -105,6 +121,21 @@ pub(crate) fn rows(view: &SystemView, now_s: f64, timeout_s: f64) -> Vec<Row> {
             }
         })
         .collect()
+}
+
+/// The residual (micrometres) and the correction (millidegrees,
+/// micrometres) as the "rays mm" cell: "0.45", "0.47, corrected 0.50 deg
+/// 10.1 mm", "-".
+fn rays_cell(residual_um: Option<u64>, mdeg: Option<u64>, um: Option<u64>) -> String {
+    let residual = residual_um.map_or("-".into(), |r| format!("{:.2}", r as f64 / 1000.0));
+    match (mdeg.unwrap_or(0), um.unwrap_or(0)) {
+        (0, 0) => residual,
+        (mdeg, um) => format!(
+            "{residual}, corrected {:.2} deg {:.1} mm",
+            mdeg as f64 / 1000.0,
+            um as f64 / 1000.0
+        ),
+    }
 }
 
 /// The table.

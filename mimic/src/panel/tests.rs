@@ -57,7 +57,7 @@ fn the_spotter_table_says_what_each_spotter_last_said() {
     assert_eq!(rows[0].message.as_deref(), Some("all well"));
     assert_eq!(
         rows[0].cells,
-        ["yes", "60", "12.2", "3", "0.12", "-", "-", "-"].map(String::from)
+        ["yes", "60", "12.2", "3", "0.12", "-", "-", "-", "-"].map(String::from)
     );
     assert_eq!(rows[0].cells.len() + 2, COLUMNS.len());
     // Heard of, no Status yet: its id and a question mark.
@@ -103,6 +103,10 @@ fn a_silent_spotter_is_offline_unless_the_beholder_says_otherwise() {
                 CounterName::signed(-1_250),
             ),
             Counter::new(CounterName::SpotterFrameAgeUs(1), 41_870),
+            Counter::new(CounterName::SpotterResidualUm(1), 452),
+            Counter::new(CounterName::SpotterMoved(1), 0),
+            Counter::new(CounterName::SpotterCorrectionMdeg(1), 499),
+            Counter::new(CounterName::SpotterCorrectionUm(1), 10_134),
             Counter::new(CounterName::AlignmentMode, 0),
             Counter::new(CounterName::AlignmentDelayUs, 48_520),
         ],
@@ -112,6 +116,19 @@ fn a_silent_spotter_is_offline_unless_the_beholder_says_otherwise() {
     assert_eq!(rows[0].cells[5], "13.5");
     assert_eq!(rows[0].cells[6], "-1.25");
     assert_eq!(rows[0].cells[7], "41.9");
+    assert_eq!(rows[0].cells[8], "0.45, corrected 0.50 deg 10.1 mm");
+    // Held for moved: said in the state, first.
+    let beholder = view.beholder.as_mut().unwrap();
+    beholder.counters.retain(|c| !c.name.contains("correction"));
+    beholder
+        .counters
+        .push(Counter::new(CounterName::SpotterMoved(1), 1));
+    beholder
+        .counters
+        .retain(|c| c.name != "spotter_1_moved" || c.value == 1);
+    let moved = rows_at(&view);
+    assert_eq!(moved[0].state, "detecting, moved");
+    assert_eq!(moved[0].cells[8], "0.45");
     assert_eq!(
         super::status::alignment_line(view.beholder.as_ref().unwrap()).as_deref(),
         Some("cameras aligned in time: accurate, the joints 48.5 ms behind the trigger")

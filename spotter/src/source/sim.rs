@@ -67,6 +67,11 @@ pub struct SimSettings {
     /// back to its T-pose (as a real actor does not go back). 0: the take
     /// follows the trigger's frame number.
     pub take_start_unix_ns: u64,
+    /// A camera knocked or drifting after its pose was taken (`[sim.bump]`:
+    /// `camera`, `at_s` of the take, `over_s`, `tilt_deg`, `shift_mm`):
+    /// from then on the named camera sees from the moved pose while the
+    /// spotter keeps the pose it estimated.
+    pub bump: mimikry_sim::bump::Bump,
 }
 
 impl Default for SimSettings {
@@ -87,6 +92,7 @@ impl Default for SimSettings {
             timing: "triggered".into(),
             camera_fps: 0.0,
             take_start_unix_ns: 0,
+            bump: mimikry_sim::bump::Bump::default(),
         }
     }
 }
@@ -98,7 +104,8 @@ pub struct SimSource {
     camera_index: usize,
     motion: Motion,
     settings: SimSettings,
-    board: Option<GreyImage>,
+    /// The floor target as rendered, and how much of the bump had happened.
+    board: Option<(f64, GreyImage)>,
     calibration_board: Option<Board>,
     frame: GreyImage,
     /// A free-running camera's timing.
@@ -224,6 +231,13 @@ impl SimSource {
         &self.camera
     }
 
+    /// The camera as it truly is for `request` (moved by the bump).
+    fn camera_for(&self, request: &CaptureRequest) -> Camera {
+        self.settings
+            .bump
+            .camera_at(&self.camera, self.take_time_s(request))
+    }
+
     /// The motion's frame shown at trigger `frame`.
     pub fn motion_frame(&self, frame: u64) -> u64 {
         if self.settings.loop_motion {
@@ -274,29 +288,30 @@ impl FrameSource for SimSource {
                 Some(&self.frame)
             }
             Lighting::White => {
-                // The floor target does not move: render it once.
-                if self.board.is_none() {
+                // The floor target does not move: render it once, and
+                // again when the camera has moved since.
+                let share = self.settings.bump.share_at(self.take_time_s(request));
+                if self.board.as_ref().is_none_or(|(s, _)| *s != share) {
                     let mut rng = rng_for(self.settings.seed, 0, self.camera_index);
                     let img = render_board(
-                        &self.camera,
+                        &self.camera_for(request),
                         &Board::FLOOR,
                         &BoardOptions::default(),
                         &mut rng,
                     )
                     .map_err(sim_err)?;
-                    self.board = Some(img);
+                    self.board = Some((share, img));
                 }
-                self.board.as_ref()
+                self.board.as_ref().map(|(_, img)| img)
             }
             Lighting::Ir | Lighting::Off => {
+                let camera = self.camera_for(request);
                 let (markers, body, key) = match self.free_frame(request) {
                     Some((k, timing, time)) => {
-                        let (markers, body) =
-                            markers_as_exposed(&self.camera, &self.motion, &timing, k).map_err(
-                                |e| SourceError::Sim {
-                                    reason: e.to_string(),
-                                },
-                            )?;
+                        let (markers, body) = markers_as_exposed(&camera, &self.motion, &timing, k)
+                            .map_err(|e| SourceError::Sim {
+                                reason: e.to_string(),
+                            })?;
                         self.time = Some(time);
                         (markers, body, k)
                     }
@@ -312,7 +327,7 @@ impl FrameSource for SimSource {
                     sensor_noise: self.settings.sensor_noise,
                     ..FrameOptions::default()
                 };
-                let (img, _) = render_frame(&self.camera, &markers, &body, &options, &mut rng);
+                let (img, _) = render_frame(&camera, &markers, &body, &options, &mut rng);
                 self.frame = img;
                 Some(&self.frame)
             }
@@ -335,11 +350,12 @@ impl FrameSource for SimSource {
             seed: self.settings.seed,
             ..Default::default()
         };
+        let camera = self.camera_for(request);
         let found = match self.free_frame(request) {
             Some((k, timing, time)) => {
                 self.time = Some(time);
                 let mut rng = rng_for(self.settings.seed, k, self.camera_index);
-                detect_timed(&self.camera, &self.motion, &timing, k, &options, &mut rng)
+                detect_timed(&camera, &self.motion, &timing, k, &options, &mut rng)
                     .map(|f| f.detections.into_iter().map(|d| d.detection).collect())
             }
             None => {
@@ -348,7 +364,7 @@ impl FrameSource for SimSource {
                     .markers_at_frame(self.motion_frame(self.take_frame(request)));
                 let body = Body::from_markers(&markers);
                 let mut rng = rng_for(self.settings.seed, request.frame, self.camera_index);
-                mimikry_sim::rays::detect(&self.camera, &markers, &body, &options, &mut rng)
+                mimikry_sim::rays::detect(&camera, &markers, &body, &options, &mut rng)
             }
         };
         Some(
