@@ -105,7 +105,8 @@ fn the_readmes_first_command_gives_the_numbers_the_readme_states() {
     // beholder. Measured over five 30 s runs of the release build (2-core
     // Xeon VM, 2026-12-22): RMS 0.68 to 0.76 mm, p99 2.35 to 2.52 mm, max
     // 10.1 to 11.6 mm, labels right in 100 % of frames, 12.2 to 12.3
-    // markers (dev-profile binaries: RMS 0.75 to 0.82, max up to 18.8;
+    // markers (three runs on 2026-12-23: p99 up to 2.66 mm; dev-profile
+    // binaries: RMS 0.75 to 0.82, max up to 18.8;
     // triggered cameras: RMS 0.25 mm). Held at the time issue's RMS 1 mm
     // (1.3x the worst run), p99 5 mm (2x) and max 22 mm (1.9x; not the
     // issue's 10 mm, which the free-running cameras miss by 0.1 to 1.6).

@@ -10,7 +10,7 @@ use mimikry_protocol::{
     CommandAction, CounterName, DaemonKind, Envelope, Message, MessageKind, RecordingKind,
     TrackingState, encode,
 };
-use mimikry_sim::{Motion, MotionOptions};
+mod common;
 use mimikry_system_tests::{Serial, Studio, counter};
 
 /// The tests measure timing: one at a time.
@@ -31,18 +31,9 @@ fn score(inside: bool) -> mimikry_demo::Score {
     }
 }
 
-/// The spotters' take: the walk at the trigger rate after 3 s of T-pose.
-fn walk() -> Motion {
-    Motion::load(
-        "builtin:walk",
-        None,
-        MotionOptions {
-            fps: RATE_HZ,
-            tpose_frames: (RATE_HZ * 3.0) as u32,
-            ..MotionOptions::default()
-        },
-    )
-    .expect("the walk")
+/// The spotters' take.
+fn walk() -> mimikry_sim::Motion {
+    common::walk(RATE_HZ)
 }
 
 /// Watches the joints for `window`: every frame number must follow the

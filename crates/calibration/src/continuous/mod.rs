@@ -46,7 +46,7 @@ pub struct WatchOptions {
 }
 
 impl Default for WatchOptions {
-    /// On; a quarter of a second; refined past 1.5 mm, moved past 3 mm
+    /// On; a quarter of a second; refined past 1 mm, moved past 3 mm
     /// (a settled camera's median is 0.4 to 0.6 mm in the studio at
     /// 0.2 px noise); a 100 mm gate; 600 rays (1 s of a camera seeing
     /// ten markers at 60 Hz); 30 rays.
@@ -54,7 +54,7 @@ impl Default for WatchOptions {
         WatchOptions {
             enabled: true,
             window_s: 0.25,
-            refine_residual_mm: 1.5,
+            refine_residual_mm: 1.0,
             moved_residual_mm: 3.0,
             match_gate_mm: 100.0,
             resolve_rays: 600,

@@ -65,6 +65,8 @@ fn a_knocked_camera_is_noticed_solved_and_corrected() {
                     assert!((rotation_deg - 0.5).abs() < 1e-3, "{rotation_deg} deg");
                     assert!(shift_mm > 5.0, "{shift_mm} mm");
                 }
+                // Half the window past 1 mm a frame before half past 3 mm.
+                WatchEvent::Drifting { spotter_id: 2, .. } => assert!(moved_at.is_none()),
                 other => panic!("unexpected {other:?}"),
             }
         }
