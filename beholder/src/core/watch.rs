@@ -19,22 +19,16 @@ impl Core {
     /// rays, tens of millimetres off, would meet others' in the wrong
     /// places); returns every ray as the spotters sent them.
     pub(super) fn corrected_rays(&self, rays: &mut Vec<RayObs>) -> Vec<SentRay> {
-        let sent: Vec<SentRay> = rays
-            .iter()
-            .map(|ray| SentRay {
-                spotter_id: ray.spotter_id,
-                origin_m: ray.origin_m,
-                direction: ray.direction.into_inner(),
-            })
-            .collect();
+        let as_sent = |ray: &RayObs| SentRay {
+            spotter_id: ray.spotter_id,
+            origin_m: ray.origin_m,
+            direction: ray.direction.into_inner(),
+        };
+        let sent: Vec<SentRay> = rays.iter().map(as_sent).collect();
         rays.retain(|ray| !self.watch.moved(ray.spotter_id));
         for ray in rays.iter_mut() {
             if self.watch.correction(ray.spotter_id).is_some() {
-                let (origin, direction) = self.watch.corrected(&SentRay {
-                    spotter_id: ray.spotter_id,
-                    origin_m: ray.origin_m,
-                    direction: ray.direction.into_inner(),
-                });
+                let (origin, direction) = self.watch.corrected(&as_sent(ray));
                 ray.origin_m = origin;
                 ray.direction = Unit::new_normalize(direction);
             }

@@ -10,7 +10,7 @@ use nalgebra::{
 };
 
 use crate::CalibrationError;
-use crate::projection::huber;
+use crate::projection::{huber, skew};
 
 /// One ray as the spotter sent it, matched to a tracked marker.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,10 +30,6 @@ pub(crate) struct Solved {
     pub(crate) correction: Isometry3<f64>,
     /// Each view's distance from its marker to its corrected ray, metres.
     pub(crate) residuals_m: Vec<f64>,
-}
-
-fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
 /// The marker's offset from the corrected ray (perpendicular, metres).
