@@ -8,6 +8,7 @@
 //! moved to `previous/` first (the report compares against them; copying
 //! them back rolls the calibration back).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -18,7 +19,7 @@ use mimikry_calibration::{
 };
 use mimikry_geometry::{DistortedPx, PoseFile, read_camera_info};
 use mimikry_recording::ReadOptions;
-use mimikry_replay::blobs::recorded_blobs;
+use mimikry_replay::blobs::{BlobFrame, recorded_blobs};
 
 /// What `calibrate-wand` is given.
 #[derive(Debug, Clone)]
@@ -48,6 +49,8 @@ pub struct CalibrateWandSummary {
     pub written: Vec<PathBuf>,
 }
 
+pub use crate::core::WandSolution;
+
 /// Runs the calibration.
 pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
     let blobs = recorded_blobs(&args.recording, args.read)
@@ -55,8 +58,36 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
     if let Some(t) = &blobs.truncation {
         tracing::warn!(recording = %args.recording.display(), "{t}");
     }
-    let mut ids: Vec<u16> = blobs
-        .frames
+    let solution = solve_frames(
+        &blobs.names,
+        &blobs.frames,
+        &args.intrinsics_dir,
+        &args.out_dir,
+        &args.wand,
+    )
+    .with_context(|| format!("calibrating from {}", args.recording.display()))?;
+    let written = write_solution(&args.out_dir, &solution)?;
+    Ok(CalibrateWandSummary {
+        l_frame_instants: solution.l_frame_instants,
+        samples: solution.samples,
+        report: solution.calibration.report,
+        written,
+    })
+}
+
+/// Solves the spotters' blobs of `frames` (the L-frame lying still
+/// first, then the wave): each spotter's intrinsics from
+/// `intrinsics_dir/<name>.yaml`, its previous pose (for the report) from
+/// `out_dir/<name>.pose.toml` where there is one. The beholder's live
+/// wand calibration calls it too.
+pub fn solve_frames(
+    names: &BTreeMap<u16, String>,
+    frames: &[BlobFrame],
+    intrinsics_dir: &Path,
+    out_dir: &Path,
+    wand: &Wand,
+) -> Result<WandSolution> {
+    let mut ids: Vec<u16> = frames
         .iter()
         .flat_map(|f| f.blobs_px.keys().copied())
         .collect();
@@ -64,16 +95,15 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
     ids.dedup();
     let mut cameras = Vec::with_capacity(ids.len());
     for id in &ids {
-        let Some(name) = blobs.names.get(id) else {
+        let Some(name) = names.get(id) else {
             bail!(
-                "{}: spotter {id} sent rays but no Hello, so its name (and intrinsics file) is unknown",
-                args.recording.display()
+                "spotter {id} sent rays but no Hello, so its name (and intrinsics file) is unknown"
             );
         };
-        let yaml = args.intrinsics_dir.join(format!("{name}.yaml"));
+        let yaml = intrinsics_dir.join(format!("{name}.yaml"));
         let (_, intrinsics) =
             read_camera_info(&yaml).with_context(|| format!("spotter {id} ({name})"))?;
-        let pose_path = args.out_dir.join(format!("{name}.pose.toml"));
+        let pose_path = out_dir.join(format!("{name}.pose.toml"));
         let previous = if pose_path.exists() {
             let pose = PoseFile::read(&pose_path)?;
             Some(
@@ -92,13 +122,11 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
     }
     if cameras.len() < 2 {
         bail!(
-            "{}: rays of {} spotter(s); a wand calibration needs two or more",
-            args.recording.display(),
+            "rays of {} spotter(s); a wand calibration needs two or more",
             cameras.len()
         );
     }
-    let instants: Vec<Instant> = blobs
-        .frames
+    let instants: Vec<Instant> = frames
         .iter()
         .map(|f| {
             ids.iter()
@@ -117,54 +145,56 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
     let views = l_frame_views(&intrinsics, &split.l_frame_px);
     if views.len() < 2 {
         bail!(
-            "{}: the take does not start with the L-frame seen still by two cameras ({} did); \
-             lay it on the floor and start the recording before waving",
-            args.recording.display(),
+            "the take does not start with the L-frame seen still by two cameras ({} did); \
+             lay it on the floor and start before waving",
             views.len()
         );
     }
-    let (samples, rejections) = samples_from_blobs(
-        &intrinsics,
-        split.wave,
-        &args.wand,
-        &IdentifyOptions::default(),
-    );
+    let (samples, rejections) =
+        samples_from_blobs(&intrinsics, split.wave, wand, &IdentifyOptions::default());
     tracing::info!(samples = samples.len(), ?rejections, "wand samples");
     let world = WorldFrame::LFrame {
         frame: LFrame::default(),
         views,
     };
-    let calibration = solve(
-        &cameras,
-        &samples,
-        &args.wand,
-        &world,
-        &SolveOptions::default(),
-    )
-    .with_context(|| format!("calibrating from {}", args.recording.display()))?;
-    std::fs::create_dir_all(&args.out_dir)
-        .with_context(|| format!("creating {}", args.out_dir.display()))?;
-    keep_previous(&args.out_dir, &cameras)?;
-    let mut written = Vec::new();
-    let board = format!(
+    let calibration = solve(&cameras, &samples, wand, &world, &SolveOptions::default())?;
+    let source = format!(
         "wand {}",
-        args.wand
-            .offsets_mm()
+        wand.offsets_mm()
             .iter()
             .map(|v| format!("{v}"))
             .collect::<Vec<_>>()
             .join(",")
     );
-    for ((camera, pose), figures) in cameras
+    Ok(WandSolution {
+        spotter_ids: ids,
+        names: cameras.into_iter().map(|c| c.name).collect(),
+        calibration,
+        source,
+        l_frame_instants: split.l_frame_instants,
+        samples: samples.len(),
+    })
+}
+
+/// Writes `<name>.pose.toml` per spotter and `report.toml` into `out_dir`,
+/// the files already there moved to `out_dir/previous/` first; returns
+/// the files written.
+pub fn write_solution(out_dir: &Path, solution: &WandSolution) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    keep_previous(out_dir, &solution.names)?;
+    let calibration = &solution.calibration;
+    let mut written = Vec::new();
+    for ((name, pose), figures) in solution
+        .names
         .iter()
         .zip(&calibration.world_from_camera)
         .zip(&calibration.report.cameras)
     {
-        let path = args.out_dir.join(format!("{}.pose.toml", camera.name));
-        PoseFile::new(pose, figures.reprojection_rms_px, &board, 0.0).write(&path)?;
+        let path = out_dir.join(format!("{name}.pose.toml"));
+        PoseFile::new(pose, figures.reprojection_rms_px, &solution.source, 0.0).write(&path)?;
         written.push(path);
     }
-    let report_path = args.out_dir.join("report.toml");
+    let report_path = out_dir.join("report.toml");
     let text = calibration
         .report
         .to_toml()
@@ -172,20 +202,15 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
     std::fs::write(&report_path, text)
         .with_context(|| format!("writing {}", report_path.display()))?;
     written.push(report_path);
-    Ok(CalibrateWandSummary {
-        report: calibration.report,
-        l_frame_instants: split.l_frame_instants,
-        samples: samples.len(),
-        written,
-    })
+    Ok(written)
 }
 
 /// Moves the cameras' pose files (and the report) in `dir` to `dir/previous/`.
-fn keep_previous(dir: &Path, cameras: &[CameraInput]) -> Result<()> {
+fn keep_previous(dir: &Path, names: &[String]) -> Result<()> {
     let previous = dir.join("previous");
-    let names = cameras
+    let names = names
         .iter()
-        .map(|c| format!("{}.pose.toml", c.name))
+        .map(|name| format!("{name}.pose.toml"))
         .chain(std::iter::once("report.toml".to_string()));
     for name in names {
         let from = dir.join(&name);

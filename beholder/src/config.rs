@@ -146,6 +146,42 @@ impl Default for SkeletonConfig {
     }
 }
 
+/// The live wand calibration (the mimic's "Wand calibration" window).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WandConfig {
+    /// The wand's marker offsets along it, millimetres (the first 0,
+    /// increasing, asymmetric).
+    pub markers_mm: Vec<f64>,
+    /// The spotters' camera_info YAML files, `<spotter name>.yaml`.
+    pub intrinsics_dir: PathBuf,
+    /// Where an accepted calibration's `<spotter name>.pose.toml` and
+    /// `report.toml` go (the files before it move to `previous/`).
+    pub out_dir: PathBuf,
+    /// Collecting stops after this long, seconds.
+    pub max_seconds: f64,
+}
+
+impl Default for WandConfig {
+    /// The 0, 150, 500 mm wand; `intrinsics/` and `calibration/` in the
+    /// working directory; 120 s at most.
+    fn default() -> Self {
+        WandConfig {
+            markers_mm: mimikry_calibration::wand::DEFAULT_WAND_MM.to_vec(),
+            intrinsics_dir: PathBuf::from("intrinsics"),
+            out_dir: PathBuf::from("calibration"),
+            max_seconds: 120.0,
+        }
+    }
+}
+
+impl WandConfig {
+    /// The wand of `markers_mm`.
+    pub fn wand(&self) -> Result<mimikry_calibration::Wand, mimikry_calibration::CalibrationError> {
+        mimikry_calibration::Wand::new(self.markers_mm.iter().map(|v| v / 1000.0).collect())
+    }
+}
+
 /// The whole configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -165,6 +201,8 @@ pub struct BeholderConfig {
     /// Continuous calibration: a knocked or drifting camera noticed and
     /// its correction solved from the tracked markers.
     pub continuous: mimikry_calibration::continuous::WatchOptions,
+    /// The live wand calibration.
+    pub wand: WandConfig,
 }
 
 /// A configuration problem (the daemons' one type: file, key, reason).
@@ -184,7 +222,7 @@ impl BeholderConfig {
              # [continuous]: while tracking, a camera whose rays pass the tracked markers by more than\n\
              # refine_residual_mm (median over window_s seconds) is refined: its correction solved from\n\
              # resolve_rays rays matched to the markers (within match_gate_mm); past moved_residual_mm\n\
-             # it is reported moved and its rays are left out until then.\n\n{body}"
+             # it is reported moved and its rays are left out until then.\n             # [wand]: the live wand calibration (mimic's window, `beholder send wand-calibration`):\n             # the wand's markers_mm, the spotters' <name>.yaml in intrinsics_dir, the accepted\n             # calibration's pose files and report.toml into out_dir.\n\n{body}"
         )
     }
 
@@ -270,6 +308,13 @@ impl BeholderConfig {
                 format!("must be at least 6, got {}", c.resolve_rays),
             );
         }
+        if let Err(e) = self.wand.wand() {
+            return bad("wand.markers_mm", e.to_string());
+        }
+        let m = self.wand.max_seconds;
+        if !(m.is_finite() && m > 0.0 && m <= 600.0) {
+            return bad("wand.max_seconds", format!("must be in (0, 600], got {m}"));
+        }
         let i = &self.processing.intersect;
         for (key, v) in [
             (
@@ -323,6 +368,9 @@ mod tests {
         std::fs::write(&path, "[continuous]\nmoved_residual_mm = 0\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("continuous.moved_residual_mm"), "{e}");
+        std::fs::write(&path, "[wand]\nmarkers_mm = [0, 250, 500]\n").unwrap();
+        let e = BeholderConfig::load(&path).unwrap_err().to_string();
+        assert!(e.contains("wand.markers_mm") && e.contains("alike"), "{e}");
         std::fs::write(&path, "[processing.intersect]\nestimate = \"median\"\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("estimate") || e.contains("median"), "{e}");

@@ -20,7 +20,7 @@ mod vmc;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, sync_channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
 use std::thread;
 use std::time::{Duration, Instant};
 
@@ -139,6 +139,9 @@ pub fn run(options: RunOptions, stop: Arc<AtomicBool>) -> Result<()> {
     );
     let shared = Arc::new(Shared::default());
     let (to_core, from_net) = sync_channel::<ToCore>(4096);
+    // The core's own commands to the spotters (an accepted wand
+    // calibration's poses), sent by the net thread, which owns the socket.
+    let (to_net, from_core) = sync_channel::<Vec<u8>>(256);
     let start = Instant::now();
     let deadline_at = options.run_for.map(|d| start + d);
     let replay = match &options.replay {
@@ -155,6 +158,7 @@ pub fn run(options: RunOptions, stop: Arc<AtomicBool>) -> Result<()> {
             commands,
             control,
             to_core,
+            from_core,
             shared: shared.clone(),
             epoch,
             start,
@@ -199,6 +203,8 @@ pub fn run(options: RunOptions, stop: Arc<AtomicBool>) -> Result<()> {
                     skeleton_file,
                     recordings: cfg.recording.directory.clone(),
                     output,
+                    to_net,
+                    wand: cfg.wand.clone(),
                     shared,
                     start,
                     recorder: None,
@@ -235,6 +241,10 @@ struct CoreShell {
     skeleton_file: Option<PathBuf>,
     recordings: PathBuf,
     output: zmq::Socket,
+    /// Commands for the spotters, to the net thread.
+    to_net: SyncSender<Vec<u8>>,
+    /// Where the live wand calibration reads intrinsics and writes poses.
+    wand: crate::config::WandConfig,
     shared: Arc<Shared>,
     start: Instant,
     recorder: Option<Recorder>,
@@ -350,7 +360,9 @@ impl CoreShell {
             } => self
                 .core
                 .spotter_message(*env, raw, at, received_unix_ns, &mut self.effects),
-            ToCore::Command { command, at } => self.core.command(command, at, &mut self.effects),
+            ToCore::Command { command, at } => {
+                self.core.command(command, at, unix_ns(), &mut self.effects);
+            }
         }
         self.carry_out();
     }
@@ -426,8 +438,51 @@ impl CoreShell {
                     }
                 }
                 Effect::Shutdown => self.shared.shutdown.store(true, Ordering::SeqCst),
+                Effect::ToSpotters(env) => match encode(&env) {
+                    Ok(bytes) => {
+                        if self.to_net.try_send(bytes).is_err() {
+                            self.shared.send_dropped.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                    Err(e) => tracing::error!(error = %e, "cannot encode a command"),
+                },
+                Effect::SolveWand(job) => {
+                    // On this thread: a wand calibration stops tracking
+                    // anyway (6 cameras x 3 600 samples: 0.04 s release).
+                    let result = self.solve_wand(&job).map_err(|e| format!("{e:#}"));
+                    self.core.wand_solved(
+                        result,
+                        self.start.elapsed(),
+                        unix_ns(),
+                        &mut self.effects,
+                    );
+                }
+                Effect::SaveWand(solution) => {
+                    let out = &self.wand.out_dir;
+                    let result = crate::calibrate_wand::write_solution(out, &solution)
+                        .map(|_| out.display().to_string())
+                        .map_err(|e| format!("{e:#}"));
+                    self.core.wand_saved(
+                        result,
+                        self.start.elapsed(),
+                        unix_ns(),
+                        &mut self.effects,
+                    );
+                }
             }
         }
+    }
+
+    /// Solves a live wand calibration's frames with the `[wand]` files.
+    fn solve_wand(&self, job: &crate::core::WandJob) -> Result<crate::core::WandSolution> {
+        let wand = self.wand.wand().context("[wand] markers_mm")?;
+        crate::calibrate_wand::solve_frames(
+            &job.names,
+            &job.frames,
+            &self.wand.intrinsics_dir,
+            &self.wand.out_dir,
+            &wand,
+        )
     }
 
     fn finish_recording(&mut self) {

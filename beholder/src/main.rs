@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use beholder::BeholderConfig;
 use beholder::live::{RunOptions, run};
 use clap::{Parser, Subcommand};
-use mimikry_protocol::{CommandAction, ImageMode, RecordingKind};
+use mimikry_protocol::{CommandAction, ImageMode, RecordingKind, WandStep};
 use mimikry_recording::ReadOptions;
 use mimikry_replay::{rays_csv, replay};
 
@@ -177,6 +177,22 @@ enum Action {
         #[arg(value_enum)]
         switch: Switch,
     },
+    /// A live wand calibration in the beholder: `start` (the L-frame
+    /// lying still, then the wave), `stop` (solve), `accept` (pose files
+    /// saved in `[wand] out_dir`, poses sent to the spotters) or `discard`.
+    WandCalibration {
+        /// start, stop, accept or discard.
+        #[arg(value_enum)]
+        step: Step,
+    },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Step {
+    Start,
+    Stop,
+    Accept,
+    Discard,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -239,6 +255,14 @@ impl Action {
             Action::Shutdown => CommandAction::Shutdown,
             Action::Wand { switch } => CommandAction::Wand {
                 on: matches!(switch, Switch::On),
+            },
+            Action::WandCalibration { step } => CommandAction::WandCalibration {
+                step: match step {
+                    Step::Start => WandStep::Start,
+                    Step::Stop => WandStep::Stop,
+                    Step::Accept => WandStep::Accept,
+                    Step::Discard => WandStep::Discard,
+                },
             },
         }
     }

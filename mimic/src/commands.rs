@@ -3,7 +3,7 @@
 use std::collections::VecDeque;
 
 use bevy::prelude::{Message, Resource};
-use mimikry_protocol::{CommandAction, DaemonKind, ImageMode, RecordingKind};
+use mimikry_protocol::{CommandAction, DaemonKind, ImageMode, RecordingKind, WandStep};
 
 use crate::view::Ack;
 
@@ -147,6 +147,16 @@ pub fn label(action: &CommandAction, spotter_id: u16) -> String {
         CommandAction::Shutdown => "shutdown".to_string(),
         CommandAction::SetAlignment { mode } => format!("alignment {}", mode.name()),
         CommandAction::Wand { on } => format!("wand calibration {}", on_off(*on)),
+        CommandAction::WandCalibration { step } => format!(
+            "wand calibration: {}",
+            match step {
+                WandStep::Start => "start",
+                WandStep::Stop => "stop and solve",
+                WandStep::Accept => "accept",
+                WandStep::Discard => "discard",
+            }
+        ),
+        CommandAction::SetPose { pose } => format!("set pose ({})", pose.source),
     };
     if spotter_id == 0 {
         what

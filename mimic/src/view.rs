@@ -207,6 +207,8 @@ pub struct SystemView {
     pub beholder_epoch: Option<u64>,
     /// The epoch and tracking state of the last Joints.
     pub tracking_of_epoch: Option<(u64, TrackingState)>,
+    /// The beholder's live wand calibration, as last told.
+    pub wand: Option<mimikry_protocol::WandProgress>,
 }
 
 impl Default for SystemView {
@@ -225,6 +227,7 @@ impl Default for SystemView {
             link_bad: 0,
             beholder_epoch: None,
             tracking_of_epoch: None,
+            wand: None,
         }
     }
 }
@@ -277,6 +280,7 @@ impl SystemView {
                         self.joints = Some((frame, j));
                     }
                     Message::Debug(d) => self.debug = Some(d),
+                    Message::WandProgress(p) => self.wand = Some(p),
                     Message::CameraPose(p) => {
                         let s = self.spotters.entry(spotter_id).or_default();
                         s.name = Some(p.name.clone());

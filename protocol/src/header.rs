@@ -38,11 +38,13 @@ pub enum MessageKind {
     Frame = 9,
     /// A spotter's intrinsics and pose (for the viewer's camera frusta).
     CameraPose = 10,
+    /// The beholder's live wand calibration (for the viewer).
+    WandProgress = 11,
 }
 
 impl MessageKind {
     /// Every kind, in code order.
-    pub const ALL: [MessageKind; 10] = [
+    pub const ALL: [MessageKind; 11] = [
         MessageKind::Hello,
         MessageKind::Rays,
         MessageKind::Trigger,
@@ -53,6 +55,7 @@ impl MessageKind {
         MessageKind::Debug,
         MessageKind::Frame,
         MessageKind::CameraPose,
+        MessageKind::WandProgress,
     ];
 
     /// The wire code.
@@ -78,6 +81,7 @@ impl MessageKind {
             MessageKind::Debug => "debug",
             MessageKind::Frame => "frame",
             MessageKind::CameraPose => "camera_pose",
+            MessageKind::WandProgress => "wand_progress",
         }
     }
 }

@@ -228,6 +228,7 @@ pub fn encode(envelope: &Envelope) -> Result<Vec<u8>, EncodeError> {
         Message::Image(m) => encode_payload(kind, m, &mut out)?,
         Message::Frame(m) => encode_payload(kind, m, &mut out)?,
         Message::CameraPose(m) => encode_payload(kind, m, &mut out)?,
+        Message::WandProgress(m) => encode_payload(kind, m, &mut out)?,
         Message::Joints(m) => encode_payload(kind, m, &mut out)?,
         Message::Debug(m) => encode_payload(kind, m, &mut out)?,
     }
@@ -318,6 +319,7 @@ pub fn decode(bytes: &[u8], limits: &DecodeLimits) -> Result<Envelope, DecodeErr
         MessageKind::Image => Message::Image(decode_payload(kind, payload)?),
         MessageKind::Frame => Message::Frame(decode_payload(kind, payload)?),
         MessageKind::CameraPose => Message::CameraPose(decode_payload(kind, payload)?),
+        MessageKind::WandProgress => Message::WandProgress(decode_payload(kind, payload)?),
         MessageKind::Joints => Message::Joints(decode_payload(kind, payload)?),
         MessageKind::Debug => Message::Debug(decode_payload(kind, payload)?),
     };

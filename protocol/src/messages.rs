@@ -236,6 +236,120 @@ pub enum CommandAction {
         /// Start (true) or end (false).
         on: bool,
     },
+    /// Beholder: a step of the live wand calibration (the mimic's "Wand
+    /// calibration" window). The beholder forwards `Start` to the spotters
+    /// as `Wand { on: true }` and the other steps as `Wand { on: false }`,
+    /// and tells how it goes in [`WandProgress`] messages.
+    WandCalibration {
+        /// The step.
+        step: WandStep,
+    },
+    /// A spotter: take this pose (an accepted wand calibration), save it
+    /// to its pose file and send world rays from now on.
+    SetPose {
+        /// The pose.
+        pose: SpotterPose,
+    },
+}
+
+/// The steps of a live wand calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub enum WandStep {
+    /// Start collecting: the L-frame lies still on the floor first, then
+    /// the wand is waved through the volume.
+    Start,
+    /// Stop collecting and solve.
+    Stop,
+    /// Keep the solved calibration: pose files saved, poses sent to the spotters.
+    Accept,
+    /// Throw the solved (or running) calibration away.
+    Discard,
+}
+
+/// A camera pose sent to a spotter ([`CommandAction::SetPose`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct SpotterPose {
+    /// Rotation of `world_from_camera` as a unit quaternion `[x, y, z, w]`
+    /// (OpenCV's camera frame).
+    pub world_from_camera_rotation_xyzw: [f64; 4],
+    /// Camera centre in the world frame, metres.
+    pub centre_m: [f64; 3],
+    /// The calibration's reprojection RMS for this camera, pixels.
+    pub reprojection_rms_px: f32,
+    /// What the pose came from, for the pose file's `board` (e.g. `wand 0,150,500`).
+    pub source: String,
+}
+
+/// Where a live wand calibration stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub enum WandPhase {
+    /// Collecting the spotters' blobs.
+    Collecting,
+    /// Solved; waiting for accept or discard.
+    Solved,
+    /// The solve failed (the message says why).
+    Failed,
+    /// Accepted: saved and sent to the spotters.
+    Accepted,
+    /// Discarded.
+    Discarded,
+}
+
+/// One camera in a [`WandProgress`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct WandCamera {
+    /// The spotter's id.
+    pub spotter_id: u16,
+    /// Its name.
+    pub name: String,
+    /// Frames in which it saw as many blobs as the wand has markers.
+    pub views: u32,
+    /// Columns of the coverage grid over its image.
+    pub coverage_cols: u8,
+    /// Rows of the coverage grid.
+    pub coverage_rows: u8,
+    /// Blobs of those views per grid cell, row-major (`cols x rows`
+    /// entries), cell `(c, r)` covering pixels `[c, c + 1) * width / cols`
+    /// by `[r, r + 1) * height / rows` of the distorted image.
+    pub coverage: Vec<u32>,
+    /// Image width, pixels.
+    pub width_px: u32,
+    /// Image height, pixels.
+    pub height_px: u32,
+    /// After the solve: samples it contributed to.
+    pub samples_used: Option<u32>,
+    /// After the solve: its reprojection RMS, pixels.
+    pub reprojection_rms_px: Option<f32>,
+    /// After the solve: how far its centre moved from the previous
+    /// calibration, millimetres.
+    pub moved_mm: Option<f32>,
+}
+
+/// The beholder's live wand calibration, published on its output about
+/// twice a second while collecting and once at each change of phase.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct WandProgress {
+    /// Where it stands.
+    pub phase: WandPhase,
+    /// Seconds collected.
+    pub collected_s: f32,
+    /// Per camera, by spotter id.
+    pub cameras: Vec<WandCamera>,
+    /// After the solve: the grade (`Poor` .. `Exceptional`).
+    pub grade: Option<String>,
+    /// After the solve: mean distance of the rays from their markers, millimetres.
+    pub mean_ray_error_mm: Option<f32>,
+    /// After the solve: RMS of the wand's length error, millimetres.
+    pub wand_length_rms_mm: Option<f32>,
+    /// After the solve: wand samples used.
+    pub samples_used: Option<u32>,
+    /// What the user should read (a failure's reason, where files went).
+    pub message: Option<String>,
 }
 
 /// How the beholder brings free-running cameras' rays to one instant (its
@@ -530,6 +644,8 @@ pub enum Message {
     Frame(Frame),
     /// See [`CameraPose`].
     CameraPose(CameraPose),
+    /// See [`WandProgress`].
+    WandProgress(WandProgress),
 }
 
 impl Message {
@@ -546,6 +662,7 @@ impl Message {
             Message::Debug(_) => MessageKind::Debug,
             Message::Frame(_) => MessageKind::Frame,
             Message::CameraPose(_) => MessageKind::CameraPose,
+            Message::WandProgress(_) => MessageKind::WandProgress,
         }
     }
 }

@@ -463,7 +463,13 @@ impl Daemon {
             Ok(estimate) => {
                 let effects = self.machine.on_pose_result(Ok(estimate.rms_px), now);
                 if self.machine.state() == State::Detecting {
-                    self.adopt_pose(&estimate.world_from_camera, estimate.rms_px);
+                    let (board, square_mm) = (self.cfg.pose.board.clone(), self.cfg.pose.square_mm);
+                    self.adopt_pose(
+                        &estimate.world_from_camera,
+                        estimate.rms_px,
+                        &board,
+                        square_mm,
+                    );
                 }
                 self.apply(effects);
             }
@@ -478,7 +484,14 @@ impl Daemon {
         self.send_status();
     }
 
-    fn adopt_pose(&mut self, world_from_camera: &Isometry3<f64>, rms_px: f64) {
+    /// Takes a pose (estimated from `board`, or set by the beholder) and saves it.
+    fn adopt_pose(
+        &mut self,
+        world_from_camera: &Isometry3<f64>,
+        rms_px: f64,
+        board: &str,
+        square_mm: f64,
+    ) {
         self.camera = Some(Camera::new(
             self.cfg.name.clone(),
             self.intrinsics,
@@ -489,18 +502,14 @@ impl Daemon {
         tracing::info!(
             centre_mm = %format!("[{:.1}, {:.1}, {:.1}]", c.x, c.y, c.z),
             rms_px,
-            "pose estimated"
+            board,
+            "pose adopted"
         );
-        let file = PoseFile::new(
-            world_from_camera,
-            rms_px,
-            &self.cfg.pose.board,
-            self.cfg.pose.square_mm,
-        );
+        let file = PoseFile::new(world_from_camera, rms_px, board, square_mm);
         let path = &self.cfg.pose_path();
         match file.write(path) {
             Ok(()) => self.machine.set_message(format!(
-                "pose estimated (reprojection RMS {rms_px:.3} px), saved to {}",
+                "pose from {board} (reprojection RMS {rms_px:.3} px), saved to {}",
                 path.display()
             )),
             Err(e) => {
@@ -808,6 +817,18 @@ impl Daemon {
                         self.machine.set_message(format!("finished {summary}"));
                     }
                 }
+                Effect::AdoptPose(pose) => match crate::rays::world_from_camera(&pose) {
+                    Ok(world_from_camera) => {
+                        let rms_px = f64::from(pose.reprojection_rms_px);
+                        self.adopt_pose(&world_from_camera, rms_px, &pose.source, 0.0);
+                        // The beholder learns the new calibration before the Status.
+                        self.send_hello();
+                    }
+                    Err(reason) => {
+                        tracing::error!(%reason, "pose refused");
+                        self.machine.set_message(format!("pose refused: {reason}"));
+                    }
+                },
             }
         }
     }

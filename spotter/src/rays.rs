@@ -43,6 +43,32 @@ pub fn camera_frame_rays(intrinsics: &Intrinsics, blobs: &[Blob]) -> Vec<mimikry
         .collect()
 }
 
+/// The pose of a SetPose command (the beholder's accepted wand
+/// calibration), checked: every number finite, the quaternion of unit
+/// length within 1e-3 (it is normalised), the centre within 1 km.
+pub fn world_from_camera(
+    pose: &mimikry_protocol::SpotterPose,
+) -> Result<nalgebra::Isometry3<f64>, String> {
+    let [x, y, z, w] = pose.world_from_camera_rotation_xyzw;
+    let q = nalgebra::Quaternion::new(w, x, y, z);
+    let c = nalgebra::Vector3::from(pose.centre_m);
+    if !(q.coords.iter().all(|v| v.is_finite()) && (q.norm() - 1.0).abs() < 1e-3) {
+        return Err(format!(
+            "the rotation [{x}, {y}, {z}, {w}] is not a unit quaternion"
+        ));
+    }
+    if !(c.iter().all(|v| v.is_finite()) && c.norm() < 1000.0) {
+        return Err(format!(
+            "the centre {:?} m is not a place in a studio",
+            pose.centre_m
+        ));
+    }
+    Ok(nalgebra::Isometry3::from_parts(
+        c.into(),
+        nalgebra::UnitQuaternion::from_quaternion(q),
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -94,5 +120,27 @@ mod tests {
         assert_eq!(out[0].distorted_px, [px.x as f32, px.y as f32]);
         let expected = cam.camera_from_world_point(&target).coords.normalize();
         assert!((Vector3::from(out[0].direction) - expected).norm() < 1e-9);
+    }
+
+    #[test]
+    fn a_set_pose_is_read_back_and_a_bad_one_is_named() {
+        let rig = Rig::load("builtin:ring6").unwrap();
+        let truth = rig.cameras()[1].world_from_camera();
+        let q = truth.rotation.coords;
+        let mut pose = mimikry_protocol::SpotterPose {
+            world_from_camera_rotation_xyzw: [q.x, q.y, q.z, q.w],
+            centre_m: truth.translation.vector.into(),
+            reprojection_rms_px: 0.1,
+            source: "wand 0,150,500".into(),
+        };
+        let back = world_from_camera(&pose).unwrap();
+        assert!((back.to_homogeneous() - truth.to_homogeneous()).norm() < 1e-12);
+        pose.world_from_camera_rotation_xyzw = [0.0, 0.0, 0.0, 2.0];
+        let e = world_from_camera(&pose).unwrap_err();
+        assert!(e.contains("unit quaternion"), "{e}");
+        pose.world_from_camera_rotation_xyzw = [0.0, 0.0, 0.0, 1.0];
+        pose.centre_m = [f64::NAN, 0.0, 0.0];
+        let e = world_from_camera(&pose).unwrap_err();
+        assert!(e.contains("centre"), "{e}");
     }
 }

@@ -93,6 +93,8 @@ pub enum Effect {
     StartFrameRecording,
     /// Stop recording raw frames.
     StopFrameRecording,
+    /// Take this pose (from an accepted wand calibration) and save it.
+    AdoptPose(mimikry_protocol::SpotterPose),
 }
 
 /// The state machine with the run-time settings commands change.
@@ -226,10 +228,17 @@ impl Machine {
                 self.go(State::Idle, &mut effects);
             }
             CommandAction::Wand { .. } => {}
+            CommandAction::SetPose { pose } => {
+                self.calibrated = true;
+                self.message = Some(format!("pose set ({})", pose.source));
+                effects.push(Effect::AdoptPose(pose.clone()));
+                self.go(State::Detecting, &mut effects);
+            }
             // Meant for the beholder.
             CommandAction::MatchModel
             | CommandAction::DebugData { .. }
             | CommandAction::SetAlignment { .. }
+            | CommandAction::WandCalibration { .. }
             | CommandAction::StartRecording {
                 what: RecordingKind::Rays,
             }
@@ -358,6 +367,43 @@ mod tests {
         );
         assert_eq!(posed.state(), State::Detecting);
         assert_eq!(posed.acked(), Some(6));
+    }
+
+    #[test]
+    fn a_pose_set_by_the_beholder_is_adopted_from_any_state() {
+        let pose = mimikry_protocol::SpotterPose {
+            world_from_camera_rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            centre_m: [1.0, 2.0, 3.0],
+            reprojection_rms_px: 0.12,
+            source: "wand 0,150,500".into(),
+        };
+        let set = CommandAction::SetPose { pose: pose.clone() };
+        let mut wanding = Machine::new(false, 160);
+        wanding.on_command(1, &CommandAction::Wand { on: true });
+        let fx = wanding.on_command(2, &set);
+        assert_eq!(
+            fx,
+            vec![
+                Effect::AdoptPose(pose.clone()),
+                Effect::Lights(Lighting::Ir)
+            ]
+        );
+        assert_eq!(wanding.state(), State::Detecting);
+        assert!(wanding.calibrated());
+        // Already detecting: the pose is taken, the lights stay.
+        let mut posed = Machine::new(true, 160);
+        assert_eq!(posed.on_command(3, &set), vec![Effect::AdoptPose(pose)]);
+        // An estimate in flight when the pose came is ignored when it ends.
+        let mut estimating = Machine::new(false, 160);
+        estimating.on_command(4, &CommandAction::EstimatePose);
+        assert_eq!(estimating.on_trigger(0.0), OnTrigger::EstimatePose);
+        estimating.on_command(5, &set);
+        assert!(estimating.on_pose_result(Ok(0.3), 0.1).is_empty());
+        assert_eq!(estimating.state(), State::Detecting);
+        // Exiting stays exiting.
+        let mut exiting = Machine::new(false, 160);
+        exiting.on_command(6, &CommandAction::Shutdown);
+        assert!(exiting.on_command(7, &set).is_empty());
     }
 
     #[test]

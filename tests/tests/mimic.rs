@@ -1,7 +1,8 @@
 //! The mimic, the real binary under Xvfb with Mesa's software Vulkan:
 //! a replay of a virtual-studio take, and a live beholder. The screenshots
 //! must not be blank and must show the simple rig's line colours where the
-//! actor stands; live, the mimic must switch the beholder's debug data on.
+//! actor stands; live, the mimic must switch the beholder's debug data on,
+//! and its wand calibration window must draw the cameras' coverage.
 
 #![expect(clippy::unwrap_used, reason = "tests")]
 
@@ -15,12 +16,18 @@ use mimic::scene::OrbitCamera;
 use mimikry_protocol::{DecodeLimits, Message, decode};
 use mimikry_sim::rays::{RayOptions, write_ray_recording};
 use mimikry_sim::{Motion, MotionOptions};
-use mimikry_system_tests::{GroupKillOnDrop, KillOnDrop, beholder_network_toml, binary};
+use mimikry_system_tests::{GroupKillOnDrop, KillOnDrop, Serial, beholder_network_toml, binary};
 
 const WIDTH: u32 = 1280;
 const HEIGHT: u32 = 800;
 /// Beholder ports of the live test.
 const BASE: u16 = 17250;
+
+mod recorded_spotters;
+
+/// One software-rendered mimic at a time: on two cores, four side by side
+/// (and a beholder) have left a replay's screenshot blank.
+static SERIAL: Serial = Serial::new();
 
 fn take(dir: &Path) -> (PathBuf, PathBuf) {
     let rig = mimikry_geometry::Rig::load("builtin:ring6").unwrap();
@@ -145,6 +152,7 @@ fn check_screenshot(shot: &Path, truth: &Path) {
 
 #[test]
 fn a_replay_screenshot_shows_the_rig_where_the_actor_stands() {
+    let _one = SERIAL.lock();
     let dir = tempfile::tempdir().unwrap();
     let (rec, truth) = take(dir.path());
     let shot = mimic_under_xvfb(dir.path(), &["--replay", rec.to_str().unwrap()]);
@@ -178,6 +186,7 @@ fn count_debug(sub: &zmq::Socket, window: Duration) -> (usize, usize, usize) {
 
 #[test]
 fn live_the_mimic_switches_debug_data_on_and_draws_the_actor() {
+    let _one = SERIAL.lock();
     let dir = tempfile::tempdir().unwrap();
     let (rec, truth) = take(dir.path());
     let cfg = dir.path().join("beholder.toml");
@@ -273,6 +282,7 @@ fn write_gltf_humanoid(path: &Path, rename_hips: bool) {
 
 #[test]
 fn a_gltf_humanoid_is_driven_by_its_bone_names() {
+    let _one = SERIAL.lock();
     let dir = tempfile::tempdir().unwrap();
     let (rec, _) = take(dir.path());
     for (rename, want) in [
@@ -299,4 +309,122 @@ fn a_gltf_humanoid_is_driven_by_its_bone_names() {
         let log = std::fs::read_to_string(dir.path().join("mimic.log")).unwrap();
         assert!(log.contains(want), "expected {want:?} in the log:\n{log}");
     }
+}
+
+/// Whether a pixel is one of the wand window's heat-map colours (some
+/// filled cell's), within 3 levels a channel.
+fn on_heat_palette(p: [u8; 3]) -> bool {
+    (1..=400).any(|n| {
+        let c = mimic::panel::wand::heat_colour(n, 400);
+        (0..3).all(|i| (i32::from(p[i]) - i32::from([c.r(), c.g(), c.b()][i])).abs() <= 3)
+    })
+}
+
+/// The mimic's wand calibration window live: a real beholder collecting
+/// the recorded L-frame and wave of ring6's spotters (pushed to it as they
+/// sent them), the mimic connected. Its window opens by itself while the
+/// beholder collects and draws each camera's coverage as a heat map:
+/// the screenshot must hold the heat map's colours, filled and empty
+/// cells, in the window at the top centre.
+#[test]
+fn live_the_wand_window_draws_each_cameras_coverage_as_a_heat_map() {
+    let _one = SERIAL.lock();
+    use mimikry_protocol::{CommandAction, WandStep};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    const WAND_BASE: u16 = 17255;
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("wand.mrec");
+    let intrinsics = dir.path().join("intrinsics");
+    mimikry_system_tests::run_ok(
+        Command::new(binary("mimikry-sim"))
+            .args(["wand", "--rig", "builtin:ring6", "--seconds", "60"])
+            .arg("--out")
+            .arg(&recording)
+            .arg("--intrinsics")
+            .arg(&intrinsics),
+    );
+    let cfg = dir.path().join("beholder.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "{}[wand]\nintrinsics_dir = \"{}\"\nout_dir = \"{}\"\n",
+            beholder_network_toml(WAND_BASE),
+            intrinsics.display(),
+            dir.path().join("calibration").display()
+        ),
+    )
+    .unwrap();
+    let _beholder = KillOnDrop::new(
+        Command::new(binary("beholder"))
+            .args(["run", "--config", cfg.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let port = |i: u16| format!("tcp://127.0.0.1:{}", WAND_BASE + i);
+    let acks = mimikry_daemon::send::send_command(
+        &port(2),
+        &port(3),
+        0,
+        CommandAction::WandCalibration {
+            step: WandStep::Start,
+        },
+        Duration::from_secs(5),
+    )
+    .unwrap();
+    assert!(acks.iter().any(|a| a.spotter_id == 0), "{acks:?}");
+    // The spotters five times faster than they sent (the mimic runs for a
+    // few seconds), for as long as it runs.
+    let stop = Arc::new(AtomicBool::new(false));
+    let pusher = {
+        let (stop, endpoint) = (stop.clone(), port(0));
+        std::thread::spawn(move || {
+            recorded_spotters::push(&endpoint, &recording, Duration::from_millis(3), &stop)
+        })
+    };
+    let mimic_cfg = dir.path().join("mimic.toml");
+    std::fs::write(
+        &mimic_cfg,
+        format!(
+            "[network]\ncontrol = \"{}\"\noutput = \"{}\"\n",
+            port(2),
+            port(3)
+        ),
+    )
+    .unwrap();
+    let shot = mimic_under_xvfb(dir.path(), &["--config", mimic_cfg.to_str().unwrap()]);
+    stop.store(true, Ordering::SeqCst);
+    let pushed = pusher.join().unwrap();
+    if let Ok(out) = std::env::var("MIMIKRY_WAND_SCREENSHOT_OUT") {
+        std::fs::copy(&shot, out).unwrap();
+    }
+    let img = image::open(&shot).unwrap().to_rgb8();
+    let empty = mimic::panel::wand::heat_colour(0, 0);
+    let (mut filled, mut unfilled, mut elsewhere) = (0, 0, 0);
+    for (x, y, p) in img.enumerate_pixels() {
+        let centre = x > WIDTH / 4 && x < WIDTH * 3 / 4 && y < HEIGHT * 3 / 4;
+        if on_heat_palette(p.0) {
+            if centre {
+                filled += 1;
+            } else {
+                elsewhere += 1;
+            }
+        } else if centre && p.0 == [empty.r(), empty.g(), empty.b()] {
+            unfilled += 1;
+        }
+    }
+    eprintln!(
+        "{pushed} messages pushed; heat-map pixels: {filled} filled, {unfilled} empty, \
+         {elsewhere} of the palette elsewhere"
+    );
+    // Six maps of 144 x 108 points: each filled over much of its image.
+    assert!(filled > 6 * 3000, "{filled} pixels of filled cells");
+    assert!(unfilled > 500, "{unfilled} pixels of empty cells");
+    assert!(
+        filled > 10 * elsewhere,
+        "{elsewhere} palette pixels elsewhere"
+    );
 }

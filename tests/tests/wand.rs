@@ -8,13 +8,16 @@
 //! a second run keeps the first's files in `previous/` and reports how far
 //! each camera moved, and bad input gives one clear error. Live: spotters
 //! without a pose, told `Wand { on: true }`, send their blobs' pixels and
-//! the beholder records them.
+//! the beholder records them; and the beholder's live wand calibration
+//! (the mimic's window) collects, solves, saves and sends the poses.
 
 use std::path::Path;
 use std::process::Command;
 
 use mimikry_geometry::{PoseFile, Rig};
 use mimikry_system_tests::{binary, run_checker, run_ok};
+
+mod recorded_spotters;
 
 fn calibrate(recording: &Path, intrinsics: &Path, out: &Path) -> String {
     let output = run_ok(
@@ -274,4 +277,206 @@ fn spotters_without_a_pose_send_their_pixels_while_wanding_and_the_beholder_reco
     // The walk's 13 markers, most of them seen by every camera.
     assert!(per_spotter.iter().all(|n| *n >= 30 * 8), "{per_spotter:?}");
     assert_eq!(blobs.names.len(), 4, "{:?}", blobs.names);
+}
+
+/// The beholder's live wand calibration, as the mimic's window drives it:
+/// started, the spotters told to send their blobs; the recorded L-frame
+/// and a 30 s wave of ring6's spotters pushed to it as they sent them;
+/// the coverage told while collecting; stopped and solved with the
+/// `[wand]` intrinsics; accepted: pose files in `[wand] out_dir` within
+/// 1 mm and 0.01 deg of the truth, and each spotter sent its pose.
+#[test]
+fn a_live_wand_calibration_collects_solves_saves_and_sends_each_spotter_its_pose() {
+    use mimikry_protocol::{CommandAction, Message, WandPhase, WandProgress, WandStep};
+    use mimikry_system_tests::Studio;
+    use std::sync::atomic::AtomicBool;
+    use std::time::Duration;
+
+    let studio = Studio::start_beholder_only(
+        17360,
+        6,
+        60.0,
+        "[wand]\nintrinsics_dir = \"intrinsics\"\nout_dir = \"calibration\"\n",
+    );
+    let recording = studio.dir.path().join("wand.mrec");
+    run_ok(
+        Command::new(binary("mimikry-sim"))
+            .args(["wand", "--rig", "builtin:ring6", "--seconds", "30"])
+            .args(["--noise-px", "0.2", "--seed", "11"])
+            .arg("--out")
+            .arg(&recording)
+            .arg("--intrinsics")
+            .arg(studio.dir.path().join("intrinsics")),
+    );
+    let ctx = zmq::Context::new();
+    let commands = ctx.socket(zmq::SUB).expect("a SUB socket");
+    commands.set_subscribe(b"").expect("subscribe");
+    commands.connect(&studio.port(1)).expect("connect");
+    let step = |s: WandStep| {
+        let acks = studio.send(CommandAction::WandCalibration { step: s });
+        assert!(acks.iter().any(|a| a.spotter_id == 0), "{s:?}: {acks:?}");
+    };
+    let progress = |r: &mimikry_system_tests::Received| match &r.envelope.message {
+        Message::WandProgress(p) => Some(p.clone()),
+        _ => None,
+    };
+    step(WandStep::Start);
+    // The start reaches the spotters as the wand mode.
+    let mut told = false;
+    while let Ok(bytes) = commands.recv_bytes(zmq::DONTWAIT) {
+        if let Ok(env) = mimikry_protocol::decode(&bytes, &Default::default())
+            && let Message::Command(c) = env.message
+        {
+            told |= c.action == CommandAction::Wand { on: true };
+        }
+    }
+    assert!(told, "the spotters were told to send their blobs");
+    let stop = AtomicBool::new(false);
+    let pushed = push_spotters(&studio.port(0), &recording, &stop);
+    println!("{pushed} messages pushed");
+    // What was published while pushing is old news.
+    while studio.next(Duration::from_millis(20)).is_some() {}
+    // While collecting, every camera's views and coverage are told.
+    let mut last: Option<WandProgress> = None;
+    studio.wait_for(
+        "a progress with every camera",
+        Duration::from_secs(10),
+        |r| {
+            if let Some(p) = progress(r) {
+                let done = p.phase == WandPhase::Collecting && p.cameras.len() == 6;
+                last = Some(p);
+                return done;
+            }
+            false
+        },
+    );
+    let collecting = last.expect("progress");
+    for c in &collecting.cameras {
+        let covered = c.coverage.iter().filter(|n| **n > 0).count();
+        println!(
+            "{}: {} views, {covered} of {} cells",
+            c.name,
+            c.views,
+            c.coverage.len()
+        );
+        assert!(c.views > 500, "{}: {} views", c.name, c.views);
+        assert!(
+            covered * 2 > c.coverage.len(),
+            "{}: {covered} cells",
+            c.name
+        );
+    }
+    step(WandStep::Stop);
+    let mut solved = None;
+    studio.wait_for("the solve", Duration::from_secs(120), |r| {
+        if let Some(p) = progress(r)
+            && matches!(p.phase, WandPhase::Solved | WandPhase::Failed)
+        {
+            solved = Some(p);
+            return true;
+        }
+        false
+    });
+    let solved = solved.expect("solved");
+    println!(
+        "{:?} {:?}: ray {:?} mm, wand {:?} mm, {:?} samples ({})",
+        solved.phase,
+        solved.grade,
+        solved.mean_ray_error_mm,
+        solved.wand_length_rms_mm,
+        solved.samples_used,
+        solved.message.as_deref().unwrap_or("")
+    );
+    assert_eq!(solved.phase, WandPhase::Solved, "{:?}", solved.message);
+    // 0.2 px of noise puts the wand-length RMS near 0.5 mm, Excellent's
+    // limit: Great or better.
+    assert!(
+        matches!(
+            solved.grade.as_deref(),
+            Some("Great" | "Excellent" | "Exceptional")
+        ),
+        "{:?}",
+        solved.grade
+    );
+    assert!(
+        !studio.dir.path().join("calibration").exists(),
+        "nothing saved before accept"
+    );
+    step(WandStep::Accept);
+    studio.wait_for("accepted", Duration::from_secs(10), |r| {
+        progress(r).is_some_and(|p| p.phase == WandPhase::Accepted)
+    });
+    let rig = Rig::load("builtin:ring6").expect("ring6");
+    let mut worst = (0.0f64, 0.0f64);
+    let mut sent = std::collections::BTreeMap::new();
+    let start = std::time::Instant::now();
+    while sent.len() < 6 && start.elapsed() < Duration::from_secs(5) {
+        if commands.poll(zmq::POLLIN, 100).unwrap_or(0) == 0 {
+            continue;
+        }
+        let bytes = commands.recv_bytes(0).expect("a command");
+        if let Ok(env) = mimikry_protocol::decode(&bytes, &Default::default())
+            && let Message::Command(c) = env.message
+            && let CommandAction::SetPose { pose } = c.action
+        {
+            sent.insert(env.spotter_id, pose);
+        }
+    }
+    assert_eq!(sent.len(), 6, "every spotter is sent its pose: {sent:?}");
+    for (i, camera) in rig.cameras().iter().enumerate() {
+        let path = studio
+            .dir
+            .path()
+            .join("calibration")
+            .join(format!("{}.pose.toml", camera.name));
+        let found = PoseFile::read(&path)
+            .expect("a pose file")
+            .world_from_camera()
+            .expect("a pose");
+        let truth = camera.world_from_camera();
+        let centre_mm = 1000.0 * (found.translation.vector - truth.translation.vector).norm();
+        let angle_deg = found.rotation.angle_to(&truth.rotation).to_degrees();
+        println!("{}: {centre_mm:.3} mm, {angle_deg:.5} deg", camera.name);
+        worst = (worst.0.max(centre_mm), worst.1.max(angle_deg));
+        let pose = &sent[&(i as u16 + 1)];
+        let centre = nalgebra::Vector3::from(pose.centre_m);
+        assert!(
+            (centre - found.translation.vector).norm() < 1e-9,
+            "{pose:?}"
+        );
+        assert_eq!(pose.source, "wand 0,150,500");
+    }
+    assert!(
+        worst.0 <= 1.0 && worst.1 <= 0.01,
+        "worst {:.3} mm, {:.5} deg",
+        worst.0,
+        worst.1
+    );
+    assert!(studio.dir.path().join("calibration/report.toml").exists());
+    // Nothing was lost on the way: the offline solve of the same recording
+    // gives the same poses.
+    let offline = studio.dir.path().join("offline");
+    calibrate(&recording, &studio.dir.path().join("intrinsics"), &offline);
+    for camera in rig.cameras() {
+        let read = |dir: &Path| {
+            PoseFile::read(&dir.join(format!("{}.pose.toml", camera.name)))
+                .expect("a pose file")
+                .world_from_camera()
+                .expect("a pose")
+        };
+        let (live, off) = (read(&studio.dir.path().join("calibration")), read(&offline));
+        let mm = 1000.0 * (live.translation.vector - off.translation.vector).norm();
+        assert!(mm < 1e-3, "{}: live and offline {mm} mm apart", camera.name);
+    }
+}
+
+/// The recording's spotters, a frame every 2 ms (the beholder keeps
+/// every frame's blobs whatever their pace).
+fn push_spotters(endpoint: &str, recording: &Path, stop: &std::sync::atomic::AtomicBool) -> usize {
+    recorded_spotters::push(
+        endpoint,
+        recording,
+        std::time::Duration::from_millis(2),
+        stop,
+    )
 }

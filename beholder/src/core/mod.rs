@@ -16,6 +16,7 @@ pub mod routing;
 mod status;
 #[cfg(test)]
 mod tests;
+mod wand;
 mod watch;
 
 use std::collections::BTreeMap;
@@ -36,6 +37,7 @@ pub use mimikry_reconstruction::clock::Clocks;
 pub use notice::Notice;
 pub use registry::{Registry, Seen, SpotterInfo};
 pub use status::ShellCounters;
+pub use wand::{WandJob, WandSolution};
 
 /// What the core asks the shell to do.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,6 +79,14 @@ pub enum Effect {
     /// Save the skeleton learned at a match (`[skeleton] file`), so a
     /// restarted beholder resumes with it.
     SaveSkeleton(Skeleton),
+    /// Send this command to the spotters (on the commands socket).
+    ToSpotters(Box<Envelope>),
+    /// Solve a live wand calibration's frames (intrinsics from `[wand]
+    /// intrinsics_dir`) and answer with [`Core::wand_solved`].
+    SolveWand(Box<WandJob>),
+    /// Save an accepted wand calibration in `[wand] out_dir` and answer
+    /// with [`Core::wand_saved`].
+    SaveWand(Box<WandSolution>),
     /// Stop the daemon.
     Shutdown,
 }
@@ -102,6 +112,10 @@ pub struct Core {
     alignment: Alignment,
     /// Continuous calibration: each camera's rays against the tracked markers.
     watch: Watch,
+    /// The live wand calibration, while there is one.
+    wand: Option<wand::WandSession>,
+    /// Ids of the commands the core itself sends (counting down from the top).
+    next_own_command_id: u32,
     spotters: Registry,
     debug: DebugData,
     /// Some while a recording is open: when it started.
@@ -148,6 +162,8 @@ impl Core {
             deadline: Deadline::new(&cfg.timing),
             alignment: Alignment::new(cfg.timing.alignment, AlignConfig::default()),
             watch: Watch::new(cfg.continuous),
+            wand: None,
+            next_own_command_id: u32::MAX,
             cfg,
             epoch,
             processor,
@@ -231,6 +247,9 @@ impl Core {
                 {
                     tracing::info!(spotter = id, name = %h.name, calibrated = h.calibrated, "spotter registered");
                 }
+                if let Some(s) = self.spotters.get_mut(id) {
+                    s.size_px = [h.width_px, h.height_px];
+                }
                 self.assembler.register(id, h.calibrated);
                 self.status_now = true;
                 if !self.assembler.all_calibrated() && self.processor.state() != TrackingState::Idle
@@ -254,6 +273,7 @@ impl Core {
         }
         match &env.message {
             Message::Rays(r) => {
+                self.wand_rays(id, env.frame, &r.rays, at);
                 let added = self
                     .assembler
                     .add_exposed(id, env.frame, &r.rays, r.exposure, at);
@@ -311,7 +331,13 @@ impl Core {
     /// A command from the control socket, for the beholder (whether it is
     /// also forwarded to the spotters is [`routing::forward`]'s business);
     /// the next Status acknowledges it.
-    pub fn command(&mut self, command: Command, at: Duration, out: &mut Vec<Effect>) {
+    pub fn command(
+        &mut self,
+        command: Command,
+        at: Duration,
+        now_unix_ns: u64,
+        out: &mut Vec<Effect>,
+    ) {
         match &command.action {
             CommandAction::MatchModel => {
                 self.processor.start_matching();
@@ -352,6 +378,9 @@ impl Core {
             CommandAction::Shutdown => {
                 tracing::info!("shutdown requested");
                 out.push(Effect::Shutdown);
+            }
+            CommandAction::WandCalibration { step } => {
+                self.wand_step(*step, at, now_unix_ns, out);
             }
             _ => {}
         }
@@ -494,6 +523,7 @@ impl Core {
                 .unwrap_or_default();
             tracing::warn!(spotter = id, %name, "spotter offline");
         }
+        self.wand_progress_due(at, now_unix_ns, out);
         let every = Duration::from_secs_f64(1.0 / self.cfg.timing.status_rate_hz);
         // A spotter that comes or goes is told at once, not with the next
         // regular Status.

@@ -21,6 +21,8 @@ pub struct SpotterInfo {
     pub hello: Vec<u8>,
     /// Its last CameraPose message as received.
     pub camera_pose: Option<Vec<u8>>,
+    /// Its image's width and height, pixels (from Hello; 0 until set).
+    pub size_px: [u32; 2],
 }
 
 /// What a message other than Hello says of its sender.
@@ -71,6 +73,7 @@ impl Registry {
                 online: true,
                 hello: raw,
                 camera_pose,
+                size_px: [0, 0],
             },
         );
         new

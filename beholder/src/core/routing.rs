@@ -2,7 +2,7 @@
 //! it forwards to the spotters.
 
 use mimikry_protocol::{
-    Command, CommandAction, DecodeError, Envelope, Message, MessageKind, RecordingKind,
+    Command, CommandAction, DecodeError, Envelope, Message, MessageKind, RecordingKind, WandStep,
 };
 
 /// Whether a message that arrived on the spotters' socket is one a spotter
@@ -59,22 +59,35 @@ pub fn for_spotters(action: &CommandAction) -> bool {
             }
             | CommandAction::Shutdown
             | CommandAction::Wand { .. }
+            | CommandAction::SetPose { .. }
     )
 }
 
 /// The message that forwards `command` to spotter `spotter_id` (0: all),
-/// or `None` when the spotters have nothing to do with it.
+/// or `None` when the spotters have nothing to do with it. A live wand
+/// calibration's step reaches them as `Wand { on }`: on at its start, off
+/// at any other step.
 pub fn forward(
     spotter_id: u16,
     command: &Command,
     sender_epoch: u64,
     now_unix_ns: u64,
 ) -> Option<Envelope> {
-    for_spotters(&command.action).then(|| Envelope {
+    let action = match &command.action {
+        CommandAction::WandCalibration { step } => CommandAction::Wand {
+            on: *step == WandStep::Start,
+        },
+        a if for_spotters(a) => a.clone(),
+        _ => return None,
+    };
+    Some(Envelope {
         spotter_id,
         frame: 0,
         sender_epoch,
         sent_unix_ns: now_unix_ns,
-        message: Message::Command(command.clone()),
+        message: Message::Command(Command {
+            command_id: command.command_id,
+            action,
+        }),
     })
 }

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{SyncSender, TrySendError};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -20,6 +20,8 @@ pub(super) struct Net {
     pub(super) commands: Option<zmq::Socket>,
     pub(super) control: zmq::Socket,
     pub(super) to_core: SyncSender<ToCore>,
+    /// The core's own commands to the spotters, encoded.
+    pub(super) from_core: Receiver<Vec<u8>>,
     pub(super) shared: Arc<Shared>,
     pub(super) epoch: u64,
     pub(super) start: Instant,
@@ -85,6 +87,11 @@ impl Net {
             }
             if control_ready {
                 self.drain_control()?;
+            }
+            while let Ok(bytes) = self.from_core.try_recv() {
+                if let Some(c) = &self.commands {
+                    self.shared.send(c, &bytes);
+                }
             }
         }
         Ok(())

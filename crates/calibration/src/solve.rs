@@ -69,7 +69,7 @@ impl Default for SolveOptions {
 }
 
 /// A solved calibration.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
     /// Each camera's pose in the world frame (the order of the inputs).
     pub world_from_camera: Vec<Isometry3<f64>>,

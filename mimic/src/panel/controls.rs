@@ -75,6 +75,9 @@ pub(super) fn controls_section(ui: &mut egui::Ui, u: &mut Main) {
         }
         recording_status(ui, u);
         alignment_control(ui, u);
+        if ui.button("Wand calibration…").clicked() {
+            u.state.wand_open = true;
+        }
         if ui
             .button(
                 egui::RichText::new("Shut down the system…")

@@ -16,6 +16,7 @@ mod status;
 #[cfg(test)]
 mod tests;
 mod view;
+pub mod wand;
 
 use std::collections::BTreeMap;
 
@@ -42,6 +43,8 @@ pub struct PanelState {
     pub enlarged: Option<u16>,
     /// The shutdown confirmation is open.
     pub confirm_shutdown: bool,
+    /// The wand calibration window is open (it also is while one runs).
+    pub wand_open: bool,
     textures: BTreeMap<u16, (u64, egui::TextureHandle)>,
 }
 
@@ -69,6 +72,7 @@ impl Plugin for PanelPlugin {
             (
                 main_window,
                 images::images_window.run_if(in_state(AppMode::Live)),
+                wand::wand_window.run_if(in_state(AppMode::Live)),
                 shutdown::shutdown_window,
                 labels::camera_labels,
             )

@@ -178,3 +178,108 @@ fn the_previews_start_from_the_configured_settings() {
     assert_eq!(state.target, 0, "commands go to every spotter at first");
     assert_eq!(state.threshold, 160);
 }
+
+fn wand_camera(id: u16, coverage: Vec<u32>) -> mimikry_protocol::WandCamera {
+    mimikry_protocol::WandCamera {
+        spotter_id: id,
+        name: format!("cam{id}"),
+        views: 812,
+        coverage_cols: 4,
+        coverage_rows: 3,
+        coverage,
+        width_px: 640,
+        height_px: 480,
+        samples_used: None,
+        reprojection_rms_px: None,
+        moved_mm: None,
+    }
+}
+
+#[test]
+fn the_wand_window_offers_the_steps_that_make_sense_and_says_the_result() {
+    use super::wand::{camera_line, grades_text, heat_colour, result_line, steps_enabled};
+    use mimikry_protocol::{Envelope, Message, WandPhase, WandProgress};
+
+    // Start, Stop and solve, Accept, Discard.
+    assert_eq!(steps_enabled(None), [true, false, false, false]);
+    assert_eq!(
+        steps_enabled(Some(WandPhase::Collecting)),
+        [false, true, false, true]
+    );
+    assert_eq!(
+        steps_enabled(Some(WandPhase::Solved)),
+        [true, false, true, true]
+    );
+    assert_eq!(
+        steps_enabled(Some(WandPhase::Failed)),
+        [true, false, false, true]
+    );
+    assert_eq!(
+        steps_enabled(Some(WandPhase::Accepted)),
+        [true, false, false, false]
+    );
+    // Empty cells are grey; fuller cells are brighter, the fullest pale yellow.
+    let empty = heat_colour(0, 10);
+    assert_eq!(empty, heat_colour(0, 0));
+    let brightness =
+        |c: bevy_egui::egui::Color32| u32::from(c.r()) + u32::from(c.g()) + u32::from(c.b());
+    let ramp: Vec<u32> = (1..=10).map(|n| brightness(heat_colour(n, 10))).collect();
+    assert!(ramp.windows(2).all(|w| w[0] < w[1]), "{ramp:?}");
+    assert_eq!(
+        heat_colour(10, 10),
+        bevy_egui::egui::Color32::from_rgb(255, 240, 120)
+    );
+    assert_ne!(heat_colour(1, 10), empty);
+
+    let mut progress = WandProgress {
+        phase: WandPhase::Collecting,
+        collected_s: 12.5,
+        cameras: vec![wand_camera(1, vec![0, 1, 2, 3, 0, 0, 0, 0, 9, 9, 9, 9])],
+        grade: None,
+        mean_ray_error_mm: None,
+        wand_length_rms_mm: None,
+        samples_used: None,
+        message: Some("wave the wand".into()),
+    };
+    assert_eq!(camera_line(&progress.cameras[0]), "cam1: 812 views");
+    assert_eq!(result_line(&progress), None);
+    // The view keeps the beholder's last word.
+    let mut view = SystemView::default();
+    view.ingest(
+        crate::view::Inbound::Message {
+            envelope: Box::new(Envelope {
+                spotter_id: 0,
+                frame: 0,
+                sender_epoch: 5,
+                sent_unix_ns: 0,
+                message: Message::WandProgress(progress.clone()),
+            }),
+            received_unix_ns: 0,
+        },
+        1.0,
+    );
+    assert_eq!(view.wand.as_ref(), Some(&progress));
+
+    progress.phase = WandPhase::Solved;
+    progress.grade = Some("Excellent".into());
+    progress.mean_ray_error_mm = Some(0.512);
+    progress.wand_length_rms_mm = Some(0.468);
+    progress.samples_used = Some(3400);
+    let c = &mut progress.cameras[0];
+    c.samples_used = Some(3012);
+    c.reprojection_rms_px = Some(0.207);
+    c.moved_mm = Some(1.46);
+    assert_eq!(
+        camera_line(&progress.cameras[0]),
+        "cam1: 812 views, 0.21 px, 3012 samples, moved 1.5 mm"
+    );
+    assert_eq!(
+        result_line(&progress).as_deref(),
+        Some("Excellent: mean ray error 0.51 mm, wand length RMS 0.47 mm, 3400 samples")
+    );
+    let grades = grades_text();
+    assert!(
+        grades.contains("Exceptional <= 0.5 / 0.3") && grades.ends_with("else Poor"),
+        "{grades}"
+    );
+}

@@ -14,6 +14,7 @@ use crate::config::BeholderConfig;
 mod alignment;
 mod deadline;
 mod skeleton;
+mod wand;
 
 pub(super) const MS: Duration = Duration::from_millis(1);
 pub(super) const EPOCH: u64 = 99;
@@ -124,6 +125,7 @@ pub(super) fn command(
             action,
         },
         at,
+        3,
         &mut out,
     );
     out
