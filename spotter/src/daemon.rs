@@ -817,18 +817,15 @@ impl Daemon {
                         self.machine.set_message(format!("finished {summary}"));
                     }
                 }
-                Effect::AdoptPose(pose) => match crate::rays::world_from_camera(&pose) {
-                    Ok(world_from_camera) => {
-                        let rms_px = f64::from(pose.reprojection_rms_px);
-                        self.adopt_pose(&world_from_camera, rms_px, &pose.source, 0.0);
-                        // The beholder learns the new calibration before the Status.
-                        self.send_hello();
-                    }
-                    Err(reason) => {
-                        tracing::error!(%reason, "pose refused");
-                        self.machine.set_message(format!("pose refused: {reason}"));
-                    }
-                },
+                Effect::AdoptPose {
+                    world_from_camera,
+                    rms_px,
+                    source,
+                } => {
+                    self.adopt_pose(&world_from_camera, rms_px, &source, 0.0);
+                    // The beholder learns the new calibration before the Status.
+                    self.send_hello();
+                }
             }
         }
     }

@@ -94,7 +94,14 @@ pub enum Effect {
     /// Stop recording raw frames.
     StopFrameRecording,
     /// Take this pose (from an accepted wand calibration) and save it.
-    AdoptPose(mimikry_protocol::SpotterPose),
+    AdoptPose {
+        /// The pose, checked.
+        world_from_camera: nalgebra::Isometry3<f64>,
+        /// Its reprojection RMS, pixels.
+        rms_px: f64,
+        /// What it came from (the pose file's `board`).
+        source: String,
+    },
 }
 
 /// The state machine with the run-time settings commands change.
@@ -228,12 +235,22 @@ impl Machine {
                 self.go(State::Idle, &mut effects);
             }
             CommandAction::Wand { .. } => {}
-            CommandAction::SetPose { pose } => {
-                self.calibrated = true;
-                self.message = Some(format!("pose set ({})", pose.source));
-                effects.push(Effect::AdoptPose(pose.clone()));
-                self.go(State::Detecting, &mut effects);
-            }
+            CommandAction::SetPose { pose } => match crate::rays::world_from_camera(pose) {
+                Ok(world_from_camera) => {
+                    self.calibrated = true;
+                    self.message = Some(format!("pose set ({})", pose.source));
+                    effects.push(Effect::AdoptPose {
+                        world_from_camera,
+                        rms_px: f64::from(pose.reprojection_rms_px),
+                        source: pose.source.clone(),
+                    });
+                    self.go(State::Detecting, &mut effects);
+                }
+                Err(reason) => {
+                    tracing::error!(%reason, "pose refused");
+                    self.message = Some(format!("pose refused: {reason}"));
+                }
+            },
             // Meant for the beholder.
             CommandAction::MatchModel
             | CommandAction::DebugData { .. }
@@ -378,21 +395,31 @@ mod tests {
             source: "wand 0,150,500".into(),
         };
         let set = CommandAction::SetPose { pose: pose.clone() };
+        let adopt = Effect::AdoptPose {
+            world_from_camera: nalgebra::Isometry3::translation(1.0, 2.0, 3.0),
+            rms_px: f64::from(0.12f32),
+            source: "wand 0,150,500".into(),
+        };
         let mut wanding = Machine::new(false, 160);
         wanding.on_command(1, &CommandAction::Wand { on: true });
         let fx = wanding.on_command(2, &set);
-        assert_eq!(
-            fx,
-            vec![
-                Effect::AdoptPose(pose.clone()),
-                Effect::Lights(Lighting::Ir)
-            ]
-        );
+        assert_eq!(fx, vec![adopt.clone(), Effect::Lights(Lighting::Ir)]);
         assert_eq!(wanding.state(), State::Detecting);
         assert!(wanding.calibrated());
         // Already detecting: the pose is taken, the lights stay.
         let mut posed = Machine::new(true, 160);
-        assert_eq!(posed.on_command(3, &set), vec![Effect::AdoptPose(pose)]);
+        assert_eq!(posed.on_command(3, &set), vec![adopt]);
+        // A pose that is no rotation is refused: nothing changes.
+        let mut bad = pose.clone();
+        bad.world_from_camera_rotation_xyzw = [0.0, 0.0, 0.0, 2.0];
+        let mut idle = Machine::new(false, 160);
+        assert!(
+            idle.on_command(8, &CommandAction::SetPose { pose: bad })
+                .is_empty()
+        );
+        assert_eq!(idle.state(), State::Idle);
+        assert!(!idle.calibrated());
+        assert!(idle.message().unwrap().contains("refused"));
         // An estimate in flight when the pose came is ignored when it ends.
         let mut estimating = Machine::new(false, 160);
         estimating.on_command(4, &CommandAction::EstimatePose);

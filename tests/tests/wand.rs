@@ -480,3 +480,82 @@ fn push_spotters(endpoint: &str, recording: &Path, stop: &std::sync::atomic::Ato
         stop,
     )
 }
+
+/// A real spotter given its pose by SetPose (what an accepted live wand
+/// calibration sends): it saves it as its pose file, says so and is
+/// calibrated at once; a pose that is no rotation is refused and said.
+#[test]
+fn a_spotter_sent_its_pose_saves_it_and_uses_it_at_once_and_refuses_a_bad_one() {
+    use mimikry_protocol::{CommandAction, DaemonKind, Message, SpotterPose};
+    use mimikry_system_tests::Studio;
+    use std::time::{Duration, Instant};
+
+    let studio = Studio::start(17365, 4, 30.0, "");
+    // Every spotter has registered once it acknowledges a command.
+    let start = Instant::now();
+    while studio
+        .send(CommandAction::Wand { on: false })
+        .iter()
+        .filter(|a| a.spotter_id != 0)
+        .count()
+        < 4
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "spotters register"
+        );
+    }
+    let rig = Rig::load("builtin:ring4").expect("ring4");
+    let truth = rig.cameras()[0].world_from_camera();
+    let q = truth.rotation.coords;
+    let pose = SpotterPose {
+        world_from_camera_rotation_xyzw: [q.x, q.y, q.z, q.w],
+        centre_m: truth.translation.vector.into(),
+        reprojection_rms_px: 0.12,
+        source: "wand 0,150,500".into(),
+    };
+    let send_to = |id: u16, pose: SpotterPose| {
+        mimikry_daemon::send::send_command(
+            &studio.port(2),
+            &studio.port(3),
+            id,
+            CommandAction::SetPose { pose },
+            Duration::from_secs(3),
+        )
+        .expect("sent")
+    };
+    let acks = send_to(1, pose.clone());
+    assert!(acks.iter().any(|a| a.spotter_id == 1), "{acks:?}");
+    let mut bad = pose.clone();
+    bad.world_from_camera_rotation_xyzw = [0.0, 0.0, 0.0, 2.0];
+    send_to(2, bad);
+    let (mut good_said, mut bad_said) = (None, None);
+    studio.wait_for("both spotters say", Duration::from_secs(10), |r| {
+        if let Message::Status(st) = &r.envelope.message
+            && st.daemon == DaemonKind::Spotter
+        {
+            let text = st.message.clone().unwrap_or_default();
+            match r.envelope.spotter_id {
+                1 if st.calibrated => good_said = Some(text),
+                2 if text.contains("refused") => bad_said = Some((text, st.calibrated)),
+                _ => {}
+            }
+        }
+        good_said.is_some() && bad_said.is_some()
+    });
+    let good = good_said.expect("spotter 1's status");
+    println!("spotter 1: {good}");
+    assert!(
+        good.contains("wand 0,150,500") && good.contains("saved"),
+        "{good}"
+    );
+    let (bad, calibrated) = bad_said.expect("spotter 2's status");
+    println!("spotter 2: {bad}");
+    assert!(bad.contains("unit quaternion") && !calibrated, "{bad}");
+    let saved = PoseFile::read(&studio.dir.path().join("cam1.pose.toml")).expect("saved");
+    let found = saved.world_from_camera().expect("a pose");
+    assert!((found.translation.vector - truth.translation.vector).norm() < 1e-9);
+    assert!(found.rotation.angle_to(&truth.rotation) < 1e-9);
+    assert_eq!(saved.board, "wand 0,150,500");
+    assert!(!studio.dir.path().join("cam2.pose.toml").exists());
+}
