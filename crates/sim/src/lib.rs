@@ -14,6 +14,7 @@ pub mod body;
 pub mod bump;
 pub mod bvh;
 pub mod joints_csv;
+pub mod lenses;
 pub mod motion;
 pub mod occlusion;
 pub mod rays;

@@ -43,6 +43,33 @@ enum Command {
     /// (markers 0, 150 and 500 mm along it) waved through the volume; with
     /// --intrinsics, each camera's camera_info YAML beside it.
     Wand(WandArgs),
+    /// Write a rig file in which every camera has its own lens, spread
+    /// about the rig's as units of one camera model spread (focal length,
+    /// principal point, distortion; poses unchanged).
+    Lenses(LensesArgs),
+}
+
+#[derive(Debug, Args)]
+struct LensesArgs {
+    /// Rig: builtin:ring6 or another built-in, or a rig TOML file.
+    #[arg(long)]
+    rig: String,
+    /// The spread: pi-noir-v2 (focal 1 %, principal point 10 px, k1 0.02,
+    /// k2 0.05, tangential 0.0005; one standard deviation) or none.
+    #[arg(long, default_value = "pi-noir-v2")]
+    spread: String,
+    /// Focal length's spread instead of the preset's, percent.
+    #[arg(long)]
+    focal_pct: Option<f64>,
+    /// Principal point's spread instead of the preset's, pixels.
+    #[arg(long)]
+    principal_px: Option<f64>,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The rig TOML file to write.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -207,6 +234,42 @@ struct BoardArgs {
     out: PathBuf,
 }
 
+fn lenses(a: LensesArgs) -> Result<()> {
+    let rig = Rig::load(&a.rig)?;
+    let mut spread = mimikry_sim::lenses::LensSpread::preset(&a.spread)?;
+    for (v, given, what) in [
+        (
+            &mut spread.focal,
+            a.focal_pct.map(|p| p / 100.0),
+            "--focal-pct",
+        ),
+        (&mut spread.principal_px, a.principal_px, "--principal-px"),
+    ] {
+        if let Some(g) = given {
+            if !(g.is_finite() && g >= 0.0) {
+                bail!("{what}: must be zero or positive, got {g}");
+            }
+            *v = g;
+        }
+    }
+    let spread_rig = mimikry_sim::lenses::spread_lenses(&rig, &spread, a.seed)?;
+    std::fs::write(&a.out, spread_rig.to_toml())
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    for (truth, c) in rig.cameras().iter().zip(spread_rig.cameras()) {
+        let (k, t) = (c.intrinsics, truth.intrinsics);
+        println!(
+            "{}: fx {:+.2} %, principal point {:+.1} / {:+.1} px, k1 {:+.3}, k2 {:+.3}",
+            c.name,
+            100.0 * (k.fx / t.fx - 1.0),
+            k.cx - t.cx,
+            k.cy - t.cy,
+            k.distortion[0] - t.distortion[0],
+            k.distortion[1] - t.distortion[1]
+        );
+    }
+    Ok(())
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -214,6 +277,7 @@ fn main() {
         Command::Frames(a) => frames(a),
         Command::Board(a) => board(a),
         Command::Wand(a) => wand(a),
+        Command::Lenses(a) => lenses(a),
     };
     if let Err(e) = result {
         eprintln!("mimikry-sim: {e:#}");

@@ -279,7 +279,39 @@ pub fn write_ray_recording(
     out: &Path,
     truth: &Path,
 ) -> Result<RaysSummary, SimError> {
-    write_recording(rig, motion, frames, options, None, out, truth)
+    write_recording(rig, motion, frames, options, None, None, out, truth)
+}
+
+/// As [`write_ray_recording`], but each spotter forms its rays with the
+/// camera it believes it has (`believed`, one per rig camera, in order:
+/// the intrinsics it estimated and the pose it was calibrated with),
+/// while the markers are seen through the rig's true cameras: the rays
+/// carry the calibration's errors as a real spotter's do.
+pub fn write_believed_ray_recording(
+    rig: &Rig,
+    believed: &[Camera],
+    motion: &Motion,
+    frames: Option<u64>,
+    options: &RayOptions,
+    out: &Path,
+    truth: &Path,
+) -> Result<RaysSummary, SimError> {
+    if believed.len() != rig.cameras().len() {
+        return Err(SimError::Input {
+            what: "believed cameras".into(),
+            reason: format!("{} for {} cameras", believed.len(), rig.cameras().len()),
+        });
+    }
+    write_recording(
+        rig,
+        motion,
+        frames,
+        options,
+        None,
+        Some(believed),
+        out,
+        truth,
+    )
 }
 
 /// How long after its last row a free-running simulated spotter has its
@@ -308,15 +340,29 @@ pub fn write_timed_ray_recording(
             reason: format!("{} for {} cameras", timings.len(), rig.cameras().len()),
         });
     }
-    write_recording(rig, motion, frames, options, Some(timings), out, truth)
+    write_recording(
+        rig,
+        motion,
+        frames,
+        options,
+        Some(timings),
+        None,
+        out,
+        truth,
+    )
 }
 
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the three public writers' one body; each passes what it varies"
+)]
 fn write_recording(
     rig: &Rig,
     motion: &Motion,
     frames: Option<u64>,
     options: &RayOptions,
     timings: Option<&[CameraTiming]>,
+    believed: Option<&[Camera]>,
     out: &Path,
     truth: &Path,
 ) -> Result<RaysSummary, SimError> {
@@ -409,7 +455,12 @@ fn write_recording(
         for (i, cam) in rig.cameras().iter().enumerate() {
             let id = (i + 1) as u16;
             let mut rng = rng_for(options.seed, frame, i);
-            let detections = detect(cam, &markers, &body, options, &mut rng)?;
+            let mut detections = detect(cam, &markers, &body, options, &mut rng)?;
+            if let Some(believed) = believed {
+                for d in &mut detections {
+                    d.ray = believed[i].ray_in_world(d.distorted_px)?;
+                }
+            }
             ray_count += detections.len() as u64;
             let env = Envelope {
                 spotter_id: id,
