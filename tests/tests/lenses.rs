@@ -188,15 +188,8 @@ fn with_lenses_as_they_come_both_calibrations_track_within_0_6_mm_and_no_worse_h
     for c in rig.cameras() {
         let (_, k) = read_camera_info(&dir.join("estimated").join(format!("{}.yaml", c.name)))
             .expect("estimated");
-        let t = c.intrinsics;
-        println!(
-            "{} lens: fx {:+.3} % off the truth, principal point {:+.2} / {:+.2} px, k1 {:+.4}",
-            c.name,
-            100.0 * (k.fx / t.fx - 1.0),
-            k.cx - t.cx,
-            k.cy - t.cy,
-            k.distortion[0] - t.distortion[0]
-        );
+        let diff = mimikry_sim::lenses::lens_difference(&c.intrinsics, &k);
+        println!("{} lens estimated: {diff} off the truth", c.name);
     }
     floor_target_poses(dir, &rig_toml, &rig);
     let wave = dir.join("wand.mrec");

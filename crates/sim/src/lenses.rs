@@ -9,7 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use mimikry_geometry::Rig;
+use mimikry_geometry::{Intrinsics, Rig};
 
 use crate::SimError;
 
@@ -92,6 +92,19 @@ pub fn spread_lenses(rig: &Rig, spread: &LensSpread, seed: u64) -> Result<Rig, S
         &format!("{} (lenses spread)", rig.source_name),
         specs,
     )?)
+}
+
+/// How lens `other` differs from `reference`: focal length (percent),
+/// principal point (pixels), k1 and k2.
+pub fn lens_difference(reference: &Intrinsics, other: &Intrinsics) -> String {
+    format!(
+        "fx {:+.3} %, principal point {:+.2} / {:+.2} px, k1 {:+.4}, k2 {:+.4}",
+        100.0 * (other.fx / reference.fx - 1.0),
+        other.cx - reference.cx,
+        other.cy - reference.cy,
+        other.distortion[0] - reference.distortion[0],
+        other.distortion[1] - reference.distortion[1]
+    )
 }
 
 #[cfg(test)]

@@ -256,16 +256,8 @@ fn lenses(a: LensesArgs) -> Result<()> {
     std::fs::write(&a.out, spread_rig.to_toml())
         .with_context(|| format!("writing {}", a.out.display()))?;
     for (truth, c) in rig.cameras().iter().zip(spread_rig.cameras()) {
-        let (k, t) = (c.intrinsics, truth.intrinsics);
-        println!(
-            "{}: fx {:+.2} %, principal point {:+.1} / {:+.1} px, k1 {:+.3}, k2 {:+.3}",
-            c.name,
-            100.0 * (k.fx / t.fx - 1.0),
-            k.cx - t.cx,
-            k.cy - t.cy,
-            k.distortion[0] - t.distortion[0],
-            k.distortion[1] - t.distortion[1]
-        );
+        let diff = mimikry_sim::lenses::lens_difference(&truth.intrinsics, &c.intrinsics);
+        println!("{}: {diff}", c.name);
     }
     Ok(())
 }

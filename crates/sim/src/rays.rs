@@ -296,12 +296,7 @@ pub fn write_believed_ray_recording(
     out: &Path,
     truth: &Path,
 ) -> Result<RaysSummary, SimError> {
-    if believed.len() != rig.cameras().len() {
-        return Err(SimError::Input {
-            what: "believed cameras".into(),
-            reason: format!("{} for {} cameras", believed.len(), rig.cameras().len()),
-        });
-    }
+    one_per_camera("believed cameras", believed.len(), rig)?;
     write_recording(
         rig,
         motion,
@@ -312,6 +307,17 @@ pub fn write_believed_ray_recording(
         out,
         truth,
     )
+}
+
+/// Whether `given` of `what` are one per camera of `rig`.
+fn one_per_camera(what: &str, given: usize, rig: &Rig) -> Result<(), SimError> {
+    if given == rig.cameras().len() {
+        return Ok(());
+    }
+    Err(SimError::Input {
+        what: what.into(),
+        reason: format!("{given} for {} cameras", rig.cameras().len()),
+    })
 }
 
 /// How long after its last row a free-running simulated spotter has its
@@ -334,12 +340,7 @@ pub fn write_timed_ray_recording(
     out: &Path,
     truth: &Path,
 ) -> Result<RaysSummary, SimError> {
-    if timings.len() != rig.cameras().len() {
-        return Err(SimError::Input {
-            what: "camera timings".into(),
-            reason: format!("{} for {} cameras", timings.len(), rig.cameras().len()),
-        });
-    }
+    one_per_camera("camera timings", timings.len(), rig)?;
     write_recording(
         rig,
         motion,
