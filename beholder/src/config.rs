@@ -222,7 +222,11 @@ impl BeholderConfig {
              # [continuous]: while tracking, a camera whose rays pass the tracked markers by more than\n\
              # refine_residual_mm (median over window_s seconds) is refined: its correction solved from\n\
              # resolve_rays rays matched to the markers (within match_gate_mm); past moved_residual_mm\n\
-             # it is reported moved and its rays are left out until then.\n             # [wand]: the live wand calibration (mimic's window, `beholder send wand-calibration`):\n             # the wand's markers_mm, the spotters' <name>.yaml in intrinsics_dir, the accepted\n             # calibration's pose files and report.toml into out_dir.\n\n{body}"
+             # it is reported moved and its rays are left out until then; one whose rays meet no tracked\n\
+             # marker over lost_window_s is reported lost (its pose must be estimated again).\n\
+             # [wand]: the live wand calibration (mimic's window, `beholder send wand-calibration`):\n\
+             # the wand's markers_mm, the spotters' <name>.yaml in intrinsics_dir, the accepted\n\
+             # calibration's pose files and report.toml into out_dir.\n\n{body}"
         )
     }
 
@@ -297,6 +301,7 @@ impl BeholderConfig {
             ("continuous.refine_residual_mm", c.refine_residual_mm),
             ("continuous.moved_residual_mm", c.moved_residual_mm),
             ("continuous.match_gate_mm", c.match_gate_mm),
+            ("continuous.lost_window_s", c.lost_window_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(key, format!("must be positive, got {v}"));

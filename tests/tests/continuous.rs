@@ -34,15 +34,17 @@ struct Seen {
     false_alarms: Vec<u16>,
     /// Camera 3's residual in the last Status, millimetres.
     residual_mm: Option<f64>,
+    /// The first Status message that said a camera was lost.
+    lost: Option<String>,
 }
 
-/// A tracking studio whose camera 3 tilts by 0.5 deg and shifts by 10 mm
-/// sideways from take second `at_s` over `over_s` (0: at once); the
+/// A tracking studio whose camera 3 tilts by `tilt_deg` and shifts by
+/// 10 mm sideways from take second `at_s` over `over_s` (0: at once); the
 /// tracking must begin well before.
-fn studio(base: u16, (at_s, over_s): (f64, f64)) -> Studio {
+fn studio(base: u16, (at_s, over_s): (f64, f64), tilt_deg: f64) -> Studio {
     let mut studio = Studio::start_beholder_only(base, 6, RATE_HZ, "");
     studio.add_to_spotters_sim(&format!(
-        "[sim.bump]\ncamera = \"cam3\"\nat_s = {at_s}\nover_s = {over_s}\ntilt_deg = 0.5\nshift_mm = 10.0\n"
+        "[sim.bump]\ncamera = \"cam3\"\nat_s = {at_s}\nover_s = {over_s}\ntilt_deg = {tilt_deg}\nshift_mm = 10.0\n"
     ));
     for i in 1..=6 {
         studio.start_spotter(i, false);
@@ -120,6 +122,12 @@ fn watch(
                     seen.last_correction = Some(c);
                     seen.corrections += 1;
                 }
+                if seen.lost.is_none()
+                    && let Some(m) = s.message.as_ref().filter(|m| m.contains(" lost"))
+                {
+                    println!("after {:.2} s: {m}", after(take_s));
+                    seen.lost = Some(m.clone());
+                }
                 seen.residual_mm = counter(s, CounterName::SpotterResidualUm(3))
                     .map(|um| um as f64 * 1e-3)
                     .or(seen.residual_mm);
@@ -153,7 +161,7 @@ fn a_knocked_camera_is_reported_within_2_s_and_re_solved_within_10_s() {
     let _one = SERIAL.lock();
     // Knocked at take second 25 (tracking begins near 14).
     let at_s = 25.0;
-    let studio = studio(17420, (at_s, 0.0));
+    let studio = studio(17420, (at_s, 0.0), 0.5);
     let mut scores = [(); 3].map(|_| mimikry_demo::Score::new(common::walk(RATE_HZ), 30));
     let seen = watch(&studio, (at_s, 0.0), at_s + 15.0, &mut scores);
     println!("knocked camera 3: {seen:?}");
@@ -216,7 +224,7 @@ fn a_slowly_drifting_camera_is_refined_as_it_goes() {
     let _one = SERIAL.lock();
     // From take second 25 over 20 s (a loose mount sagging).
     let (at_s, over_s) = (25.0, 20.0);
-    let studio = studio(17430, (at_s, over_s));
+    let studio = studio(17430, (at_s, over_s), 0.5);
     let mut scores = [(); 3].map(|_| mimikry_demo::Score::new(common::walk(RATE_HZ), 30));
     let seen = watch(&studio, (at_s, over_s), at_s + over_s + 10.0, &mut scores);
     println!("drifting camera 3: {seen:?}");
@@ -238,4 +246,46 @@ fn a_slowly_drifting_camera_is_refined_as_it_goes() {
         "camera 3's residual at the end: {residual:.2} mm"
     );
     assert_tracked_and_right(&scores);
+}
+
+#[test]
+fn a_camera_knocked_by_degrees_is_reported_lost_within_2_s_and_left_out() {
+    let _one = SERIAL.lock();
+    // Knocked by 20 degrees at take second 25: its rays pass every marker
+    // by a metre, none can re-solve it.
+    let at_s = 25.0;
+    let studio = studio(17440, (at_s, 0.0), 20.0);
+    let mut scores = [(); 3].map(|_| mimikry_demo::Score::new(common::walk(RATE_HZ), 30));
+    let seen = watch(&studio, (at_s, 0.0), at_s + 8.0, &mut scores);
+    println!("camera 3 knocked by 20 degrees: {seen:?}");
+    assert!(seen.false_alarms.is_empty(), "{:?}", seen.false_alarms);
+    let moved = seen.moved_after_s.expect("camera 3 held for moved");
+    assert!(moved <= 2.0, "held {moved:.2} s after the knock");
+    let lost = seen.lost.expect("said lost");
+    assert!(
+        lost.contains("cam3") && lost.contains("estimate its pose again"),
+        "{lost}"
+    );
+    assert!(seen.correction.is_none(), "no correction from no markers");
+    // Five cameras track on: every frame, the labels right.
+    for (phase, score) in ["before", "after"].iter().zip([&scores[0], &scores[1]]) {
+        let s = score.summary();
+        println!(
+            "{phase}: {} frames tracked, {} not, labels right {:.2} %, RMS {:.2} mm, max {:.1} mm",
+            s.tracked_frames,
+            s.untracked_frames,
+            s.labels_right * 100.0,
+            s.rms_mm,
+            s.max_mm
+        );
+        assert!(
+            s.tracked_frames > 0 && s.untracked_frames == 0,
+            "{phase}: {s:?}"
+        );
+        assert!(
+            s.labels_right >= 0.999,
+            "{phase}: labels right {:.2} %",
+            s.labels_right * 100.0
+        );
+    }
 }

@@ -53,10 +53,13 @@ impl Core {
             match event {
                 WatchEvent::ResolveFailed { .. }
                 | WatchEvent::PoseChanged { .. }
-                | WatchEvent::Drifting { .. } => {
+                | WatchEvent::Drifting { .. }
+                | WatchEvent::Found { .. } => {
                     tracing::info!("{text}");
                 }
-                WatchEvent::Moved { .. } | WatchEvent::Resolved { .. } => {
+                WatchEvent::Moved { .. }
+                | WatchEvent::Resolved { .. }
+                | WatchEvent::Lost { .. } => {
                     tracing::warn!("{text}");
                 }
             }
@@ -113,6 +116,20 @@ impl Core {
             ),
             WatchEvent::PoseChanged { spotter_id } => format!(
                 "camera {} has a new pose: its correction is dropped",
+                self.spotter_name(*spotter_id)
+            ),
+            WatchEvent::Lost {
+                spotter_id,
+                matched_share,
+            } => format!(
+                "camera {} lost: its rays meet the tracked markers in {:.0} % of its frames \
+                 (knocked by degrees?); its rays are left out: estimate its pose again or run \
+                 a wand calibration",
+                self.spotter_name(*spotter_id),
+                100.0 * matched_share
+            ),
+            WatchEvent::Found { spotter_id } => format!(
+                "camera {}: its rays meet the tracked markers again and are used again",
                 self.spotter_name(*spotter_id)
             ),
         }

@@ -7,7 +7,15 @@
 //! back ([`resolve`]), which the caller then applies to every ray that
 //! camera sends, without the capture stopping; past
 //! [`WatchOptions::moved_residual_mm`] the camera counts as moved (a
-//! knock) and the caller leaves its rays out until it is re-solved.
+//! knock) and the caller leaves its rays out until it is re-solved. A
+//! camera knocked by degrees sends rays that pass every marker by more
+//! than a knock's reach: over [`WatchOptions::lost_window_s`], if in
+//! under a tenth of its frames with rays two of them met a marker within
+//! three times the moved residual while the other cameras' do in most,
+//! and the markers cannot re-solve it (too few of its rays within the
+//! gate, or a re-solve failed), it is lost (a [`WatchEvent::Lost`], held
+//! for moved): its pose must be estimated again; it is found when its
+//! rays meet the markers again.
 //!
 //! Pure: the time and the frame's rays and markers are arguments; events
 //! come back.
@@ -43,6 +51,9 @@ pub struct WatchOptions {
     pub resolve_rays: usize,
     /// Fewest matched rays in the window for a verdict.
     pub min_rays: usize,
+    /// The window over which a camera whose rays meet no tracked marker
+    /// counts as lost, seconds.
+    pub lost_window_s: f64,
 }
 
 impl Default for WatchOptions {
@@ -59,6 +70,7 @@ impl Default for WatchOptions {
             match_gate_mm: 100.0,
             resolve_rays: 600,
             min_rays: 30,
+            lost_window_s: 1.0,
         }
     }
 }
@@ -113,6 +125,20 @@ pub enum WatchEvent {
         /// Why.
         reason: String,
     },
+    /// A camera's rays meet none of the tracked markers (knocked by
+    /// degrees, beyond the matching gate): held for moved until its pose is
+    /// estimated again or its rays meet the markers again.
+    Lost {
+        /// The spotter.
+        spotter_id: u16,
+        /// Of its frames with rays in the window, the share in which one met a marker.
+        matched_share: f64,
+    },
+    /// A lost camera's rays meet the tracked markers again.
+    Found {
+        /// The spotter.
+        spotter_id: u16,
+    },
     /// The spotter sends from another pose (estimated again): its
     /// correction is dropped and it is watched afresh.
     PoseChanged {
@@ -150,6 +176,13 @@ struct Camera {
     moved: bool,
     collected: Vec<View>,
     resolved: u32,
+    /// (time, whether a ray met a marker) of its frames with rays, over
+    /// the lost window.
+    frames: VecDeque<(f64, bool)>,
+    /// Its rays meet no marker.
+    lost: bool,
+    /// Re-solves that failed since it moved.
+    failed: u32,
 }
 
 impl Camera {
@@ -162,7 +195,18 @@ impl Camera {
             moved: false,
             collected: Vec::new(),
             resolved: 0,
+            frames: VecDeque::new(),
+            lost: false,
+            failed: 0,
         }
+    }
+
+    /// Frames with rays in the lost window, and the share of them in
+    /// which a ray met a marker.
+    fn met_share(&self) -> (usize, f64) {
+        let n = self.frames.len();
+        let met = self.frames.iter().filter(|(_, m)| *m).count();
+        (n, met as f64 / n.max(1) as f64)
     }
 
     fn median_m(&self, min_rays: usize) -> Option<f64> {
@@ -285,6 +329,10 @@ impl Watch {
             return events;
         }
         let gate_m = self.options.match_gate_mm * 1e-3;
+        // Per camera this frame: its rays that met a marker within noise
+        // and a knock's reach (three times the moved residual).
+        let mut this_frame: BTreeMap<u16, u32> = BTreeMap::new();
+        let close_m = 3.0 * self.options.moved_residual_mm * 1e-3;
         for ray in rays {
             let camera = self
                 .cameras
@@ -296,9 +344,11 @@ impl Watch {
                     spotter_id: ray.spotter_id,
                 });
             }
+            let met = this_frame.entry(ray.spotter_id).or_insert(0);
             let Some((i, e)) = nearest_marker(&camera.correction, ray, markers, gate_m) else {
                 continue;
             };
+            *met += u32::from(e <= close_m);
             camera.window.push_back((at_s, e));
             if camera.collecting {
                 camera.collected.push(View {
@@ -309,7 +359,64 @@ impl Watch {
             }
         }
         let options = self.options;
+        // Too few markers tracked to tell a lost camera from an actor
+        // half out of its view.
+        let judge_lost = markers.len() >= 6;
         for (&spotter_id, camera) in &mut self.cameras {
+            // A frame meets the markers when two of its rays do.
+            if let Some(met) = this_frame.get(&spotter_id) {
+                camera.frames.push_back((at_s, *met >= 2));
+            }
+            while camera
+                .frames
+                .front()
+                .is_some_and(|(t, _)| *t < at_s - options.lost_window_s)
+            {
+                camera.frames.pop_front();
+            }
+        }
+        // The others must meet their markers: else the tracking, not the
+        // camera, is off.
+        let shares: Vec<(u16, usize, f64)> = self
+            .cameras
+            .iter()
+            .map(|(&id, c)| {
+                let (n, share) = c.met_share();
+                (id, n, share)
+            })
+            .collect();
+        let enough = |n: usize| n as f64 >= options.lost_window_s * 20.0;
+        for (&spotter_id, camera) in &mut self.cameras {
+            let (n, share) = camera.met_share();
+            let others_fine = shares
+                .iter()
+                .filter(|(id, n, _)| *id != spotter_id && enough(*n))
+                .all(|(_, _, s)| *s >= 0.8)
+                && shares
+                    .iter()
+                    .any(|(id, n, _)| *id != spotter_id && enough(*n));
+            // Lost only where the markers cannot re-solve it: too few of its
+            // rays within the gate, or a re-solve from them failed.
+            let unsolvable = camera.window.len() < options.min_rays || camera.failed > 0;
+            if judge_lost && !camera.lost && enough(n) && share < 0.1 && others_fine && unsolvable {
+                camera.lost = true;
+                camera.moved = true;
+                camera.collecting = false;
+                camera.collected.clear();
+                events.push(WatchEvent::Lost {
+                    spotter_id,
+                    matched_share: share,
+                });
+            } else if camera.lost && enough(n) && share >= 0.5 {
+                camera.lost = false;
+                camera.moved = false;
+                camera.failed = 0;
+                camera.window.clear();
+                events.push(WatchEvent::Found { spotter_id });
+            }
+            if camera.lost {
+                continue;
+            }
             while camera
                 .window
                 .front()
@@ -361,6 +468,7 @@ fn resolve_camera(spotter_id: u16, camera: &mut Camera, options: &WatchOptions) 
     let (solved, kept) = match solved {
         Ok(s) => s,
         Err(e) => {
+            camera.failed += 1;
             return WatchEvent::ResolveFailed {
                 spotter_id,
                 reason: e.to_string(),
@@ -371,6 +479,7 @@ fn resolve_camera(spotter_id: u16, camera: &mut Camera, options: &WatchOptions) 
         / solved.residuals_m.len().max(1) as f64)
         .sqrt();
     if kept * 2 < views.len() || rms_m > threshold_m / 2.0 {
+        camera.failed += 1;
         return WatchEvent::ResolveFailed {
             spotter_id,
             reason: format!(
@@ -384,6 +493,8 @@ fn resolve_camera(spotter_id: u16, camera: &mut Camera, options: &WatchOptions) 
     camera.collecting = false;
     camera.moved = false;
     camera.window.clear();
+    camera.frames.clear();
+    camera.failed = 0;
     camera.resolved += 1;
     let summary = camera.summary(options.min_rays);
     WatchEvent::Resolved {

@@ -127,3 +127,104 @@ fn nothing_is_watched_when_disabled() {
     );
     assert_eq!(watch.cameras().count(), 0);
 }
+
+#[test]
+fn a_camera_knocked_by_degrees_is_lost_and_found_again_when_its_pose_is_set() {
+    let mut watch = Watch::new(WatchOptions::default());
+    let still = Isometry3::identity();
+    // 20 degrees at 3 m: every ray passes its marker by about a metre.
+    // (Knocked by 5 degrees, 260 mm, enough rays still fall near some
+    // marker here for the camera to be re-solved: 5.000 degrees.)
+    let knock = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 0.0),
+        UnitQuaternion::new(Vector3::x() * 20f64.to_radians()),
+    );
+    let (a, b, c) = (
+        Point3::new(3.0, 0.0, 2.5),
+        Point3::new(-3.0, 0.5, 2.5),
+        Point3::new(0.0, 3.0, 2.5),
+    );
+    let (mut lost_at, mut others_lost, mut moved_events) = (None, 0, 0);
+    for n in 0..600u32 {
+        let t = f64::from(n) / 60.0;
+        let m = markers(n);
+        let pose_b = if t >= 5.0 { knock } else { still };
+        let mut all = rays(1, a, &still, &m);
+        all.extend(rays(2, b, &pose_b, &m));
+        all.extend(rays(3, c, &still, &m));
+        for e in watch.observe(t, &all, &m) {
+            match e {
+                WatchEvent::Lost {
+                    spotter_id: 2,
+                    matched_share,
+                } => {
+                    assert!(matched_share < 0.1, "{matched_share}");
+                    lost_at.get_or_insert(t);
+                }
+                WatchEvent::Lost { .. } => others_lost += 1,
+                WatchEvent::Moved { .. } | WatchEvent::ResolveFailed { .. } => moved_events += 1,
+                _ => {}
+            }
+        }
+    }
+    let lost_at = lost_at.expect("camera 2 lost");
+    assert!(
+        (5.0..=7.0).contains(&lost_at),
+        "lost {:.2} s after the knock",
+        lost_at - 5.0
+    );
+    assert_eq!(others_lost, 0);
+    assert!(watch.moved(2), "held for moved: its rays are left out");
+    assert_eq!(watch.correction(2), None, "no correction from nothing");
+    println!(
+        "lost {:.2} s after the knock; {moved_events} other events",
+        lost_at - 5.0
+    );
+    // Its pose estimated again (sent from the knocked pose): watched afresh.
+    let knocked_origin = knock * b;
+    let mut events = Vec::new();
+    for n in 600..700u32 {
+        let t = f64::from(n) / 60.0;
+        let m = markers(n);
+        let mut all = rays(1, a, &still, &m);
+        all.extend(rays(
+            2,
+            knocked_origin + Vector3::new(0.0, 0.0, 1e-2),
+            &still,
+            &m,
+        ));
+        all.extend(rays(3, c, &still, &m));
+        events.extend(watch.observe(t, &all, &m));
+    }
+    assert!(
+        events.contains(&WatchEvent::PoseChanged { spotter_id: 2 }),
+        "{events:?}"
+    );
+    assert!(!watch.moved(2));
+}
+
+#[test]
+fn a_camera_that_sends_nothing_or_whose_actor_is_barely_tracked_is_not_lost() {
+    let mut watch = Watch::new(WatchOptions::default());
+    let still = Isometry3::identity();
+    let knock = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 0.0),
+        UnitQuaternion::new(Vector3::x() * 5f64.to_radians()),
+    );
+    let (a, b) = (Point3::new(3.0, 0.0, 2.5), Point3::new(-3.0, 0.5, 2.5));
+    for n in 0..300u32 {
+        let t = f64::from(n) / 60.0;
+        // Only four markers tracked: no verdict on camera 2, whose rays
+        // meet none of them.
+        let m: Vec<Point3<f64>> = markers(n).into_iter().take(4).collect();
+        let mut all = rays(1, a, &still, &m);
+        all.extend(rays(2, b, &knock, &m));
+        let events = watch.observe(t, &all, &m);
+        assert!(
+            !events.iter().any(|e| matches!(e, WatchEvent::Lost { .. })),
+            "{events:?}"
+        );
+        // Camera 3 sees nothing at all.
+    }
+    assert!(!watch.moved(3));
+}
