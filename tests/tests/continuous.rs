@@ -191,31 +191,36 @@ fn assert_tracked_and_right(scores: &[mimikry_demo::Score; 3]) {
         .iter()
         .zip(scores)
     {
-        let s = score.summary();
-        println!(
-            "{phase}: {} frames tracked, {} not, labels right {:.2} %, RMS {:.2} mm, max {:.1} mm, mislabelled per joint {:?}",
-            s.tracked_frames,
-            s.untracked_frames,
-            s.labels_right * 100.0,
-            s.rms_mm,
-            s.max_mm,
-            s.mislabelled_joints
-        );
-        assert!(
-            s.tracked_frames > 0 && s.untracked_frames == 0,
-            "{phase}: {s:?}"
-        );
-        assert!(
-            s.labels_right >= 0.999,
-            "{phase}: labels right {:.2} %",
-            s.labels_right * 100.0
-        );
+        assert_phase_tracked_and_right(phase, score);
     }
     let after = scores[2].summary();
     assert!(
         after.rms_mm <= 1.0,
         "RMS after the re-solve {:.2} mm",
         after.rms_mm
+    );
+}
+
+/// Every frame of `phase` tracked, 99.9 % with the labels right.
+fn assert_phase_tracked_and_right(phase: &str, score: &mimikry_demo::Score) {
+    let s = score.summary();
+    println!(
+        "{phase}: {} frames tracked, {} not, labels right {:.2} %, RMS {:.2} mm, max {:.1} mm, mislabelled per joint {:?}",
+        s.tracked_frames,
+        s.untracked_frames,
+        s.labels_right * 100.0,
+        s.rms_mm,
+        s.max_mm,
+        s.mislabelled_joints
+    );
+    assert!(
+        s.tracked_frames > 0 && s.untracked_frames == 0,
+        "{phase}: {s:?}"
+    );
+    assert!(
+        s.labels_right >= 0.999,
+        "{phase}: labels right {:.2} %",
+        s.labels_right * 100.0
     );
 }
 
@@ -268,24 +273,6 @@ fn a_camera_knocked_by_degrees_is_reported_lost_within_2_s_and_left_out() {
     );
     assert!(seen.correction.is_none(), "no correction from no markers");
     // Five cameras track on: every frame, the labels right.
-    for (phase, score) in ["before", "after"].iter().zip([&scores[0], &scores[1]]) {
-        let s = score.summary();
-        println!(
-            "{phase}: {} frames tracked, {} not, labels right {:.2} %, RMS {:.2} mm, max {:.1} mm",
-            s.tracked_frames,
-            s.untracked_frames,
-            s.labels_right * 100.0,
-            s.rms_mm,
-            s.max_mm
-        );
-        assert!(
-            s.tracked_frames > 0 && s.untracked_frames == 0,
-            "{phase}: {s:?}"
-        );
-        assert!(
-            s.labels_right >= 0.999,
-            "{phase}: labels right {:.2} %",
-            s.labels_right * 100.0
-        );
-    }
+    assert_phase_tracked_and_right("before", &scores[0]);
+    assert_phase_tracked_and_right("after", &scores[1]);
 }

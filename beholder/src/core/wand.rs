@@ -157,12 +157,13 @@ impl Core {
 
     /// A spotter's rays for `frame`: while collecting, their pixels are kept.
     pub(super) fn wand_rays(&mut self, id: u16, frame: u64, rays: &[Ray], at: Duration) {
-        let max = Duration::from_secs_f64(self.cfg.wand.max_seconds);
-        let markers = self.cfg.wand.markers_mm.len();
-        let size = self.spotters.get(id).map_or([0, 0], |s| s.size_px);
+        // Every Rays message comes here: nothing more unless collecting.
         let Some(w) = self.wand.as_mut().filter(|w| w.collecting()) else {
             return;
         };
+        let max = Duration::from_secs_f64(self.cfg.wand.max_seconds);
+        let markers = self.cfg.wand.markers_mm.len();
+        let size = self.spotters.get(id).map_or([0, 0], |s| s.size_px);
         if at.saturating_sub(w.started) > max {
             w.ended = Some(at);
             w.message = Some(format!(

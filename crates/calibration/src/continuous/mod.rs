@@ -133,7 +133,8 @@ pub enum WatchEvent {
     Lost {
         /// The spotter.
         spotter_id: u16,
-        /// Of its frames with rays in the window, the share in which one met a marker.
+        /// Of its frames with rays in the window, the share in which two
+        /// of its rays passed a marker within three times the moved residual.
         matched_share: f64,
     },
     /// A lost camera's rays meet the tracked markers again.
