@@ -3,10 +3,12 @@
 //! Reads the spotters' 2D detections from a ray recording (the L-frame
 //! lying still first, then the wave), each spotter's intrinsics from
 //! `DIR/<name>.yaml`, solves every camera together
-//! (`mimikry-calibration`) and writes `<name>.pose.toml` per spotter and
-//! `report.toml` into the output directory. Pose files already there are
-//! moved to `previous/` first (the report compares against them; copying
-//! them back rolls the calibration back).
+//! (`mimikry-calibration`, each lens refined in the adjustment unless
+//! held) and writes `<name>.pose.toml` per spotter, `<name>.yaml` (the
+//! refined lens, camera_info) where the lens was refined, and
+//! `report.toml` into the output directory. Files already there are moved
+//! to `previous/` first (the report compares against them; copying them
+//! back rolls the calibration back).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -17,7 +19,7 @@ use mimikry_calibration::world::LFrame;
 use mimikry_calibration::{
     CameraInput, IdentifyOptions, Report, SolveOptions, Wand, WorldFrame, samples_from_blobs, solve,
 };
-use mimikry_geometry::{DistortedPx, PoseFile, read_camera_info};
+use mimikry_geometry::{DistortedPx, PoseFile, read_camera_info, write_camera_info};
 use mimikry_recording::ReadOptions;
 use mimikry_replay::blobs::{BlobFrame, recorded_blobs};
 
@@ -34,6 +36,8 @@ pub struct CalibrateWand {
     pub out_dir: PathBuf,
     /// How the recording is read.
     pub read: ReadOptions,
+    /// Refine each lens in the adjustment (else the lenses are taken as given).
+    pub refine_lens: bool,
 }
 
 /// What it did.
@@ -64,6 +68,7 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
         &args.intrinsics_dir,
         &args.out_dir,
         &args.wand,
+        args.refine_lens,
     )
     .with_context(|| format!("calibrating from {}", args.recording.display()))?;
     let written = write_solution(&args.out_dir, &solution)?;
@@ -78,14 +83,16 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
 /// Solves the spotters' blobs of `frames` (the L-frame lying still
 /// first, then the wave): each spotter's intrinsics from
 /// `intrinsics_dir/<name>.yaml`, its previous pose (for the report) from
-/// `out_dir/<name>.pose.toml` where there is one. The beholder's live
-/// wand calibration calls it too.
+/// `out_dir/<name>.pose.toml` where there is one; the lenses refined in
+/// the adjustment if `refine_lens`. The beholder's live wand calibration
+/// calls it too (holding the lenses: it sends the spotters poses, not lenses).
 pub fn solve_frames(
     names: &BTreeMap<u16, String>,
     frames: &[BlobFrame],
     intrinsics_dir: &Path,
     out_dir: &Path,
     wand: &Wand,
+    refine_lens: bool,
 ) -> Result<WandSolution> {
     let mut ids: Vec<u16> = frames
         .iter()
@@ -157,7 +164,11 @@ pub fn solve_frames(
         frame: LFrame::default(),
         views,
     };
-    let calibration = solve(&cameras, &samples, wand, &world, &SolveOptions::default())?;
+    let mut options = SolveOptions::default();
+    if !refine_lens {
+        options.bundle.refine_lens = None;
+    }
+    let calibration = solve(&cameras, &samples, wand, &world, &options)?;
     let source = format!(
         "wand {}",
         wand.offsets_mm()
@@ -183,16 +194,36 @@ pub fn write_solution(out_dir: &Path, solution: &WandSolution) -> Result<Vec<Pat
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     keep_previous(out_dir, &solution.names)?;
     let calibration = &solution.calibration;
+    let n = solution.names.len();
+    if [
+        calibration.world_from_camera.len(),
+        calibration.intrinsics.len(),
+        calibration.report.cameras.len(),
+    ] != [n; 3]
+    {
+        bail!(
+            "a wand solution of {n} spotters with {} poses, {} lenses and {} camera reports",
+            calibration.world_from_camera.len(),
+            calibration.intrinsics.len(),
+            calibration.report.cameras.len()
+        );
+    }
     let mut written = Vec::new();
-    for ((name, pose), figures) in solution
+    for (((name, pose), lens), figures) in solution
         .names
         .iter()
         .zip(&calibration.world_from_camera)
+        .zip(&calibration.intrinsics)
         .zip(&calibration.report.cameras)
     {
         let path = out_dir.join(format!("{name}.pose.toml"));
         PoseFile::new(pose, figures.reprojection_rms_px, &solution.source, 0.0).write(&path)?;
         written.push(path);
+        if figures.focal_change_percent.is_some() {
+            let path = out_dir.join(format!("{name}.yaml"));
+            write_camera_info(&path, name, lens)?;
+            written.push(path);
+        }
     }
     let report_path = out_dir.join("report.toml");
     let text = calibration
@@ -205,12 +236,13 @@ pub fn write_solution(out_dir: &Path, solution: &WandSolution) -> Result<Vec<Pat
     Ok(written)
 }
 
-/// Moves the cameras' pose files (and the report) in `dir` to `dir/previous/`.
+/// Moves the cameras' pose and lens files (and the report) in `dir` to
+/// `dir/previous/`.
 fn keep_previous(dir: &Path, names: &[String]) -> Result<()> {
     let previous = dir.join("previous");
     let names = names
         .iter()
-        .map(|name| format!("{name}.pose.toml"))
+        .flat_map(|name| [format!("{name}.pose.toml"), format!("{name}.yaml")])
         .chain(std::iter::once("report.toml".to_string()));
     for name in names {
         let from = dir.join(&name);

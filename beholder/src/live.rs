@@ -482,6 +482,7 @@ impl CoreShell {
             &self.wand.intrinsics_dir,
             &self.wand.out_dir,
             &wand,
+            false,
         )
     }
 

@@ -96,9 +96,12 @@ enum Command {
     },
     /// Calibrate every camera together from a recorded wand wave: the
     /// L-frame lying still first (its markers set the world frame), then the
-    /// wand waved through the volume. Writes NAME.pose.toml per spotter and
-    /// report.toml (grade, ray and wand-length errors, per-camera figures)
-    /// into --out; pose files already there move to --out/previous/.
+    /// wand waved through the volume. Each lens is refined in the
+    /// adjustment (focal length, principal point, k1, k2; --hold-lens keeps
+    /// them as given). Writes NAME.pose.toml and the refined lens NAME.yaml
+    /// (camera_info) per spotter and report.toml (grade, ray and wand-length
+    /// errors, per-camera figures) into --out; files already there move to
+    /// --out/previous/.
     CalibrateWand {
         /// The ray recording (.mrec).
         recording: PathBuf,
@@ -114,6 +117,9 @@ enum Command {
         /// Skip corrupt records instead of stopping at the first.
         #[arg(long)]
         skip_corrupt: bool,
+        /// Take the lenses as given instead of refining them.
+        #[arg(long)]
+        hold_lens: bool,
     },
     /// Print the default configuration (every key, documented).
     PrintDefaultConfig,
@@ -369,6 +375,7 @@ fn real_main(cli: Cli) -> Result<()> {
             wand_mm,
             out,
             skip_corrupt,
+            hold_lens,
         } => {
             let wand = mimikry_calibration::Wand::from_mm_list(&wand_mm).context("--wand-mm")?;
             let s = beholder::calibrate_wand::calibrate_wand(
@@ -378,6 +385,7 @@ fn real_main(cli: Cli) -> Result<()> {
                     wand,
                     out_dir: out,
                     read: read_options(skip_corrupt),
+                    refine_lens: !hold_lens,
                 },
             )?;
             let r = &s.report;

@@ -8,11 +8,13 @@
 //! Each calibration's poses against the truth, and the 3D error of the
 //! motions (three built-in ones and CMU's boxing clip) tracked through
 //! rays the spotters form with what they believe (estimated lens,
-//! calibrated pose), by height, side by side. Measured (this 2-core VM):
-//! poses within 0.85 mm / 0.012 degrees (wand) and 0.99 mm / 0.0105
-//! degrees (floor target); every motion 0.54 to 0.58 mm RMS with either,
-//! the joints at 1.6-2.0 m 0.38 to 0.44 mm against 0.63 to 0.76 below
-//! 0.5 m: in the studio neither calibration's error grows with height.
+//! calibrated pose, and the wand's refined lens), by height, side by side.
+//! Measured (this 2-core VM): poses within 0.22 mm / 0.0090 degrees (wand,
+//! lenses refined; 0.85 mm / 0.012 held as estimated) and 0.99 mm /
+//! 0.0105 degrees (floor target); every motion 0.54 to 0.58 mm RMS with
+//! either, the joints at 1.6-2.0 m 0.38 to 0.44 mm against 0.63 to 0.76
+//! below 0.5 m: in the studio neither calibration's error grows with
+//! height.
 //! `cargo test -p mimikry-system-tests --test lenses -- --nocapture`
 //! prints the table.
 
@@ -91,13 +93,21 @@ fn floor_target_poses(dir: &Path, rig_toml: &Path, rig: &Rig) {
 /// The cameras the spotters believe they have: estimated lens, the pose
 /// of `poses` (a directory of pose files); with each one's pose error
 /// (centre mm, angle degrees).
+/// Each camera as its spotter believes it after a calibration into
+/// `dir/poses`: the pose from there, the lens from there too where the
+/// calibration refined it, else the estimated one; and each pose's error
+/// (centre mm, angle degrees).
 fn believed(dir: &Path, poses: &str, rig: &Rig) -> (Vec<Camera>, Vec<(f64, f64)>) {
     let mut cameras = Vec::new();
     let mut errors = Vec::new();
     for c in rig.cameras() {
-        let (_, intrinsics) =
-            read_camera_info(&dir.join("estimated").join(format!("{}.yaml", c.name)))
-                .expect("the estimated intrinsics");
+        let refined = dir.join(poses).join(format!("{}.yaml", c.name));
+        let lens = if refined.exists() {
+            refined
+        } else {
+            dir.join("estimated").join(format!("{}.yaml", c.name))
+        };
+        let (_, intrinsics) = read_camera_info(&lens).expect("the intrinsics");
         let pose = PoseFile::read(&dir.join(poses).join(format!("{}.pose.toml", c.name)))
             .expect("a pose file")
             .world_from_camera()
@@ -201,32 +211,45 @@ fn with_lenses_as_they_come_both_calibrations_track_within_0_6_mm_and_no_worse_h
             .arg("--out")
             .arg(&wave),
     );
-    let solved = run_ok(
-        Command::new(binary("beholder"))
-            .arg("calibrate-wand")
-            .arg(&wave)
-            .arg("--intrinsics")
-            .arg(dir.join("estimated"))
-            .arg("--out")
-            .arg(dir.join("wand")),
-    );
-    println!(
-        "{}",
-        String::from_utf8_lossy(&solved.stdout)
-            .lines()
-            .next()
-            .unwrap_or("")
-    );
+    // The wand twice: the lenses refined in the adjustment (the default),
+    // and held as estimated (measured beside it, not tracked).
+    for (out, extra) in [("wand", None), ("wand-held", Some("--hold-lens"))] {
+        let solved = run_ok(
+            Command::new(binary("beholder"))
+                .arg("calibrate-wand")
+                .arg(&wave)
+                .arg("--intrinsics")
+                .arg(dir.join("estimated"))
+                .arg("--out")
+                .arg(dir.join(out))
+                .args(extra),
+        );
+        println!(
+            "{out}: {}",
+            String::from_utf8_lossy(&solved.stdout)
+                .lines()
+                .next()
+                .unwrap_or("")
+        );
+    }
+    for c in rig.cameras() {
+        let (_, k) = read_camera_info(&dir.join("wand").join(format!("{}.yaml", c.name)))
+            .expect("the refined lens");
+        let diff = mimikry_sim::lenses::lens_difference(&c.intrinsics, &k);
+        println!("{} lens refined: {diff} off the truth", c.name);
+    }
     let (floor_cams, floor_err) = believed(dir, "floor", &rig);
     let (wand_cams, wand_err) = believed(dir, "wand", &rig);
+    let (_, held_err) = believed(dir, "wand-held", &rig);
     let worst = |e: &[(f64, f64)]| {
         e.iter()
             .fold((0.0f64, 0.0f64), |w, x| (w.0.max(x.0), w.1.max(x.1)))
     };
-    let (fw, ww) = (worst(&floor_err), worst(&wand_err));
+    let (fw, ww, hw) = (worst(&floor_err), worst(&wand_err), worst(&held_err));
     println!(
-        "poses, worst camera: floor target {:.3} mm {:.4} deg; wand {:.3} mm {:.4} deg",
-        fw.0, fw.1, ww.0, ww.1
+        "poses, worst camera: floor target {:.3} mm {:.4} deg; wand {:.3} mm {:.4} deg \
+         (lenses held: {:.3} mm {:.4} deg)",
+        fw.0, fw.1, ww.0, ww.1, hw.0, hw.1
     );
     println!("motion | calibration | RMS mm | p99 | below 0.5 m | 1.6-2.0 m | labels");
     let mut results = Vec::new();
@@ -261,13 +284,21 @@ fn with_lenses_as_they_come_both_calibrations_track_within_0_6_mm_and_no_worse_h
         }
     }
     // With the true lenses the wand puts every camera within 0.14 mm and
-    // 0.0021 degrees (tests/tests/wand.rs); the estimated lenses' focal
-    // lengths (0.01 to 0.03 % off) move them up to 0.85 mm and 0.012
-    // degrees (measured; the issue's 0.01 degrees needs the lenses refined
-    // in the adjustment, not built), the floor target's 0.99 mm and 0.0105.
+    // 0.0021 degrees (tests/tests/wand.rs). With the estimated ones
+    // (0.01 to 0.03 % focal length off) and the lenses refined in the
+    // adjustment: 0.22 mm and 0.0090 degrees (measured); held as
+    // estimated, 0.85 mm and 0.012.
     assert!(
-        ww.0 <= 1.5 && ww.1 <= 0.02,
+        ww.0 <= 1.0 && ww.1 <= 0.01,
         "wand poses: worst {:.3} mm, {:.4} deg",
+        ww.0,
+        ww.1
+    );
+    assert!(
+        hw.0 > ww.0 && hw.1 > ww.1,
+        "lenses held {:.3} mm, {:.4} deg; refined {:.3} mm, {:.4} deg",
+        hw.0,
+        hw.1,
         ww.0,
         ww.1
     );

@@ -19,7 +19,8 @@ use mimikry_system_tests::{binary, run_checker, run_ok};
 
 mod recorded_spotters;
 
-fn calibrate(recording: &Path, intrinsics: &Path, out: &Path) -> String {
+/// `beholder calibrate-wand` with `extra` arguments; its stdout.
+fn calibrate(recording: &Path, intrinsics: &Path, out: &Path, extra: &[&str]) -> String {
     let output = run_ok(
         Command::new(binary("beholder"))
             .arg("calibrate-wand")
@@ -27,7 +28,8 @@ fn calibrate(recording: &Path, intrinsics: &Path, out: &Path) -> String {
             .arg("--intrinsics")
             .arg(intrinsics)
             .arg("--out")
-            .arg(out),
+            .arg(out)
+            .args(extra),
     );
     let stdout = String::from_utf8_lossy(&output.stdout).to_string();
     println!("{stdout}");
@@ -58,7 +60,7 @@ fn a_recorded_wave_calibrates_ring6_within_a_millimetre_and_a_hundredth_of_a_deg
             .arg("--intrinsics")
             .arg(&intrinsics),
     );
-    let stdout = calibrate(&recording, &intrinsics, &out);
+    let stdout = calibrate(&recording, &intrinsics, &out, &[]);
     assert!(
         stdout.starts_with("Excellent") || stdout.starts_with("Exceptional"),
         "{stdout}"
@@ -112,7 +114,7 @@ fn a_recorded_wave_calibrates_ring6_within_a_millimetre_and_a_hundredth_of_a_deg
     assert!(report.contains("world_frame = \"l_frame\""), "{report}");
 
     // Again: the first calibration moves to previous/, the report compares.
-    let stdout = calibrate(&recording, &intrinsics, &out);
+    let stdout = calibrate(&recording, &intrinsics, &out, &[]);
     for camera in rig.cameras() {
         assert!(
             out.join("previous")
@@ -456,7 +458,13 @@ fn a_live_wand_calibration_collects_solves_saves_and_sends_each_spotter_its_pose
     // Nothing was lost on the way: the offline solve of the same recording
     // gives the same poses.
     let offline = studio.dir.path().join("offline");
-    calibrate(&recording, &studio.dir.path().join("intrinsics"), &offline);
+    // (The live solve holds the lenses: it sends poses, not lenses.)
+    calibrate(
+        &recording,
+        &studio.dir.path().join("intrinsics"),
+        &offline,
+        &["--hold-lens"],
+    );
     for camera in rig.cameras() {
         let read = |dir: &Path| {
             PoseFile::read(&dir.join(format!("{}.pose.toml", camera.name)))

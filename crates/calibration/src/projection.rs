@@ -1,14 +1,15 @@
 //! The solve's camera model: rays of normalised image points, the
 //! least-squares point of rays, a wand marker's reprojection residual in
-//! pixels with its Jacobians (camera pose: left-multiplied rotation and
-//! translation of `camera_from_world`; wand: first marker and two tangent
+//! distorted pixels (OpenCV's lens model) with its Jacobians (camera pose:
+//! left-multiplied rotation and translation of `camera_from_world`; lens:
+//! focal scale, principal point, k1, k2; wand: first marker and two tangent
 //! directions of its unit direction), and the Huber loss.
 
-use nalgebra::{Isometry3, Matrix2x3, Matrix3, Point3, SMatrix, Vector2, Vector3};
+use mimikry_geometry::{DistortedPx, Intrinsics};
+use nalgebra::{Isometry3, Matrix2, Matrix2x3, Matrix3, Point3, SMatrix, Vector2, Vector3};
 
-use crate::bundle::{Focal, WandPose};
+use crate::bundle::WandPose;
 
-pub(crate) type Mat2x6 = SMatrix<f64, 2, 6>;
 pub(crate) type Mat2x5 = SMatrix<f64, 2, 5>;
 
 /// A ray: the camera centre and a unit direction, world frame.
@@ -52,61 +53,98 @@ pub(crate) fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
+/// A camera's unknowns in the adjustment: its pose (rotation, translation)
+/// and its lens (focal scale, principal point, k1, k2).
+pub(crate) const CAMERA_PARAMS: usize = 11;
+/// Of a camera's unknowns, the pose's.
+pub(crate) const POSE_PARAMS: usize = 6;
+
+pub(crate) type Mat2xC = SMatrix<f64, 2, CAMERA_PARAMS>;
 /// A marker's residual (pixels) and Jacobians; `None` behind the camera.
 pub(crate) struct Linearised {
     pub(crate) r: Vector2<f64>,
-    pub(crate) jc: Mat2x6,
+    /// By the camera's unknowns: the rotation (left-multiplied, 3), the
+    /// translation (3), then the lens: focal scale (fx and fy times 1 + s),
+    /// principal point x and y (pixels), k1, k2.
+    pub(crate) jc: Mat2xC,
     pub(crate) js: Mat2x5,
 }
 
-pub(crate) fn residual(
+/// A lens step: `[focal scale, cx px, cy px, k1, k2]` added to `lens`.
+pub(crate) fn step_lens(lens: &Intrinsics, d: &[f64]) -> Intrinsics {
+    let mut out = *lens;
+    out.fx *= 1.0 + d[0];
+    out.fy *= 1.0 + d[0];
+    out.cx += d[1];
+    out.cy += d[2];
+    out.distortion[0] += d[3];
+    out.distortion[1] += d[4];
+    out
+}
+
+/// The wand marker at `offset_m` in the camera's frame.
+fn in_camera(
     pose: &Isometry3<f64>,
-    focal: Focal,
     wand: &WandPose,
     offset_m: f64,
-    observed: &Vector2<f64>,
-) -> Option<Vector2<f64>> {
+) -> (Vector3<f64>, Vector3<f64>) {
     let x = wand.first + wand.direction.into_inner() * offset_m;
-    let xc = pose * x;
+    let rx = pose.rotation * x.coords;
+    (rx, rx + pose.translation.vector)
+}
+
+/// The marker's distorted pixel minus the observed one.
+pub(crate) fn residual(
+    pose: &Isometry3<f64>,
+    lens: &Intrinsics,
+    wand: &WandPose,
+    offset_m: f64,
+    observed: &DistortedPx,
+) -> Option<Vector2<f64>> {
+    let (_, xc) = in_camera(pose, wand, offset_m);
     (xc.z > 1e-6).then(|| {
+        let (d, _) = lens.distort_normalized(xc.x / xc.z, xc.y / xc.z);
         Vector2::new(
-            focal.fx * (xc.x / xc.z - observed.x),
-            focal.fy * (xc.y / xc.z - observed.y),
+            lens.fx * d.x + lens.cx - observed.x,
+            lens.fy * d.y + lens.cy - observed.y,
         )
     })
 }
 
 pub(crate) fn linearise(
     pose: &Isometry3<f64>,
-    focal: Focal,
+    lens: &Intrinsics,
     wand: &WandPose,
     basis: &(Vector3<f64>, Vector3<f64>),
     offset_m: f64,
-    observed: &Vector2<f64>,
+    observed: &DistortedPx,
 ) -> Option<Linearised> {
-    let x = wand.first + wand.direction.into_inner() * offset_m;
-    let rx = pose.rotation * x.coords;
-    let xc = rx + pose.translation.vector;
+    let (rx, xc) = in_camera(pose, wand, offset_m);
     if xc.z <= 1e-6 {
         return None;
     }
     let iz = 1.0 / xc.z;
+    let (xn, yn) = (xc.x * iz, xc.y * iz);
+    let (d, jd) = lens.distort_normalized(xn, yn);
     let r = Vector2::new(
-        focal.fx * (xc.x * iz - observed.x),
-        focal.fy * (xc.y * iz - observed.y),
+        lens.fx * d.x + lens.cx - observed.x,
+        lens.fy * d.y + lens.cy - observed.y,
     );
-    let jp = Matrix2x3::new(
-        focal.fx * iz,
-        0.0,
-        -focal.fx * xc.x * iz * iz,
-        0.0,
-        focal.fy * iz,
-        -focal.fy * xc.y * iz * iz,
-    );
-    let mut jc = Mat2x6::zeros();
+    let jn = Matrix2x3::new(iz, 0.0, -xn * iz, 0.0, iz, -yn * iz);
+    let jp = Matrix2::new(lens.fx, 0.0, 0.0, lens.fy) * jd * jn;
+    let mut jc = Mat2xC::zeros();
     jc.fixed_view_mut::<2, 3>(0, 0)
         .copy_from(&(jp * -skew(&rx)));
     jc.fixed_view_mut::<2, 3>(0, 3).copy_from(&jp);
+    let r2 = xn * xn + yn * yn;
+    jc.set_column(6, &Vector2::new(lens.fx * d.x, lens.fy * d.y));
+    jc[(0, 7)] = 1.0;
+    jc[(1, 8)] = 1.0;
+    jc.set_column(9, &Vector2::new(lens.fx * xn * r2, lens.fy * yn * r2));
+    jc.set_column(
+        10,
+        &Vector2::new(lens.fx * xn * r2 * r2, lens.fy * yn * r2 * r2),
+    );
     let jpr = jp * pose.rotation.to_rotation_matrix().into_inner();
     let mut js = Mat2x5::zeros();
     js.fixed_view_mut::<2, 3>(0, 0).copy_from(&jpr);
@@ -130,12 +168,25 @@ mod tests {
     use nalgebra::{Translation3, Unit, UnitQuaternion};
     use proptest::prelude::*;
 
+    fn lens(k1: f64, k2: f64) -> Intrinsics {
+        Intrinsics {
+            width_px: 1640,
+            height_px: 1232,
+            fx: 1355.0,
+            fy: 1350.0,
+            cx: 820.3,
+            cy: 615.8,
+            distortion: [k1, k2, 0.0004, -0.0003, 0.01],
+        }
+    }
+
     proptest! {
         #[test]
         fn the_jacobians_match_finite_differences(
             roll in -0.5f64..0.5, pitch in -0.5f64..0.5, yaw in -3.0f64..3.0,
             px in -1.0f64..1.0, py in -1.0f64..1.0, pz in 3.0f64..5.0,
             theta in 0.0f64..3.1, phi in -3.1f64..3.1, offset in 0.0f64..0.5,
+            k1 in -0.3f64..0.3, k2 in -0.5f64..0.5,
         ) {
             let pose = Isometry3::from_parts(
                 Translation3::new(0.1, -0.2, 0.3),
@@ -145,20 +196,21 @@ mod tests {
             let first = pose.inverse() * Point3::new(px, py, pz);
             let direction = Unit::new_normalize(Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos()));
             let wand = WandPose { first, direction };
-            let focal = Focal { fx: 1355.0, fy: 1350.0 };
-            let observed = Vector2::new(0.01, -0.02);
+            let lens = lens(k1, k2);
+            let observed = DistortedPx { x: 830.0, y: 600.0 };
             let basis = tangent_basis(&direction);
-            let l = linearise(&pose, focal, &wand, &basis, offset, &observed).expect("in front");
+            let l = linearise(&pose, &lens, &wand, &basis, offset, &observed).expect("in front");
             let h = 1e-7;
-            for k in 0..6 {
-                let mut d = [0.0; 6];
+            for k in 0..CAMERA_PARAMS {
+                let mut d = [0.0; CAMERA_PARAMS];
                 d[k] = h;
                 let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(d[0], d[1], d[2])) * pose.rotation;
                 let moved = Isometry3::from_parts(
                     Translation3::from(pose.translation.vector + Vector3::new(d[3], d[4], d[5])),
                     rotation,
                 );
-                let r = residual(&moved, focal, &wand, offset, &observed).expect("in front");
+                let moved_lens = step_lens(&lens, &d[POSE_PARAMS..]);
+                let r = residual(&moved, &moved_lens, &wand, offset, &observed).expect("in front");
                 let numeric = (r - l.r) / h;
                 prop_assert!((numeric - l.jc.column(k)).norm() < 1e-3 * (1.0 + numeric.norm()), "camera {k}: {numeric} vs {}", l.jc.column(k));
             }
@@ -169,7 +221,7 @@ mod tests {
                     3 => moved.direction = Unit::new_normalize(direction.into_inner() + basis.0 * h),
                     _ => moved.direction = Unit::new_normalize(direction.into_inner() + basis.1 * h),
                 }
-                let r = residual(&pose, focal, &moved, offset, &observed).expect("in front");
+                let r = residual(&pose, &lens, &moved, offset, &observed).expect("in front");
                 let numeric = (r - l.r) / h;
                 prop_assert!((numeric - l.js.column(k)).norm() < 1e-3 * (1.0 + numeric.norm()), "wand {k}: {numeric} vs {}", l.js.column(k));
             }

@@ -114,12 +114,16 @@ pub fn l_frame_views(
         .zip(intrinsics)
         .enumerate()
         .filter_map(|(camera, (px, k))| {
-            let normalized = px
-                .as_ref()?
+            let pixels = px.as_ref()?.clone();
+            let normalized = pixels
                 .iter()
                 .map(|p| k.undistort(*p).ok().map(|n| Vector2::new(n.x, n.y)))
                 .collect::<Option<Vec<_>>>()?;
-            Some(LFrameView { camera, normalized })
+            Some(LFrameView {
+                camera,
+                pixels,
+                normalized,
+            })
         })
         .collect()
 }

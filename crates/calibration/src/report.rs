@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::Wand;
 use crate::WandSample;
-use crate::bundle::{Bundle, Focal};
+use crate::bundle::Bundle;
 use crate::projection::{least_squares_point, ray};
 
 /// Columns and rows of the coverage grid over each image.
@@ -79,6 +79,11 @@ pub struct CameraReport {
     pub moved_from_previous_mm: Option<f64>,
     /// Rotation from the previous calibration's orientation, degrees.
     pub turned_from_previous_deg: Option<f64>,
+    /// How far the adjustment moved the lens's focal length from the
+    /// given lens's, percent (absent when the lenses were held).
+    pub focal_change_percent: Option<f64>,
+    /// How far it moved the principal point, pixels (absent likewise).
+    pub principal_point_change_px: Option<f64>,
 }
 
 /// The calibration's figures (`report.toml`).
@@ -115,13 +120,17 @@ pub struct Report {
 
 /// The report of a solved calibration. `camera_from_world` are the final
 /// poses (the frame does not change the figures), `previous_world_from_camera`
-/// the cameras' poses before, where known.
+/// the cameras' poses before, where known; `given_intrinsics` the lenses
+/// the solve was given, `intrinsics` those it ended with (the samples'
+/// normalised points undistorted with them): where they differ, the report
+/// says how much each lens moved.
 #[expect(
     clippy::too_many_arguments,
     reason = "every figure needs its inputs; one call site"
 )]
 pub(crate) fn report(
     names: &[String],
+    given_intrinsics: &[Intrinsics],
     intrinsics: &[Intrinsics],
     camera_from_world: &[Isometry3<f64>],
     previous_world_from_camera: &[Option<Isometry3<f64>>],
@@ -132,10 +141,6 @@ pub(crate) fn report(
     l_frame_arms_mm: Option<[f64; 2]>,
 ) -> Report {
     let n = names.len();
-    let focal: Vec<Focal> = intrinsics
-        .iter()
-        .map(|k| Focal { fx: k.fx, fy: k.fy })
-        .collect();
     let (gw, gh) = COVERAGE_GRID;
     let mut cells = vec![vec![false; gw * gh]; n];
     let mut used = vec![0usize; n];
@@ -168,8 +173,8 @@ pub(crate) fn report(
                 .zip(wand.offsets_m())
             {
                 let x = camera_from_world[c] * (pose.first + pose.direction.into_inner() * *offset);
-                let e_x = focal[c].fx * (x.x / x.z - n.x);
-                let e_y = focal[c].fy * (x.y / x.z - n.y);
+                let e_x = intrinsics[c].fx * (x.x / x.z - n.x);
+                let e_y = intrinsics[c].fy * (x.y / x.z - n.y);
                 sq_px[c] += e_x * e_x + e_y * e_y;
                 markers_seen[c] += 1;
                 let k = &intrinsics[c];
@@ -189,6 +194,7 @@ pub(crate) fn report(
         }
     };
     let figures = triangulation_figures(camera_from_world, samples, Some(&bundle.kept), wand);
+    let refined = given_intrinsics != intrinsics;
     let cameras = (0..n)
         .map(|c| {
             let world_from_camera = camera_from_world[c].inverse();
@@ -206,6 +212,12 @@ pub(crate) fn report(
                     p.rotation
                         .angle_to(&world_from_camera.rotation)
                         .to_degrees()
+                }),
+                focal_change_percent: refined
+                    .then(|| 100.0 * (intrinsics[c].fx / given_intrinsics[c].fx - 1.0)),
+                principal_point_change_px: refined.then(|| {
+                    (intrinsics[c].cx - given_intrinsics[c].cx)
+                        .hypot(intrinsics[c].cy - given_intrinsics[c].cy)
                 }),
             }
         })

@@ -1,9 +1,9 @@
 //! The whole calibration: initial poses, bundle adjustment, world frame, report.
 
-use mimikry_geometry::Intrinsics;
-use nalgebra::{Isometry3, Point3};
+use mimikry_geometry::{DistortedPx, Intrinsics};
+use nalgebra::{Isometry3, Point3, Vector2};
 
-use crate::bundle::{BundleOptions, Focal, adjust};
+use crate::bundle::{BundleOptions, adjust};
 use crate::initial::chain_poses;
 use crate::report::report;
 use crate::world::{LFrame, LFrameView, find_l_frame, world_from_centres, world_from_l_frame};
@@ -73,6 +73,9 @@ impl Default for SolveOptions {
 pub struct Calibration {
     /// Each camera's pose in the world frame (the order of the inputs).
     pub world_from_camera: Vec<Isometry3<f64>>,
+    /// Each camera's lens: refined by the adjustment
+    /// ([`BundleOptions::refine_lens`]), or as given.
+    pub intrinsics: Vec<Intrinsics>,
     /// The figures.
     pub report: Report,
     /// Per sample, per view: whether the solve kept it (false: an outlier,
@@ -126,17 +129,20 @@ pub fn solve(
             root,
         )
     };
-    let focal: Vec<Focal> = cameras
-        .iter()
-        .map(|c| Focal {
-            fx: c.intrinsics.fx,
-            fy: c.intrinsics.fy,
-        })
-        .collect();
-    let bundle = adjust(&initial, &focal, samples, wand, fixed, &options.bundle)?;
+    let given: Vec<Intrinsics> = cameras.iter().map(|c| c.intrinsics).collect();
+    let bundle = adjust(&initial, &given, samples, wand, fixed, &options.bundle)?;
+    // With refined lenses every normalised point is undistorted again.
+    let refined_samples;
+    let samples = if bundle.lenses == given {
+        samples
+    } else {
+        refined_samples = undistort_samples(samples, &bundle.lenses)?;
+        &refined_samples
+    };
     let (world_from_solve, frame_name, arms) = match world {
         WorldFrame::LFrame { frame, views } => {
-            let found = find_l_frame(&bundle.camera_from_world, views, frame)?;
+            let views = undistort_l_frame(views, &bundle.lenses)?;
+            let found = find_l_frame(&bundle.camera_from_world, &views, frame)?;
             let [corner, long, short] = found.markers;
             let arms = [
                 1000.0 * (long - corner).norm(),
@@ -161,7 +167,6 @@ pub fn solve(
         // The world is camera 0's frame: world_from_solve = camera0_from_solve.
         WorldFrame::FirstCamera => (bundle.camera_from_world[0], "first_camera", None),
     };
-    let intrinsics: Vec<Intrinsics> = cameras.iter().map(|c| c.intrinsics).collect();
     let previous: Vec<Option<Isometry3<f64>>> = cameras
         .iter()
         .map(|c| c.previous_world_from_camera)
@@ -169,7 +174,8 @@ pub fn solve(
     let bundle = bundle_in_world(bundle, &world_from_solve);
     let report = report(
         &names,
-        &intrinsics,
+        &given,
+        &bundle.lenses,
         &bundle.camera_from_world,
         &previous,
         samples,
@@ -184,9 +190,64 @@ pub fn solve(
             .iter()
             .map(|c| c.inverse())
             .collect(),
+        intrinsics: bundle.lenses,
         report,
         kept: bundle.kept,
     })
+}
+
+/// A normalised point of a distorted pixel, or the error naming it.
+fn normalized(
+    lens: &Intrinsics,
+    camera: usize,
+    px: &DistortedPx,
+) -> Result<Vector2<f64>, CalibrationError> {
+    lens.undistort(*px)
+        .map(|n| Vector2::new(n.x, n.y))
+        .map_err(|e| CalibrationError::Solve {
+            reason: format!("camera {camera}'s refined lens cannot undistort a wand pixel: {e}"),
+        })
+}
+
+/// The samples' points undistorted with `lenses`.
+fn undistort_samples(
+    samples: &[WandSample],
+    lenses: &[Intrinsics],
+) -> Result<Vec<WandSample>, CalibrationError> {
+    let mut out = samples.to_vec();
+    for view in out.iter_mut().flat_map(|s| &mut s.views) {
+        view.normalized = view
+            .pixels
+            .iter()
+            .map(|px| normalized(&lenses[view.camera], view.camera, px))
+            .collect::<Result<_, _>>()?;
+    }
+    Ok(out)
+}
+
+/// The L-frame's views undistorted with `lenses`.
+fn undistort_l_frame(
+    views: &[LFrameView],
+    lenses: &[Intrinsics],
+) -> Result<Vec<LFrameView>, CalibrationError> {
+    let mut out = views.to_vec();
+    for view in &mut out {
+        let Some(lens) = lenses.get(view.camera) else {
+            return Err(CalibrationError::Input {
+                reason: format!(
+                    "an L-frame view of camera {} of {}",
+                    view.camera,
+                    lenses.len()
+                ),
+            });
+        };
+        view.normalized = view
+            .pixels
+            .iter()
+            .map(|px| normalized(lens, view.camera, px))
+            .collect::<Result<_, _>>()?;
+    }
+    Ok(out)
 }
 
 /// The bundle's cameras and wands moved into the world frame.

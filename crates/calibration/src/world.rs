@@ -1,6 +1,7 @@
 //! The world frame: from an L-frame of three markers on the floor, or from
 //! the poses the floor target gave the cameras that see it.
 
+use mimikry_geometry::DistortedPx;
 use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3,
 };
@@ -28,12 +29,14 @@ impl Default for LFrame {
     }
 }
 
-/// One camera's view of the L-frame: its blobs, undistorted, any order.
+/// One camera's view of the L-frame: its blobs, any order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LFrameView {
     /// The camera's index.
     pub camera: usize,
-    /// The blobs on the z = 1 plane.
+    /// The blobs' distorted pixels (as the spotter detected them).
+    pub pixels: Vec<DistortedPx>,
+    /// The same blobs undistorted with the camera's intrinsics, on the z = 1 plane.
     pub normalized: Vec<Vector2<f64>>,
 }
 

@@ -1,6 +1,7 @@
 //! Wand calibration of the virtual studio's rings against the truth: a 60 s
 //! wave at 60 Hz, 0.2 px noise, the L-frame seen for 2 s before it.
 
+use mimikry_calibration::bundle::LensPrior;
 use mimikry_calibration::recorded;
 use mimikry_calibration::report::triangulation_figures;
 use mimikry_calibration::world::{LFrame, LFrameView};
@@ -8,7 +9,8 @@ use mimikry_calibration::{
     CameraInput, IdentifyOptions, Report, SolveOptions, Wand, WandSample, WorldFrame,
     samples_from_blobs, solve,
 };
-use mimikry_geometry::{DistortedPx, Rig, builtin_rig};
+use mimikry_geometry::{DistortedPx, Intrinsics, Rig, builtin_rig};
+use mimikry_sim::lenses::lens_difference;
 use mimikry_sim::wand::{WandWave, l_frame_markers, observe};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -17,10 +19,21 @@ use rand_chacha::ChaCha8Rng;
 const NOISE_PX: f64 = 0.2;
 
 fn wave_samples(rig: &Rig, seconds: f64, rate_hz: f64, rng: &mut ChaCha8Rng) -> Vec<WandSample> {
-    let blobs = WandWave::default().blobs(rig, seconds, rate_hz, NOISE_PX, rng);
     let intrinsics: Vec<_> = rig.cameras().iter().map(|c| c.intrinsics).collect();
+    wave_samples_believed(rig, &intrinsics, seconds, rate_hz, rng)
+}
+
+/// A wave seen through `rig`'s lenses, undistorted with `believed` ones.
+fn wave_samples_believed(
+    rig: &Rig,
+    believed: &[Intrinsics],
+    seconds: f64,
+    rate_hz: f64,
+    rng: &mut ChaCha8Rng,
+) -> Vec<WandSample> {
+    let blobs = WandWave::default().blobs(rig, seconds, rate_hz, NOISE_PX, rng);
     let (samples, rejections) = samples_from_blobs(
-        &intrinsics,
+        believed,
         blobs,
         &Wand::default_three(),
         &IdentifyOptions::default(),
@@ -31,6 +44,17 @@ fn wave_samples(rig: &Rig, seconds: f64, rate_hz: f64, rng: &mut ChaCha8Rng) -> 
 
 /// Each camera's view of the L-frame, its blobs averaged over `frames` frames.
 fn l_frame_views(rig: &Rig, frames: usize, rng: &mut ChaCha8Rng) -> Vec<LFrameView> {
+    let intrinsics: Vec<_> = rig.cameras().iter().map(|c| c.intrinsics).collect();
+    l_frame_views_believed(rig, &intrinsics, frames, rng)
+}
+
+/// The L-frame seen through `rig`'s lenses, undistorted with `believed` ones.
+fn l_frame_views_believed(
+    rig: &Rig,
+    believed: &[Intrinsics],
+    frames: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<LFrameView> {
     let markers = l_frame_markers();
     let mut sums: Vec<Option<Vec<DistortedPx>>> = vec![None; rig.cameras().len()];
     for _ in 0..frames {
@@ -43,8 +67,7 @@ fn l_frame_views(rig: &Rig, frames: usize, rng: &mut ChaCha8Rng) -> Vec<LFrameVi
             }
         }
     }
-    let intrinsics: Vec<_> = rig.cameras().iter().map(|c| c.intrinsics).collect();
-    recorded::l_frame_views(&intrinsics, &sums)
+    recorded::l_frame_views(believed, &sums)
 }
 
 fn inputs(rig: &Rig) -> Vec<CameraInput> {
@@ -187,6 +210,7 @@ fn wrongly_ordered_wands_and_stray_blobs_are_dropped_as_outliers() {
             spoiled.push(i);
         } else if i % 40 == 1 {
             v.normalized[1].x += 15.0 / 1355.0;
+            v.pixels[1].x += 15.0;
             spoiled.push(i);
         }
     }
@@ -366,4 +390,121 @@ fn without_a_world_frame_the_first_camera_is_the_origin() {
         let centre_mm = 1000.0 * (found.translation.vector - truth.translation.vector).norm();
         assert!(centre_mm < 1.0, "{}: {centre_mm:.3} mm", camera.name);
     }
+}
+
+/// Each lens as a chessboard calibration leaves it: off by about what
+/// `spotter calibrate-intrinsics` is off in `tests/tests/lenses.rs` (0.01
+/// to 0.034 % focal length, up to 0.3 px principal point) and a little in
+/// k1 and k2.
+fn estimated(rig: &Rig, rng: &mut ChaCha8Rng) -> Vec<Intrinsics> {
+    use rand_distr::{Distribution, Normal};
+    let unit = Normal::<f64>::new(0.0, 1.0).expect("a normal distribution");
+    rig.cameras()
+        .iter()
+        .map(|c| {
+            let mut k = c.intrinsics;
+            let mut draw = |sigma: f64| sigma * unit.sample(rng).clamp(-2.0, 2.0);
+            let focal = 1.0 + draw(0.0002);
+            k.fx *= focal;
+            k.fy *= focal;
+            k.cx += draw(0.2);
+            k.cy += draw(0.2);
+            k.distortion[0] += draw(0.001);
+            k.distortion[1] += draw(0.003);
+            k
+        })
+        .collect()
+}
+
+/// How far lenses are from the truth: the largest focal error (percent)
+/// and principal point error (pixels).
+fn lens_errors(truth: &Rig, lenses: &[Intrinsics]) -> (f64, f64) {
+    truth
+        .cameras()
+        .iter()
+        .zip(lenses)
+        .fold((0.0f64, 0.0f64), |(f, p), (c, k)| {
+            (
+                f.max(100.0 * (k.fx / c.intrinsics.fx - 1.0).abs()),
+                p.max((k.cx - c.intrinsics.cx).hypot(k.cy - c.intrinsics.cy)),
+            )
+        })
+}
+
+#[test]
+fn estimated_lenses_refined_in_the_adjustment_bring_the_cameras_closer_to_the_truth() {
+    let truth = mimikry_sim::lenses::spread_lenses(
+        &builtin_rig("ring6").expect("rig"),
+        &mimikry_sim::lenses::LensSpread::PI_NOIR_V2,
+        7,
+    )
+    .expect("lenses");
+    let mut rng = ChaCha8Rng::seed_from_u64(27);
+    let believed = estimated(&truth, &mut rng);
+    let l_frame = l_frame_views_believed(&truth, &believed, 120, &mut rng);
+    let samples = wave_samples_believed(&truth, &believed, 60.0, 60.0, &mut rng);
+    let world = WorldFrame::LFrame {
+        frame: LFrame::default(),
+        views: l_frame,
+    };
+    let inputs: Vec<CameraInput> = truth
+        .cameras()
+        .iter()
+        .zip(&believed)
+        .map(|(c, k)| CameraInput::new(c.name.clone(), *k))
+        .collect();
+    let mut poses = Vec::new();
+    let mut lenses = Vec::new();
+    for refine in [None, Some(LensPrior::default())] {
+        let mut options = SolveOptions::default();
+        options.bundle.refine_lens = refine;
+        let calibration =
+            solve(&inputs, &samples, &Wand::default_three(), &world, &options).expect("calibrated");
+        println!("lenses refined: {}", refine.is_some());
+        print_report(&calibration.report);
+        for ((c, given), found) in truth
+            .cameras()
+            .iter()
+            .zip(&believed)
+            .zip(&calibration.intrinsics)
+        {
+            println!(
+                "  {}: given {}; solved {}",
+                c.name,
+                lens_difference(&c.intrinsics, given),
+                lens_difference(&c.intrinsics, found)
+            );
+        }
+        assert_eq!(
+            calibration.report.cameras[0].focal_change_percent.is_some(),
+            refine.is_some()
+        );
+        poses.push(errors(&truth, &calibration.world_from_camera));
+        lenses.push(lens_errors(&truth, &calibration.intrinsics));
+    }
+    let given = lens_errors(&truth, &believed);
+    let [(held_mm, held_deg), (mm, deg)] = [poses[0], poses[1]];
+    println!(
+        "poses: lenses held {held_mm:.3} mm, {held_deg:.5} deg; refined {mm:.3} mm, {deg:.5} deg"
+    );
+    println!(
+        "lenses, worst: given {:.4} % focal, {:.3} px principal point; refined {:.4} %, {:.3} px",
+        given.0, given.1, lenses[1].0, lenses[1].1
+    );
+    // Measured: held 1.82 mm, 0.0185 deg; refined 0.56 mm, 0.0109 deg
+    // (the 0.01 deg is the true lenses' figure, 0.005 here).
+    assert!(
+        mm <= 1.0 && deg <= 0.012,
+        "refined: {mm:.3} mm, {deg:.5} deg"
+    );
+    assert!(
+        mm <= 0.5 * held_mm && deg <= 0.7 * held_deg,
+        "refined {mm:.3} mm, {deg:.5} deg against held {held_mm:.3} mm, {held_deg:.5} deg"
+    );
+    assert!(
+        lenses[1].1 < given.1,
+        "principal point: refined {:.3} px, given {:.3}",
+        lenses[1].1,
+        given.1
+    );
 }

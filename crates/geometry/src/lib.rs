@@ -184,8 +184,9 @@ impl Intrinsics {
     }
 
     /// Applies the distortion to normalised coordinates and returns the
-    /// distortion's Jacobian too (used by the Newton undistortion).
-    fn distort_normalized(&self, x: f64, y: f64) -> (Vector2<f64>, Matrix2<f64>) {
+    /// distortion's Jacobian too (used by the Newton undistortion and by
+    /// the wand calibration's bundle adjustment).
+    pub fn distort_normalized(&self, x: f64, y: f64) -> (Vector2<f64>, Matrix2<f64>) {
         let [k1, k2, p1, p2, k3] = self.distortion;
         let r2 = x * x + y * y;
         let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));

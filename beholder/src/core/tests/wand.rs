@@ -51,6 +51,10 @@ fn progress(effects: &[Effect]) -> Vec<WandProgress> {
 }
 
 fn solution(ids: &[u16]) -> WandSolution {
+    let lens = mimikry_geometry::builtin_rig("ring6")
+        .expect("ring6")
+        .cameras()[0]
+        .intrinsics;
     let cameras = ids
         .iter()
         .map(|id| CameraReport {
@@ -61,6 +65,8 @@ fn solution(ids: &[u16]) -> WandSolution {
             reprojection_rms_px: 0.21,
             moved_from_previous_mm: Some(1.5),
             turned_from_previous_deg: Some(0.01),
+            focal_change_percent: None,
+            principal_point_change_px: None,
         })
         .collect();
     let poses = ids
@@ -77,6 +83,7 @@ fn solution(ids: &[u16]) -> WandSolution {
         names: ids.iter().map(|id| format!("cam{id}")).collect(),
         calibration: Calibration {
             world_from_camera: poses,
+            intrinsics: vec![lens; ids.len()],
             report: Report {
                 wand_mm: vec![0.0, 150.0, 500.0],
                 samples: 3420,
