@@ -165,45 +165,21 @@ impl State<'_> {
 
     /// The step for damping `lambda`, or `None` if the system could not be solved.
     fn step(&self, u: &[MatC], gc: &[VecC], blocks: &[SampleBlocks], lambda: f64) -> Option<Step> {
+        const C: usize = CAMERA_PARAMS;
         let n = self.poses.len();
-        // Each camera unknown's row in the reduced system, if it is solved for.
-        let mut next = 0;
-        let index: Vec<[Option<usize>; CAMERA_PARAMS]> = (0..n)
-            .map(|c| {
-                std::array::from_fn(|k| {
-                    self.free(c, k).then(|| {
-                        next += 1;
-                        next - 1
-                    })
-                })
-            })
-            .collect();
-        let m = next;
-        let mut s = DMatrix::<f64>::zeros(m, m);
-        let mut rhs = DVector::<f64>::zeros(m);
-        let mut add = |ia: &[Option<usize>; CAMERA_PARAMS],
-                       ib: &[Option<usize>; CAMERA_PARAMS],
-                       block: &MatC,
-                       sign: f64| {
-            for (k, row) in ia.iter().enumerate() {
-                let Some(row) = row else { continue };
-                for (l, col) in ib.iter().enumerate() {
-                    let Some(col) = col else { continue };
-                    s[(*row, *col)] += sign * block[(k, l)];
-                }
-            }
-        };
+        // The reduced system of every camera unknown, those held included
+        // (block adds); the held rows and columns are dropped before the solve.
+        let mut s = DMatrix::<f64>::zeros(C * n, C * n);
+        let mut rhs = DVector::<f64>::zeros(C * n);
         for c in 0..n {
             let mut d = u[c];
-            for k in 0..CAMERA_PARAMS {
+            for k in 0..C {
                 d[(k, k)] += lambda * u[c][(k, k)] + 1e-9;
             }
-            add(&index[c], &index[c], &d, 1.0);
-            for (k, row) in index[c].iter().enumerate() {
-                if let Some(row) = row {
-                    rhs[*row] -= gc[c][k];
-                }
-            }
+            let mut block = s.fixed_view_mut::<C, C>(C * c, C * c);
+            block += d;
+            let mut r = rhs.fixed_rows_mut::<C>(C * c);
+            r -= gc[c];
         }
         let mut inverses = Vec::with_capacity(blocks.len());
         for b in blocks {
@@ -215,26 +191,29 @@ impl State<'_> {
             let vg = vinv * b.g;
             for (a, (ca, wa)) in b.w.iter().enumerate() {
                 let wav = wa * vinv;
-                let r = wa * vg;
-                for (k, row) in index[*ca].iter().enumerate() {
-                    if let Some(row) = row {
-                        rhs[*row] += r[k];
-                    }
-                }
+                let mut r = rhs.fixed_rows_mut::<C>(C * ca);
+                r += wa * vg;
                 for (cb, wb) in &b.w[a..] {
                     let prod = wav * wb.transpose();
-                    add(&index[*ca], &index[*cb], &prod, -1.0);
+                    let mut block = s.fixed_view_mut::<C, C>(C * ca, C * cb);
+                    block -= prod;
                     if cb != ca {
-                        add(&index[*cb], &index[*ca], &prod.transpose(), -1.0);
+                        let mut mirror = s.fixed_view_mut::<C, C>(C * cb, C * ca);
+                        mirror -= prod.transpose();
                     }
                 }
             }
             inverses.push(vinv);
         }
-        let dc = s.cholesky()?.solve(&rhs);
-        let camera_steps: Vec<VecC> = index
-            .iter()
-            .map(|rows| VecC::from_fn(|k, _| rows[k].map_or(0.0, |row| dc[row])))
+        let free: Vec<usize> = (0..C * n).filter(|i| self.free(i / C, i % C)).collect();
+        let reduced = s.select_rows(&free).select_columns(&free);
+        let solved = reduced.cholesky()?.solve(&rhs.select_rows(&free));
+        let mut dc = DVector::<f64>::zeros(C * n);
+        for (row, i) in free.iter().enumerate() {
+            dc[*i] = solved[row];
+        }
+        let camera_steps: Vec<VecC> = (0..n)
+            .map(|c| dc.fixed_rows::<C>(C * c).into_owned())
             .collect();
         let sample_steps = blocks
             .iter()
