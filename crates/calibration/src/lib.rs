@@ -7,7 +7,9 @@
 //! professionals grade a calibration by. The steps, one module each:
 //!
 //! 1. [`wand`]: the wand's markers found and ordered in one camera's blobs
-//!    (undistorted with that camera's intrinsics);
+//!    (undistorted with that camera's intrinsics); [`timed`]: free-running
+//!    cameras' views brought to common instants by their rows' exposure
+//!    times;
 //! 2. [`initial`]: initial poses from the cameras' pairwise essential
 //!    matrices, chained through the camera graph (the pair sharing most
 //!    samples first), scaled by the wand's length; or the poses a caller
@@ -36,11 +38,13 @@ mod projection;
 pub mod recorded;
 pub mod report;
 mod solve;
+pub mod timed;
 pub mod wand;
 pub mod world;
 
 pub use report::{CameraReport, Grade, Report};
 pub use solve::{Calibration, CameraInput, SolveOptions, WorldFrame, solve};
+pub use timed::{TimedBlobs, aligned_samples};
 pub use wand::{IdentifyOptions, Rejections, Wand, WandSample, WandView, samples_from_blobs};
 
 /// Errors of the wand calibration.

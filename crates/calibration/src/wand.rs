@@ -280,6 +280,18 @@ pub struct Rejections {
     pub too_few_views: usize,
 }
 
+impl Rejections {
+    /// Counts one view rejected for `r`.
+    pub fn count(&mut self, r: Rejection) {
+        match r {
+            Rejection::BlobCount => self.blob_count += 1,
+            Rejection::Undistortion => self.undistortion += 1,
+            Rejection::NotALine => self.not_a_line += 1,
+            Rejection::Spacing => self.spacing += 1,
+        }
+    }
+}
+
 /// Wand samples from each instant's blobs, one entry a camera (`None` or
 /// empty: that camera saw nothing then), undistorted with `intrinsics[camera]`; an
 /// instant becomes a sample when at least two cameras saw the wand.
@@ -300,10 +312,7 @@ pub fn samples_from_blobs(
             };
             match identify(camera, k, blobs, wand, options) {
                 Ok(view) => sample.views.push(view),
-                Err(Rejection::BlobCount) => rejections.blob_count += 1,
-                Err(Rejection::Undistortion) => rejections.undistortion += 1,
-                Err(Rejection::NotALine) => rejections.not_a_line += 1,
-                Err(Rejection::Spacing) => rejections.spacing += 1,
+                Err(r) => rejections.count(r),
             }
         }
         if sample.views.len() >= 2 {

@@ -9,7 +9,7 @@
 
 use std::path::Path;
 
-use mimikry_geometry::{DistortedPx, Rig, STUDIO_CENTRE_M};
+use mimikry_geometry::{Camera, DistortedPx, Rig, STUDIO_CENTRE_M};
 use mimikry_protocol::{Envelope, Message, Rays, Trigger, encode};
 use mimikry_recording::{Content, FileHeader, Writer};
 use nalgebra::{Point3, Vector3};
@@ -21,6 +21,7 @@ use crate::SimError;
 use crate::rays::{
     Detection, SIM_EPOCH_UNIX_NS, apparent_radius_px, rng_for, sim_epoch, to_wire, write_hellos,
 };
+use crate::timing::CameraTiming;
 
 /// The wave's settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -126,36 +127,112 @@ pub fn observe(
     noise_px: f64,
     rng: &mut impl Rng,
 ) -> Vec<Option<Vec<DistortedPx>>> {
-    // A sigma that is not a finite, non-negative number means no noise.
-    let noise = Normal::new(0.0, noise_px.max(0.0)).ok();
-    let jitter = move |rng: &mut _| noise.as_ref().map_or(0.0, |n| n.sample(rng));
     rig.cameras()
         .iter()
-        .map(|camera| {
-            let pixels = camera
-                .project_world_to_distorted_px(points)
-                .into_iter()
-                .map(|px| px.filter(|p| camera.intrinsics.contains(*p)))
-                .collect::<Option<Vec<_>>>()?;
-            for (i, a) in pixels.iter().enumerate() {
-                if pixels[i + 1..]
-                    .iter()
-                    .any(|b| (a.x - b.x).hypot(a.y - b.y) < MERGE_PX)
-                {
-                    return None;
-                }
-            }
-            Some(
-                pixels
-                    .into_iter()
-                    .map(|p| DistortedPx {
-                        x: p.x + jitter(rng),
-                        y: p.y + jitter(rng),
-                    })
-                    .collect(),
-            )
-        })
+        .map(|camera| observe_camera(camera, points, noise_px, rng))
         .collect()
+}
+
+/// What one camera detects of `points` ([`observe`]).
+pub fn observe_camera(
+    camera: &Camera,
+    points: &[Point3<f64>],
+    noise_px: f64,
+    rng: &mut impl Rng,
+) -> Option<Vec<DistortedPx>> {
+    // A sigma that is not a finite, non-negative number means no noise.
+    let noise = Normal::new(0.0, noise_px.max(0.0)).ok();
+    let jitter = |rng: &mut _| noise.as_ref().map_or(0.0, |n| n.sample(rng));
+    let pixels = camera
+        .project_world_to_distorted_px(points)
+        .into_iter()
+        .map(|px| px.filter(|p| camera.intrinsics.contains(*p)))
+        .collect::<Option<Vec<_>>>()?;
+    for (i, a) in pixels.iter().enumerate() {
+        if pixels[i + 1..]
+            .iter()
+            .any(|b| (a.x - b.x).hypot(a.y - b.y) < MERGE_PX)
+        {
+            return None;
+        }
+    }
+    Some(
+        pixels
+            .into_iter()
+            .map(|p| DistortedPx {
+                x: p.x + jitter(rng),
+                y: p.y + jitter(rng),
+            })
+            .collect(),
+    )
+}
+
+/// One free-running camera frame of the wave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WandFrame {
+    /// The camera's index in the rig.
+    pub camera: usize,
+    /// The camera's frame number.
+    pub index: u64,
+    /// When its first row started exposing, true seconds.
+    pub start_s: f64,
+    /// The wand's markers, each where it was at mid-exposure of its own
+    /// row (empty: the wand hidden, or not wholly in view).
+    pub blobs_px: Vec<DistortedPx>,
+}
+
+impl WandWave {
+    /// What free-running cameras (`timings[camera]`, from true time 0 for
+    /// `seconds`) detect of the wave: each camera's frames in order, the
+    /// markers seen at their rows' instants (a rolling shutter).
+    pub fn timed_blobs(
+        &self,
+        rig: &Rig,
+        timings: &[CameraTiming],
+        seconds: f64,
+        noise_px: f64,
+        rng: &mut impl Rng,
+    ) -> Vec<WandFrame> {
+        let mut out = Vec::new();
+        for (c, (camera, timing)) in rig.cameras().iter().zip(timings).enumerate() {
+            let height = f64::from(camera.intrinsics.height_px);
+            let mut index = 0;
+            loop {
+                let start_s = timing.frame_start_s(index);
+                if start_s > seconds {
+                    break;
+                }
+                let middle_s = timing.row_time_s(start_s, height / 2.0, height);
+                let blobs_px = if self.hidden_at(middle_s) {
+                    Vec::new()
+                } else {
+                    // Each marker on its row, its row at its instant: a few
+                    // fixed-point steps from mid-readout.
+                    let mut points = self.markers_at(middle_s);
+                    for _ in 0..3 {
+                        let rows = camera.project_world_to_distorted_px(&points);
+                        points = rows
+                            .iter()
+                            .enumerate()
+                            .map(|(k, px)| {
+                                let row = px.map_or(height / 2.0, |p| p.y);
+                                self.markers_at(timing.row_time_s(start_s, row, height))[k]
+                            })
+                            .collect();
+                    }
+                    observe_camera(camera, &points, noise_px, rng).unwrap_or_default()
+                };
+                out.push(WandFrame {
+                    camera: c,
+                    index,
+                    start_s,
+                    blobs_px,
+                });
+                index += 1;
+            }
+        }
+        out
+    }
 }
 
 /// A wand calibration's recording: the L-frame alone, a pause, the wave.
