@@ -17,7 +17,8 @@ use anyhow::{Context, Result, bail};
 use mimikry_calibration::recorded::{Instant, l_frame_views, split_l_frame};
 use mimikry_calibration::world::LFrame;
 use mimikry_calibration::{
-    CameraInput, IdentifyOptions, Report, SolveOptions, Wand, WorldFrame, samples_from_blobs, solve,
+    CameraInput, IdentifyOptions, Report, SolveOptions, TimedBlobs, Wand, WorldFrame,
+    aligned_samples, samples_from_blobs, solve,
 };
 use mimikry_geometry::{DistortedPx, PoseFile, read_camera_info, write_camera_info};
 use mimikry_recording::ReadOptions;
@@ -49,6 +50,9 @@ pub struct CalibrateWandSummary {
     pub l_frame_instants: usize,
     /// Wand samples found in the wave.
     pub samples: usize,
+    /// Whether the samples were brought to common instants by the
+    /// cameras' exposure times (free-running cameras).
+    pub aligned: bool,
     /// The files written.
     pub written: Vec<PathBuf>,
 }
@@ -75,6 +79,7 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
     Ok(CalibrateWandSummary {
         l_frame_instants: solution.l_frame_instants,
         samples: solution.samples,
+        aligned: solution.aligned,
         report: solution.calibration.report,
         written,
     })
@@ -157,9 +162,27 @@ pub fn solve_frames(
             views.len()
         );
     }
-    let (samples, rejections) =
-        samples_from_blobs(&intrinsics, split.wave, wand, &IdentifyOptions::default());
-    tracing::info!(samples = samples.len(), ?rejections, "wand samples");
+    let wave_frames = &frames[split.l_frame_instants.min(frames.len())..];
+    let (samples, rejections, aligned) = if let Some(timed) = timed_wave(&ids, wave_frames) {
+        let (samples, rejections) = aligned_samples(
+            &intrinsics,
+            &timed.blobs,
+            wand,
+            &IdentifyOptions::default(),
+            timed.rate_hz,
+        )?;
+        (samples, rejections, true)
+    } else {
+        let (samples, rejections) =
+            samples_from_blobs(&intrinsics, split.wave, wand, &IdentifyOptions::default());
+        (samples, rejections, false)
+    };
+    tracing::info!(
+        samples = samples.len(),
+        ?rejections,
+        aligned,
+        "wand samples"
+    );
     let world = WorldFrame::LFrame {
         frame: LFrame::default(),
         views,
@@ -184,6 +207,66 @@ pub fn solve_frames(
         source,
         l_frame_instants: split.l_frame_instants,
         samples: samples.len(),
+        aligned,
+    })
+}
+
+/// A wave's frames with when each camera exposed them.
+struct TimedWave {
+    /// Each camera frame once (a frame given again for a second trigger
+    /// is left out), seconds from the first.
+    blobs: Vec<TimedBlobs>,
+    /// The cameras' frame rate: the median of their frames' spacings, Hz.
+    rate_hz: f64,
+}
+
+/// The wave's frames as free-running cameras exposed them, if every
+/// spotter said when (its Rays carried an exposure and its clock offset
+/// was known) in every frame it sent; `None` otherwise (triggered cameras,
+/// old recordings: the samples are grouped by frame number).
+fn timed_wave(ids: &[u16], frames: &[BlobFrame]) -> Option<TimedWave> {
+    let origin = frames
+        .iter()
+        .flat_map(|f| f.exposed.values())
+        .map(|e| e.first_row_mid_unix_ns)
+        .min()?;
+    let mut seen = std::collections::BTreeSet::new();
+    let mut blobs = Vec::new();
+    let mut starts: Vec<Vec<f64>> = vec![Vec::new(); ids.len()];
+    for f in frames {
+        for (id, px) in &f.blobs_px {
+            let e = f.exposed.get(id)?;
+            let camera = ids.iter().position(|i| i == id)?;
+            if !seen.insert((*id, e.camera_frame)) {
+                continue;
+            }
+            let first_row_s = (e.first_row_mid_unix_ns - origin) as f64 * 1e-9;
+            starts[camera].push(first_row_s);
+            blobs.push(TimedBlobs {
+                camera,
+                blobs_px: px
+                    .iter()
+                    .map(|p| DistortedPx { x: p[0], y: p[1] })
+                    .collect(),
+                first_row_s,
+                readout_s: f64::from(e.readout_ns) * 1e-9,
+                rows_px: e.rows_px,
+            });
+        }
+    }
+    let mut spacings: Vec<f64> = starts
+        .iter_mut()
+        .flat_map(|s| {
+            s.sort_by(f64::total_cmp);
+            s.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>()
+        })
+        .filter(|d| *d > 0.0)
+        .collect();
+    spacings.sort_by(f64::total_cmp);
+    let median = *spacings.get(spacings.len() / 2)?;
+    Some(TimedWave {
+        blobs,
+        rate_hz: 1.0 / median,
     })
 }
 

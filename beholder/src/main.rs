@@ -391,13 +391,18 @@ fn real_main(cli: Cli) -> Result<()> {
             let r = &s.report;
             println!(
                 "{:?}: mean ray error {:.3} mm, wand length {:.3} mm RMS, reprojection {:.3} px RMS; \
-                 {} wand samples ({} used), L-frame still for {} frames, arms {}",
+                 {} wand samples ({} used{}), L-frame still for {} frames, arms {}",
                 r.grade,
                 r.mean_ray_error_mm,
                 r.wand_length_rms_mm,
                 r.reprojection_rms_px,
                 s.samples,
                 r.samples_used,
+                if s.aligned {
+                    ", brought to common instants by the cameras' exposure times"
+                } else {
+                    ""
+                },
                 s.l_frame_instants,
                 r.l_frame_arms_mm
                     .map_or("-".to_string(), |[a, b]| format!("{a:.2} and {b:.2} mm")),

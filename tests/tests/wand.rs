@@ -36,6 +36,61 @@ fn calibrate(recording: &Path, intrinsics: &Path, out: &Path, extra: &[&str]) ->
     stdout
 }
 
+/// The worst camera of the pose files in `out` against `rig`'s truth:
+/// centre mm, orientation degrees.
+fn worst_pose_error(rig: &Rig, out: &Path) -> (f64, f64) {
+    let mut worst = (0.0f64, 0.0f64);
+    for camera in rig.cameras() {
+        let path = out.join(format!("{}.pose.toml", camera.name));
+        let pose = PoseFile::read(&path).expect("a pose file");
+        let found = pose.world_from_camera().expect("a pose");
+        let truth = camera.world_from_camera();
+        let centre_mm = 1000.0 * (found.translation.vector - truth.translation.vector).norm();
+        let angle_deg = found.rotation.angle_to(&truth.rotation).to_degrees();
+        println!(
+            "{}: {centre_mm:.3} mm, {angle_deg:.5} deg, {:.3} px RMS",
+            camera.name, pose.reprojection_rms_px
+        );
+        assert_eq!(pose.board, "wand 0,150,500");
+        worst = (worst.0.max(centre_mm), worst.1.max(angle_deg));
+    }
+    worst
+}
+
+#[test]
+fn free_running_pi_cameras_with_their_own_clocks_are_calibrated_from_views_brought_to_one_instant()
+{
+    // Pi v2 cameras at 40 Hz (rolling shutter, each its own phase, clocks
+    // up to 20 ms apart), the beholder triggering at 60 Hz.
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let recording = dir.path().join("wand.mrec");
+    let intrinsics = dir.path().join("intrinsics");
+    let out = dir.path().join("calibration");
+    run_ok(
+        Command::new(binary("mimikry-sim"))
+            .args(["wand", "--rig", "builtin:ring6", "--seconds", "60"])
+            .args(["--noise-px", "0.2", "--seed", "7", "--timing", "pi-v2"])
+            .args(["--camera-fps", "40", "--clock-offset-ms", "20"])
+            .arg("--out")
+            .arg(&recording)
+            .arg("--intrinsics")
+            .arg(&intrinsics),
+    );
+    let stdout = calibrate(&recording, &intrinsics, &out, &[]);
+    assert!(
+        stdout.contains("brought to common instants by the cameras' exposure times"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.starts_with("Excellent") || stdout.starts_with("Exceptional"),
+        "{stdout}"
+    );
+    let rig = Rig::load("builtin:ring6").expect("ring6");
+    let (mm, deg) = worst_pose_error(&rig, &out);
+    println!("free-running Pi v2: worst camera {mm:.3} mm, {deg:.5} deg");
+    assert!(mm <= 1.0 && deg <= 0.01, "worst {mm:.3} mm, {deg:.5} deg");
+}
+
 #[test]
 fn a_recorded_wave_calibrates_ring6_within_a_millimetre_and_a_hundredth_of_a_degree() {
     let dir = tempfile::tempdir().expect("a temporary directory");
@@ -66,21 +121,7 @@ fn a_recorded_wave_calibrates_ring6_within_a_millimetre_and_a_hundredth_of_a_deg
         "{stdout}"
     );
     let rig = Rig::load("builtin:ring6").expect("ring6");
-    let mut worst = (0.0f64, 0.0f64);
-    for camera in rig.cameras() {
-        let path = out.join(format!("{}.pose.toml", camera.name));
-        let pose = PoseFile::read(&path).expect("a pose file");
-        let found = pose.world_from_camera().expect("a pose");
-        let truth = camera.world_from_camera();
-        let centre_mm = 1000.0 * (found.translation.vector - truth.translation.vector).norm();
-        let angle_deg = found.rotation.angle_to(&truth.rotation).to_degrees();
-        println!(
-            "{}: {centre_mm:.3} mm, {angle_deg:.5} deg, {:.3} px RMS",
-            camera.name, pose.reprojection_rms_px
-        );
-        assert_eq!(pose.board, "wand 0,150,500");
-        worst = (worst.0.max(centre_mm), worst.1.max(angle_deg));
-    }
+    let worst = worst_pose_error(&rig, &out);
     assert!(
         worst.0 <= 1.0 && worst.1 <= 0.01,
         "worst {:.3} mm, {:.5} deg",

@@ -50,6 +50,9 @@ pub struct WandSolution {
     pub l_frame_instants: usize,
     /// Wand samples found in the wave.
     pub samples: usize,
+    /// Whether they were brought to common instants by the cameras'
+    /// exposure times (free-running cameras) rather than grouped by frame.
+    pub aligned: bool,
 }
 
 /// One camera's views and coverage so far.
@@ -111,7 +114,11 @@ impl Core {
                     w.ended.get_or_insert(at);
                     let frames = std::mem::take(&mut w.frames)
                         .into_iter()
-                        .map(|(frame, blobs_px)| BlobFrame { frame, blobs_px })
+                        .map(|(frame, blobs_px)| BlobFrame {
+                            frame,
+                            blobs_px,
+                            exposed: BTreeMap::new(),
+                        })
                         .collect();
                     let names = self
                         .spotters

@@ -72,6 +72,51 @@ struct LensesArgs {
     out: PathBuf,
 }
 
+/// How the virtual cameras are timed.
+#[derive(Debug, Args)]
+struct TimingArgs {
+    /// Camera timing: triggered (every camera sees the trigger's instant,
+    /// the ideal), pi-v2 (free-running, 23.3 ms rolling-shutter readout,
+    /// 1 ms exposure) or global-shutter (free-running, 1 ms exposure).
+    #[arg(long, default_value = "triggered", value_parser = mimikry_sim::timing::PRESETS)]
+    timing: String,
+    /// Free-running cameras' frame rate (default: --fps; the Pi v2 reads
+    /// 1640x1232 at most 41 times a second).
+    #[arg(long)]
+    camera_fps: Option<f64>,
+    /// Free-running spotters' clocks are off by up to this much either way,
+    /// milliseconds (random per camera, from --seed).
+    #[arg(long, default_value_t = 20.0)]
+    clock_offset_ms: f64,
+    /// Free-running spotters' clocks drift by up to this much either way,
+    /// parts per million.
+    #[arg(long, default_value_t = 0.0)]
+    drift_ppm: f64,
+}
+
+impl TimingArgs {
+    /// Each camera's timing for a rig of `cameras` at `fps`, or `None` for
+    /// triggered cameras.
+    fn timings(
+        &self,
+        cameras: usize,
+        fps: f64,
+        seed: u64,
+    ) -> Result<Option<Vec<mimikry_sim::timing::CameraTiming>>> {
+        if self.timing == "triggered" {
+            return Ok(None);
+        }
+        Ok(Some(mimikry_sim::timing::free_running(
+            &self.timing,
+            cameras,
+            self.camera_fps.unwrap_or(fps),
+            self.clock_offset_ms * 1e-3,
+            self.drift_ppm,
+            seed,
+        )?))
+    }
+}
+
 #[derive(Debug, Args)]
 struct WandArgs {
     /// Rig: builtin:ring6 or another built-in, or a rig TOML file.
@@ -98,6 +143,8 @@ struct WandArgs {
     /// A directory to write each camera's intrinsics to, as NAME.yaml.
     #[arg(long)]
     intrinsics: Option<PathBuf>,
+    #[command(flatten)]
+    timing: TimingArgs,
 }
 
 #[derive(Debug, Args)]
@@ -164,23 +211,8 @@ struct RaysArgs {
     /// The truth joints CSV to write (millimetres).
     #[arg(long)]
     truth: PathBuf,
-    /// Camera timing: triggered (every camera sees the trigger's instant,
-    /// the ideal), pi-v2 (free-running, 23.3 ms rolling-shutter readout,
-    /// 1 ms exposure) or global-shutter (free-running, 1 ms exposure).
-    #[arg(long, default_value = "triggered", value_parser = mimikry_sim::timing::PRESETS)]
-    timing: String,
-    /// Free-running cameras' frame rate (default: --fps; the Pi v2 reads
-    /// 1640x1232 at most 41 times a second).
-    #[arg(long)]
-    camera_fps: Option<f64>,
-    /// Free-running spotters' clocks are off by up to this much either way,
-    /// milliseconds (random per camera, from --seed).
-    #[arg(long, default_value_t = 20.0)]
-    clock_offset_ms: f64,
-    /// Free-running spotters' clocks drift by up to this much either way,
-    /// parts per million.
-    #[arg(long, default_value_t = 0.0)]
-    drift_ppm: f64,
+    #[command(flatten)]
+    timing: TimingArgs,
 }
 
 #[derive(Debug, Args)]
@@ -297,6 +329,7 @@ fn wand(a: WandArgs) -> Result<()> {
         rate_hz: a.fps,
         noise_px: a.noise_px,
         seed: a.seed,
+        timings: a.timing.timings(rig.cameras().len(), a.fps, a.seed)?,
         ..Default::default()
     };
     let frames = mimikry_sim::wand::write_wand_recording(&rig, &recording, &a.out)?;
@@ -328,17 +361,10 @@ fn rays(a: RaysArgs) -> Result<()> {
         ghosts: a.ghosts,
         seed: a.motion.seed,
     };
-    let summary = if a.timing == "triggered" {
-        write_ray_recording(&rig, &motion, a.motion.frames, &options, &a.out, &a.truth)?
-    } else {
-        let timings = mimikry_sim::timing::free_running(
-            &a.timing,
-            rig.cameras().len(),
-            a.camera_fps.unwrap_or(a.motion.fps),
-            a.clock_offset_ms * 1e-3,
-            a.drift_ppm,
-            a.motion.seed,
-        )?;
+    let timings = a
+        .timing
+        .timings(rig.cameras().len(), a.motion.fps, a.motion.seed)?;
+    let summary = if let Some(timings) = timings {
         mimikry_sim::rays::write_timed_ray_recording(
             &rig,
             &motion,
@@ -348,6 +374,8 @@ fn rays(a: RaysArgs) -> Result<()> {
             &a.out,
             &a.truth,
         )?
+    } else {
+        write_ray_recording(&rig, &motion, a.motion.frames, &options, &a.out, &a.truth)?
     };
     println!(
         "wrote {} frames, {} rays from {} cameras to {} (truth: {})",

@@ -185,6 +185,73 @@ pub struct RaysSummary {
     pub records: u64,
 }
 
+/// A recording's metadata line of each camera's timing, in rig order
+/// (seconds, ppm).
+pub(crate) fn timing_metadata(timings: &[CameraTiming]) -> String {
+    let rows: Vec<String> = timings
+        .iter()
+        .map(|t| {
+            format!(
+                "{{ rate_hz = {}, phase_s = {}, exposure_s = {}, readout_s = {}, \
+                 clock_offset_s = {}, drift_ppm = {} }}",
+                t.rate_hz, t.phase_s, t.exposure_s, t.readout_s, t.clock_offset_s, t.drift_ppm
+            )
+        })
+        .collect();
+    format!("camera_timing = [\n  {}\n]\n", rows.join(",\n  "))
+}
+
+/// The newest frame of a free-running camera complete (read out and its
+/// blobs found) by true time `t_s`; `None` before its first.
+pub(crate) fn newest_frame(timing: &CameraTiming, t_s: f64) -> Option<u64> {
+    let done_s = timing.readout_s + timing.exposure_s + DETECTION_S;
+    let k = ((t_s - done_s - timing.phase_s) * timing.rate_hz).floor();
+    (k >= 0.0).then_some(k as u64)
+}
+
+/// The Rays message of free-running camera `cam` (spotter `id`) for the
+/// trigger at true time `t_s` of beholder frame `frame`: its frame `k`,
+/// stamped `stamp_s` on the spotter's clock, with `detections`.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one message's every field; two call sites"
+)]
+pub(crate) fn exposed_rays(
+    cam: &Camera,
+    id: u16,
+    timing: &CameraTiming,
+    t_s: f64,
+    frame: u64,
+    seed: u64,
+    k: u64,
+    stamp_s: f64,
+    detections: &[Detection],
+) -> Envelope {
+    let on_spotter = |true_s: f64| {
+        let s = timing.on_camera_clock_s(true_s);
+        (SIM_EPOCH_UNIX_NS as i128 + 1_000_000_000 + (s * 1e9).round() as i128).max(0) as u64
+    };
+    let stamp_ns =
+        (SIM_EPOCH_UNIX_NS as i128 + 1_000_000_000 + (stamp_s * 1e9).round() as i128).max(0);
+    Envelope {
+        spotter_id: id,
+        frame,
+        sender_epoch: sim_epoch(seed, id),
+        sent_unix_ns: on_spotter(t_s + 0.003),
+        message: Message::Rays(Rays {
+            captured_unix_ns: on_spotter(t_s + 0.0003),
+            rays: detections.iter().map(to_wire).collect(),
+            exposure: Some(Exposure {
+                start_unix_ns: stamp_ns as u64,
+                exposure_ns: (timing.exposure_s * 1e9).round() as u32,
+                readout_ns: (timing.readout_s * 1e9).round() as u32,
+                rows_px: cam.intrinsics.height_px,
+                camera_frame: k,
+            }),
+        }),
+    }
+}
+
 /// The Rays message of free-running camera `cam` (spotter `id`) for the
 /// trigger at true time `t_s` of beholder frame `frame`: its newest frame
 /// complete by then (`None` before its first).
@@ -197,38 +264,24 @@ fn timed_rays(
     frame: u64,
     options: &RayOptions,
 ) -> Result<Option<Envelope>, SimError> {
-    let done_s = timing.readout_s + timing.exposure_s + DETECTION_S;
-    let k = ((t_s - done_s - timing.phase_s) * timing.rate_hz).floor();
-    if k < 0.0 {
+    let Some(k) = newest_frame(timing, t_s) else {
         return Ok(None);
-    }
-    let k = k as u64;
+    };
     // The same camera frame gives the same rays, whatever trigger takes it.
     let mut rng = rng_for(options.seed ^ 0x7173_6564, k + 1, usize::from(id));
     let f = detect_timed(cam, motion, timing, k, options, &mut rng)?;
-    let on_spotter = |true_s: f64| {
-        let s = timing.on_camera_clock_s(true_s);
-        (SIM_EPOCH_UNIX_NS as i128 + 1_000_000_000 + (s * 1e9).round() as i128).max(0) as u64
-    };
-    let stamp_ns =
-        (SIM_EPOCH_UNIX_NS as i128 + 1_000_000_000 + (f.stamp_s * 1e9).round() as i128).max(0);
-    Ok(Some(Envelope {
-        spotter_id: id,
+    let detections: Vec<Detection> = f.detections.iter().map(|d| d.detection).collect();
+    Ok(Some(exposed_rays(
+        cam,
+        id,
+        timing,
+        t_s,
         frame,
-        sender_epoch: sim_epoch(options.seed, id),
-        sent_unix_ns: on_spotter(t_s + 0.003),
-        message: Message::Rays(Rays {
-            captured_unix_ns: on_spotter(t_s + 0.0003),
-            rays: f.detections.iter().map(|d| to_wire(&d.detection)).collect(),
-            exposure: Some(Exposure {
-                start_unix_ns: stamp_ns as u64,
-                exposure_ns: (timing.exposure_s * 1e9).round() as u32,
-                readout_ns: (timing.readout_s * 1e9).round() as u32,
-                rows_px: cam.intrinsics.height_px,
-                camera_frame: k,
-            }),
-        }),
-    }))
+        options.seed,
+        k,
+        f.stamp_s,
+        &detections,
+    )))
 }
 
 /// Writes each rig camera's Hello (spotter id n is camera n, calibrated) at
@@ -310,7 +363,7 @@ pub fn write_believed_ray_recording(
 }
 
 /// Whether `given` of `what` are one per camera of `rig`.
-fn one_per_camera(what: &str, given: usize, rig: &Rig) -> Result<(), SimError> {
+pub(crate) fn one_per_camera(what: &str, given: usize, rig: &Rig) -> Result<(), SimError> {
     if given == rig.cameras().len() {
         return Ok(());
     }
@@ -387,25 +440,7 @@ fn write_recording(
     );
     let metadata = match timings {
         None => metadata,
-        Some(ts) => {
-            // Each camera's timing, in rig order (seconds, ppm).
-            let rows: Vec<String> = ts
-                .iter()
-                .map(|t| {
-                    format!(
-                        "{{ rate_hz = {}, phase_s = {}, exposure_s = {}, readout_s = {}, \
-                         clock_offset_s = {}, drift_ppm = {} }}",
-                        t.rate_hz,
-                        t.phase_s,
-                        t.exposure_s,
-                        t.readout_s,
-                        t.clock_offset_s,
-                        t.drift_ppm
-                    )
-                })
-                .collect();
-            format!("{metadata}camera_timing = [\n  {}\n]\n", rows.join(",\n  "))
-        }
+        Some(ts) => format!("{metadata}{}", timing_metadata(ts)),
     };
     let mut writer = Writer::create(
         out,

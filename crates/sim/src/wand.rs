@@ -19,7 +19,8 @@ use rand_distr::{Distribution, Normal};
 
 use crate::SimError;
 use crate::rays::{
-    Detection, SIM_EPOCH_UNIX_NS, apparent_radius_px, rng_for, sim_epoch, to_wire, write_hellos,
+    Detection, SIM_EPOCH_UNIX_NS, apparent_radius_px, exposed_rays, newest_frame, one_per_camera,
+    rng_for, sim_epoch, timing_metadata, to_wire, write_hellos,
 };
 use crate::timing::CameraTiming;
 
@@ -182,6 +183,15 @@ pub struct WandFrame {
 }
 
 impl WandWave {
+    /// The markers at `t_s`, none while the wand is hidden.
+    fn seen_at(&self, t_s: f64) -> Vec<Point3<f64>> {
+        if self.hidden_at(t_s) {
+            Vec::new()
+        } else {
+            self.markers_at(t_s)
+        }
+    }
+
     /// What free-running cameras (`timings[camera]`, from true time 0 for
     /// `seconds`) detect of the wave: each camera's frames in order, the
     /// markers seen at their rows' instants (a rolling shutter).
@@ -195,44 +205,51 @@ impl WandWave {
     ) -> Vec<WandFrame> {
         let mut out = Vec::new();
         for (c, (camera, timing)) in rig.cameras().iter().zip(timings).enumerate() {
-            let height = f64::from(camera.intrinsics.height_px);
             let mut index = 0;
             loop {
                 let start_s = timing.frame_start_s(index);
                 if start_s > seconds {
                     break;
                 }
-                let middle_s = timing.row_time_s(start_s, height / 2.0, height);
-                let blobs_px = if self.hidden_at(middle_s) {
-                    Vec::new()
-                } else {
-                    // Each marker on its row, its row at its instant: a few
-                    // fixed-point steps from mid-readout.
-                    let mut points = self.markers_at(middle_s);
-                    for _ in 0..3 {
-                        let rows = camera.project_world_to_distorted_px(&points);
-                        points = rows
-                            .iter()
-                            .enumerate()
-                            .map(|(k, px)| {
-                                let row = px.map_or(height / 2.0, |p| p.y);
-                                self.markers_at(timing.row_time_s(start_s, row, height))[k]
-                            })
-                            .collect();
-                    }
-                    observe_camera(camera, &points, noise_px, rng).unwrap_or_default()
-                };
+                let points = as_exposed(camera, timing, start_s, |t| self.seen_at(t));
                 out.push(WandFrame {
                     camera: c,
                     index,
                     start_s,
-                    blobs_px,
+                    blobs_px: observe_camera(camera, &points, noise_px, rng).unwrap_or_default(),
                 });
                 index += 1;
             }
         }
         out
     }
+}
+
+/// The points `at` gives for each instant, each where it was when its row
+/// of the frame starting at `start_s` was exposed (a few fixed-point steps
+/// from mid-readout: a row moves by well under a pixel a step); none if
+/// `at` gives none at one of those instants.
+fn as_exposed(
+    camera: &Camera,
+    timing: &CameraTiming,
+    start_s: f64,
+    at: impl Fn(f64) -> Vec<Point3<f64>>,
+) -> Vec<Point3<f64>> {
+    let height = f64::from(camera.intrinsics.height_px);
+    let mut points = at(timing.row_time_s(start_s, height / 2.0, height));
+    for _ in 0..3 {
+        let rows = camera.project_world_to_distorted_px(&points);
+        let mut next = Vec::with_capacity(points.len());
+        for (k, px) in rows.iter().enumerate() {
+            let row = px.map_or(height / 2.0, |p| p.y);
+            match at(timing.row_time_s(start_s, row, height)).get(k) {
+                Some(p) => next.push(*p),
+                None => return Vec::new(),
+            }
+        }
+        points = next;
+    }
+    points
 }
 
 /// A wand calibration's recording: the L-frame alone, a pause, the wave.
@@ -252,6 +269,25 @@ pub struct WandRecording {
     pub noise_px: f64,
     /// Random seed.
     pub seed: u64,
+    /// Free-running cameras' timings, one a camera in rig order (`None`:
+    /// every camera triggered, exposing every row at the trigger's
+    /// instant). Each trigger then takes a camera's newest complete frame
+    /// with its exposure, stamped on the spotter's clock.
+    pub timings: Option<Vec<CameraTiming>>,
+}
+
+impl WandRecording {
+    /// What lies in view at true time `t_s` of the take (the L-frame, then
+    /// nothing, then the wave).
+    fn scene_at(&self, t_s: f64) -> Vec<Point3<f64>> {
+        if t_s < self.l_frame_s {
+            l_frame_markers().to_vec()
+        } else if t_s < self.l_frame_s + self.pause_s {
+            Vec::new()
+        } else {
+            self.wave.seen_at(t_s - self.l_frame_s - self.pause_s)
+        }
+    }
 }
 
 impl Default for WandRecording {
@@ -264,6 +300,7 @@ impl Default for WandRecording {
             rate_hz: 60.0,
             noise_px: 0.2,
             seed: 1,
+            timings: None,
         }
     }
 }
@@ -305,6 +342,13 @@ pub fn write_wand_recording(
             .collect::<Vec<_>>(),
         rig.to_toml(),
     );
+    let metadata = match &recording.timings {
+        None => metadata,
+        Some(ts) => {
+            one_per_camera("camera timings", ts.len(), rig)?;
+            format!("{metadata}{}", timing_metadata(ts))
+        }
+    };
     let mut writer = Writer::create(
         out,
         &FileHeader {
@@ -346,6 +390,19 @@ pub fn write_wand_recording(
         } else {
             Vec::new()
         };
+        if let Some(timings) = &recording.timings {
+            let t_s = k as f64 / recording.rate_hz;
+            for (i, (cam, timing)) in rig.cameras().iter().zip(timings).enumerate() {
+                let Some(env) = timed_wand_rays(cam, i, timing, recording, t_s, frame)? else {
+                    continue;
+                };
+                writer.append(
+                    trigger_ns + 3_200_000,
+                    &encode(&env).map_err(|e| output_err(e.to_string()))?,
+                )?;
+            }
+            continue;
+        }
         // A camera that cannot see every point sends none (as `observe`).
         let seen = observe(
             rig,
@@ -384,6 +441,49 @@ pub fn write_wand_recording(
         }
     }
     Ok(frames)
+}
+
+/// The Rays message of free-running camera `cam` (rig camera `i`) for the
+/// trigger at true time `t_s` of frame `frame`: its newest complete frame,
+/// each point where it was at its row's instant (`None` before its first).
+fn timed_wand_rays(
+    cam: &Camera,
+    i: usize,
+    timing: &CameraTiming,
+    recording: &WandRecording,
+    t_s: f64,
+    frame: u64,
+) -> Result<Option<Envelope>, SimError> {
+    let Some(k) = newest_frame(timing, t_s) else {
+        return Ok(None);
+    };
+    let id = (i + 1) as u16;
+    let start_s = timing.frame_start_s(k);
+    let points = as_exposed(cam, timing, start_s, |t| recording.scene_at(t));
+    // The same camera frame gives the same blobs, whatever trigger takes it.
+    let mut rng = rng_for(recording.seed ^ 0x7761_6e64, k + 1, i);
+    let mut detections = Vec::new();
+    let seen = observe_camera(cam, &points, recording.noise_px, &mut rng).unwrap_or_default();
+    for (px, p) in seen.into_iter().zip(&points) {
+        detections.push(Detection {
+            distorted_px: px,
+            ray: cam.ray_in_world(px)?,
+            marker: None,
+            radius_px: apparent_radius_px(cam, cam.camera_from_world_point(p).z),
+        });
+    }
+    detections.shuffle(&mut rng);
+    Ok(Some(exposed_rays(
+        cam,
+        id,
+        timing,
+        t_s,
+        frame,
+        recording.seed,
+        k,
+        timing.on_camera_clock_s(start_s),
+        &detections,
+    )))
 }
 
 #[cfg(test)]

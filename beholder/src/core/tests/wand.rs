@@ -104,6 +104,7 @@ fn solution(ids: &[u16]) -> WandSolution {
         source: "wand 0,150,500".into(),
         l_frame_instants: 60,
         samples: 3420,
+        aligned: false,
     }
 }
 
