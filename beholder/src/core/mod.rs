@@ -31,6 +31,7 @@ use mimikry_reconstruction::alignment::Alignment;
 use mimikry_reconstruction::assembly::{Added, AssembledFrame, Assembler};
 use mimikry_reconstruction::temporal::AlignConfig;
 use mimikry_reconstruction::{Method, Processor, Skeleton};
+use mimikry_replay::blobs::Exposed;
 
 use crate::config::BeholderConfig;
 pub use deadline::Deadline;
@@ -223,14 +224,20 @@ impl Core {
         }
         match &env.message {
             Message::Rays(r) => {
-                self.wand_rays(id, env.frame, &r.rays, at);
                 let added = self
                     .assembler
                     .add_exposed(id, env.frame, &r.rays, r.exposure, at);
+                let trigger = self.triggers.get(&env.frame).copied();
                 if matches!(added, Added::Accepted | Added::Late)
-                    && let Some(t) = self.triggers.get(&env.frame)
+                    && let Some(t) = trigger
                 {
                     self.deadline.delivered(id, at.saturating_sub(t.at));
+                }
+                // Uncalibrated spotters' clocks too: a wand calibration
+                // brings their exposures to the beholder's clock.
+                if matches!(added, Added::Accepted | Added::Late | Added::Unregistered)
+                    && let Some(t) = trigger
+                {
                     self.clocks.exchange(
                         id,
                         t.unix_ns,
@@ -239,6 +246,11 @@ impl Core {
                         now_unix_ns,
                     );
                 }
+                let exposed = r.exposure.as_ref().zip(trigger).and_then(|(e, t)| {
+                    let offset_s = self.clocks.offset_s(id, t.unix_ns)?;
+                    Some(Exposed::from_exposure(e, offset_s))
+                });
+                self.wand_rays(id, env.frame, &r.rays, exposed, at);
                 if matches!(added, Added::Late | Added::Duplicate) {
                     self.late_or_duplicate += 1;
                 }

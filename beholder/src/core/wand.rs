@@ -15,7 +15,7 @@ use mimikry_protocol::{
     Command, CommandAction, Envelope, Message, Ray, SpotterPose, WandCamera, WandPhase,
     WandProgress, WandStep,
 };
-use mimikry_replay::blobs::BlobFrame;
+use mimikry_replay::blobs::{BlobFrame, Exposed};
 
 use super::{Core, Effect};
 
@@ -69,7 +69,7 @@ pub(super) struct WandSession {
     /// When collecting ended (stop, or the most collected).
     ended: Option<Duration>,
     phase: WandPhase,
-    frames: BTreeMap<u64, BTreeMap<u16, Vec<[f64; 2]>>>,
+    frames: BTreeMap<u64, BlobFrame>,
     cameras: BTreeMap<u16, Cover>,
     solution: Option<WandSolution>,
     message: Option<String>,
@@ -112,14 +112,7 @@ impl Core {
             WandStep::Stop => match &mut self.wand {
                 Some(w) if w.phase == WandPhase::Collecting => {
                     w.ended.get_or_insert(at);
-                    let frames = std::mem::take(&mut w.frames)
-                        .into_iter()
-                        .map(|(frame, blobs_px)| BlobFrame {
-                            frame,
-                            blobs_px,
-                            exposed: BTreeMap::new(),
-                        })
-                        .collect();
+                    let frames = std::mem::take(&mut w.frames).into_values().collect();
                     let names = self
                         .spotters
                         .iter()
@@ -163,7 +156,14 @@ impl Core {
     }
 
     /// A spotter's rays for `frame`: while collecting, their pixels are kept.
-    pub(super) fn wand_rays(&mut self, id: u16, frame: u64, rays: &[Ray], at: Duration) {
+    pub(super) fn wand_rays(
+        &mut self,
+        id: u16,
+        frame: u64,
+        rays: &[Ray],
+        exposed: Option<Exposed>,
+        at: Duration,
+    ) {
         // Every Rays message comes here: nothing more unless collecting.
         let Some(w) = self.wand.as_mut().filter(|w| w.collecting()) else {
             return;
@@ -198,7 +198,16 @@ impl Core {
             }
         }
         // A second Rays message of a spotter for a frame: the first is kept.
-        w.frames.entry(frame).or_default().entry(id).or_insert(px);
+        let f = w.frames.entry(frame).or_insert_with(|| BlobFrame {
+            frame,
+            ..BlobFrame::default()
+        });
+        if let std::collections::btree_map::Entry::Vacant(slot) = f.blobs_px.entry(id) {
+            slot.insert(px);
+            if let Some(e) = exposed {
+                f.exposed.insert(id, e);
+            }
+        }
     }
 
     /// The shell's answer to [`Effect::SolveWand`].

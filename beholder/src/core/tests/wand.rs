@@ -314,3 +314,66 @@ fn a_failed_solve_or_a_discard_is_told_and_collecting_ends_at_its_limit() {
     };
     assert_eq!(job.frames.len(), 1, "frames after the limit are not kept");
 }
+
+#[test]
+fn uncalibrated_spotters_exposures_are_kept_on_the_beholders_clock() {
+    use mimikry_protocol::Exposure;
+    let mut core = core();
+    for id in [1, 2] {
+        feed(&mut core, hello(id, false), b"h", MS);
+    }
+    step(&mut core, WandStep::Start, 10 * MS);
+    // Spotter 1's clock is 20 ms ahead of the beholder's, spotter 2's 7 ms
+    // behind; each camera exposed its first row 5 ms before the trigger
+    // (1 ms exposure), the messages take 0.1 ms each way.
+    let base_ns: u64 = 1_800_000_000_000_000_000;
+    let offsets_ns: [i64; 2] = [20_000_000, -7_000_000];
+    let px = [[5.0, 5.0], [30.0, 20.0], [600.0, 400.0]];
+    for frame in 1..=30u64 {
+        let at = Duration::from_millis(20 + 17 * frame);
+        let trigger_ns = base_ns + frame * 16_666_667;
+        let mut out = Vec::new();
+        core.trigger_sent(frame, at, trigger_ns, b"t".to_vec(), &mut out);
+        for (id, offset) in [1u16, 2].into_iter().zip(offsets_ns) {
+            let spotter = |beholder_ns: u64| (beholder_ns as i64 + offset) as u64;
+            let mut env = blobs(id, frame, &px);
+            env.sent_unix_ns = spotter(trigger_ns + 2_100_000);
+            if let Message::Rays(r) = &mut env.message {
+                r.captured_unix_ns = spotter(trigger_ns + 100_000);
+                r.exposure = Some(Exposure {
+                    start_unix_ns: spotter(trigger_ns - 5_000_000),
+                    exposure_ns: 1_000_000,
+                    readout_ns: 23_300_000,
+                    rows_px: 480,
+                    camera_frame: frame,
+                });
+            }
+            core.spotter_message(env, b"r".to_vec(), at, trigger_ns + 2_200_000, &mut out);
+        }
+    }
+    let out = step(&mut core, WandStep::Stop, 700 * MS);
+    let job = out
+        .iter()
+        .find_map(|e| match e {
+            Effect::SolveWand(job) => Some(job.clone()),
+            _ => None,
+        })
+        .expect("a solve");
+    assert_eq!(job.frames.len(), 30);
+    for f in &job.frames {
+        let trigger_ns = base_ns + f.frame * 16_666_667;
+        for id in [1u16, 2] {
+            let e = f.exposed.get(&id).expect("the exposure kept");
+            let error_ns = e.first_row_mid_unix_ns - (trigger_ns - 4_500_000) as i64;
+            assert!(
+                error_ns.abs() < 100_000,
+                "frame {} spotter {id}: {error_ns} ns off",
+                f.frame
+            );
+            assert_eq!(
+                (e.readout_ns, e.rows_px, e.camera_frame),
+                (23_300_000, 480, f.frame)
+            );
+        }
+    }
+}
