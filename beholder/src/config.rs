@@ -160,17 +160,21 @@ pub struct WandConfig {
     pub out_dir: PathBuf,
     /// Collecting stops after this long, seconds.
     pub max_seconds: f64,
+    /// Refine each lens in the adjustment (accepted: each spotter is sent
+    /// its refined lens with its pose); false: the lenses are held.
+    pub refine_lens: bool,
 }
 
 impl Default for WandConfig {
     /// The 0, 150, 500 mm wand; `intrinsics/` and `calibration/` in the
-    /// working directory; 120 s at most.
+    /// working directory; 120 s at most; the lenses refined.
     fn default() -> Self {
         WandConfig {
             markers_mm: mimikry_calibration::wand::DEFAULT_WAND_MM.to_vec(),
             intrinsics_dir: PathBuf::from("intrinsics"),
             out_dir: PathBuf::from("calibration"),
             max_seconds: 120.0,
+            refine_lens: true,
         }
     }
 }
@@ -226,7 +230,8 @@ impl BeholderConfig {
              # marker over lost_window_s is reported lost (its pose must be estimated again).\n\
              # [wand]: the live wand calibration (mimic's window, `beholder send wand-calibration`):\n\
              # the wand's markers_mm, the spotters' <name>.yaml in intrinsics_dir, the accepted\n\
-             # calibration's pose files and report.toml into out_dir.\n\n{body}"
+             # calibration's pose files and report.toml into out_dir; refine_lens: each lens\n\
+             # refined in the adjustment and sent to its spotter with its pose.\n\n{body}"
         )
     }
 

@@ -482,7 +482,7 @@ impl CoreShell {
             &self.wand.intrinsics_dir,
             &self.wand.out_dir,
             &wand,
-            false,
+            self.wand.refine_lens,
         )
     }
 

@@ -323,13 +323,16 @@ pub fn send_commands(
             continue;
         };
         let sent = link.channels.lock().map(|ch| {
-            ch.to_net.try_send(Outbound {
-                spotter_id: r.spotter_id,
-                command: Command {
-                    command_id: id,
-                    action: r.action.clone(),
-                },
-            })
+            // The command is dropped with the error: the log says it failed.
+            ch.to_net
+                .try_send(Outbound {
+                    spotter_id: r.spotter_id,
+                    command: Command {
+                        command_id: id,
+                        action: r.action.clone(),
+                    },
+                })
+                .map_err(|_| ())
         });
         if !matches!(sent, Ok(Ok(()))) {
             log.fail(id, "too many commands at once".into());

@@ -280,6 +280,26 @@ pub struct SpotterPose {
     pub reprojection_rms_px: f32,
     /// What the pose came from, for the pose file's `board` (e.g. `wand 0,150,500`).
     pub source: String,
+    /// The lens the pose was solved for, where the calibration refined it
+    /// (the spotter saves it as its camera_info and uses it with the
+    /// pose); `None`: the spotter keeps its own.
+    pub lens: Option<SpotterLens>,
+}
+
+/// A camera's lens as OpenCV models it (camera_info's plumb_bob).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(Arbitrary))]
+pub struct SpotterLens {
+    /// Image width, pixels.
+    pub width_px: u32,
+    /// Image height, pixels.
+    pub height_px: u32,
+    /// Focal lengths `[fx, fy]`, pixels.
+    pub focal_px: [f64; 2],
+    /// Principal point `[cx, cy]`, pixels.
+    pub principal_point_px: [f64; 2],
+    /// Distortion `[k1, k2, p1, p2, k3]` (OpenCV's order).
+    pub distortion: [f64; 5],
 }
 
 /// Where a live wand calibration stands.

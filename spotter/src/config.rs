@@ -147,6 +147,17 @@ impl SpotterConfig {
         }
     }
 
+    /// Where a lens sent with a pose is saved: the configured camera_info
+    /// file, or (the source's own lens) `<name>.yaml` beside the pose file.
+    pub fn lens_path(&self) -> PathBuf {
+        if self.intrinsics.as_os_str().is_empty() {
+            self.pose_path()
+                .with_file_name(format!("{}.yaml", self.name))
+        } else {
+            self.intrinsics.clone()
+        }
+    }
+
     /// The defaults as commented TOML (`spotter print-default-config`).
     pub fn default_toml() -> String {
         let body = toml::to_string(&SpotterConfig::default()).unwrap_or_default();

@@ -52,15 +52,14 @@ struct PoseJob {
     width: u32,
     height: u32,
     data: Vec<u8>,
+    /// The lens at the time (a wand calibration may have replaced it).
+    intrinsics: Intrinsics,
 }
 
 /// What the pose thread answers.
 type PoseResult = Result<PoseEstimate, String>;
 
-fn spawn_pose_worker(
-    intrinsics: Intrinsics,
-    board: BoardSpec,
-) -> Result<(SyncSender<PoseJob>, Receiver<PoseResult>)> {
+fn spawn_pose_worker(board: BoardSpec) -> Result<(SyncSender<PoseJob>, Receiver<PoseResult>)> {
     let (job_tx, job_rx) = sync_channel::<PoseJob>(1);
     let (res_tx, res_rx) = sync_channel(1);
     std::thread::Builder::new()
@@ -73,7 +72,8 @@ fn spawn_pose_worker(
                     height: job.height,
                     data: &job.data,
                 };
-                let result = estimate_pose(&view, &intrinsics, &board).map_err(|e| e.to_string());
+                let result =
+                    estimate_pose(&view, &job.intrinsics, &board).map_err(|e| e.to_string());
                 if res_tx.send(result).is_err() {
                     break;
                 }
@@ -266,7 +266,7 @@ pub fn run(cfg: SpotterConfig, parts: RunParts, stop: Arc<AtomicBool>) -> Result
             )
         })?;
     let board = BoardSpec::parse(&cfg.pose.board, cfg.pose.square_mm)?;
-    let (pose_tx, pose_rx) = spawn_pose_worker(parts.intrinsics, board)?;
+    let (pose_tx, pose_rx) = spawn_pose_worker(board)?;
     let (camera, pose_rms_px) = match &parts.pose {
         Some(p) => {
             let iso = p.world_from_camera().map_err(anyhow::Error::msg)?;
@@ -434,6 +434,7 @@ impl Daemon {
                 width: c.width,
                 height: c.height,
                 data: c.data.to_vec(),
+                intrinsics: self.intrinsics,
             },
             Err(e) => {
                 self.counters.capture_errors += 1;
@@ -485,6 +486,35 @@ impl Daemon {
     }
 
     /// Takes a pose (estimated from `board`, or set by the beholder) and saves it.
+    /// Takes the lens a wand calibration solved the pose for: saves it as
+    /// the camera_info file ([`SpotterConfig::lens_path`]; the one before
+    /// kept as `<stem>.previous.yaml`) and uses it from now on; a lens of
+    /// another image size is refused (the pose is still taken) and said.
+    fn adopt_lens(&mut self, lens: &Intrinsics) -> Result<String, String> {
+        let own = (self.intrinsics.width_px, self.intrinsics.height_px);
+        if (lens.width_px, lens.height_px) != own {
+            return Err(format!(
+                "lens for {}x{} px refused: this camera's images are {}x{} px",
+                lens.width_px, lens.height_px, own.0, own.1
+            ));
+        }
+        let path = self.cfg.lens_path();
+        if path.exists() {
+            let previous = path.with_extension("previous.yaml");
+            std::fs::copy(&path, &previous)
+                .map_err(|e| format!("cannot keep {}: {e}", path.display()))?;
+        }
+        self.intrinsics = *lens;
+        let hint = if self.cfg.intrinsics.as_os_str().is_empty() {
+            " (set intrinsics to it to start with it)"
+        } else {
+            ""
+        };
+        mimikry_geometry::write_camera_info(&path, &self.cfg.name, lens)
+            .map(|()| format!("lens saved to {}{hint}", path.display()))
+            .map_err(|e| format!("lens taken but not saved: {e}"))
+    }
+
     fn adopt_pose(
         &mut self,
         world_from_camera: &Isometry3<f64>,
@@ -821,8 +851,20 @@ impl Daemon {
                     world_from_camera,
                     rms_px,
                     source,
+                    lens,
                 } => {
+                    let lens_said = lens.map(|l| {
+                        let said = self.adopt_lens(&l);
+                        if let Err(e) = &said {
+                            tracing::error!(error = %e, "lens not adopted");
+                        }
+                        said.unwrap_or_else(|e| e)
+                    });
                     self.adopt_pose(&world_from_camera, rms_px, &source, 0.0);
+                    if let Some(said) = lens_said {
+                        let pose_said = self.machine.message().unwrap_or_default().to_string();
+                        self.machine.set_message(format!("{pose_said}; {said}"));
+                    }
                     // The beholder learns the new calibration before the Status.
                     self.send_hello();
                 }

@@ -69,6 +69,27 @@ pub fn world_from_camera(
     ))
 }
 
+/// The lens of a SetPose command, if it carries one, checked as a
+/// camera_info file is (`Intrinsics::validate`).
+pub fn lens(pose: &mimikry_protocol::SpotterPose) -> Result<Option<Intrinsics>, String> {
+    let Some(l) = &pose.lens else {
+        return Ok(None);
+    };
+    let intrinsics = Intrinsics {
+        width_px: l.width_px,
+        height_px: l.height_px,
+        fx: l.focal_px[0],
+        fy: l.focal_px[1],
+        cx: l.principal_point_px[0],
+        cy: l.principal_point_px[1],
+        distortion: l.distortion,
+    };
+    intrinsics
+        .validate("the lens sent with the pose")
+        .map_err(|e| e.to_string())?;
+    Ok(Some(intrinsics))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -132,6 +153,7 @@ mod tests {
             centre_m: truth.translation.vector.into(),
             reprojection_rms_px: 0.1,
             source: "wand 0,150,500".into(),
+            lens: None,
         };
         let back = world_from_camera(&pose).unwrap();
         assert!((back.to_homogeneous() - truth.to_homogeneous()).norm() < 1e-12);

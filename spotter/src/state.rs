@@ -101,6 +101,8 @@ pub enum Effect {
         rms_px: f64,
         /// What it came from (the pose file's `board`).
         source: String,
+        /// The lens it was solved for, checked (`None`: keep the own).
+        lens: Option<mimikry_geometry::Intrinsics>,
     },
 }
 
@@ -235,14 +237,17 @@ impl Machine {
                 self.go(State::Idle, &mut effects);
             }
             CommandAction::Wand { .. } => {}
-            CommandAction::SetPose { pose } => match crate::rays::world_from_camera(pose) {
-                Ok(world_from_camera) => {
+            CommandAction::SetPose { pose } => match crate::rays::world_from_camera(pose)
+                .and_then(|p| Ok((p, crate::rays::lens(pose)?)))
+            {
+                Ok((world_from_camera, lens)) => {
                     self.calibrated = true;
                     self.message = Some(format!("pose set ({})", pose.source));
                     effects.push(Effect::AdoptPose {
                         world_from_camera,
                         rms_px: f64::from(pose.reprojection_rms_px),
                         source: pose.source.clone(),
+                        lens,
                     });
                     self.go(State::Detecting, &mut effects);
                 }
@@ -393,12 +398,14 @@ mod tests {
             centre_m: [1.0, 2.0, 3.0],
             reprojection_rms_px: 0.12,
             source: "wand 0,150,500".into(),
+            lens: None,
         };
         let set = CommandAction::SetPose { pose: pose.clone() };
         let adopt = Effect::AdoptPose {
             world_from_camera: nalgebra::Isometry3::translation(1.0, 2.0, 3.0),
             rms_px: f64::from(0.12f32),
             source: "wand 0,150,500".into(),
+            lens: None,
         };
         let mut wanding = Machine::new(false, 160);
         wanding.on_command(1, &CommandAction::Wand { on: true });
@@ -420,6 +427,25 @@ mod tests {
         assert_eq!(idle.state(), State::Idle);
         assert!(!idle.calibrated());
         assert!(idle.message().unwrap().contains("refused"));
+        // So is a lens that is no lens.
+        let mut bad = pose.clone();
+        bad.lens = Some(mimikry_protocol::SpotterLens {
+            width_px: 1640,
+            height_px: 1232,
+            focal_px: [-1.0, 1330.0],
+            principal_point_px: [820.0, 616.0],
+            distortion: [0.0; 5],
+        });
+        assert!(
+            idle.on_command(9, &CommandAction::SetPose { pose: bad })
+                .is_empty()
+        );
+        assert!(!idle.calibrated());
+        assert!(
+            idle.message().unwrap().contains("lens"),
+            "{:?}",
+            idle.message()
+        );
         // An estimate in flight when the pose came is ignored when it ends.
         let mut estimating = Machine::new(false, 160);
         estimating.on_command(4, &CommandAction::EstimatePose);

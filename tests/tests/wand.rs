@@ -488,6 +488,13 @@ fn a_live_wand_calibration_collects_solves_saves_and_sends_each_spotter_its_pose
             "{pose:?}"
         );
         assert_eq!(pose.source, "wand 0,150,500");
+        // The refined lens goes with it.
+        let lens = pose.lens.expect("the refined lens sent");
+        let own = camera.intrinsics;
+        assert!(
+            (lens.focal_px[0] / own.fx - 1.0).abs() < 0.001,
+            "{lens:?} against {own:?}"
+        );
     }
     assert!(
         worst.0 <= 1.0 && worst.1 <= 0.01,
@@ -499,12 +506,11 @@ fn a_live_wand_calibration_collects_solves_saves_and_sends_each_spotter_its_pose
     // Nothing was lost on the way: the offline solve of the same recording
     // gives the same poses.
     let offline = studio.dir.path().join("offline");
-    // (The live solve holds the lenses: it sends poses, not lenses.)
     calibrate(
         &recording,
         &studio.dir.path().join("intrinsics"),
         &offline,
-        &["--hold-lens"],
+        &[],
     );
     for camera in rig.cameras() {
         let read = |dir: &Path| {
@@ -562,7 +568,19 @@ fn a_spotter_sent_its_pose_saves_it_and_uses_it_at_once_and_refuses_a_bad_one() 
         centre_m: truth.translation.vector.into(),
         reprojection_rms_px: 0.12,
         source: "wand 0,150,500".into(),
+        lens: None,
     };
+    // Spotter 1 gets the lens the pose was solved for, a little longer in
+    // focal length than its own.
+    let own = rig.cameras()[0].intrinsics;
+    let mut with_lens = pose.clone();
+    with_lens.lens = Some(mimikry_protocol::SpotterLens {
+        width_px: own.width_px,
+        height_px: own.height_px,
+        focal_px: [own.fx * 1.001, own.fy * 1.001],
+        principal_point_px: [own.cx + 0.5, own.cy],
+        distortion: own.distortion,
+    });
     let send_to = |id: u16, pose: SpotterPose| {
         mimikry_daemon::send::send_command(
             &studio.port(2),
@@ -573,7 +591,7 @@ fn a_spotter_sent_its_pose_saves_it_and_uses_it_at_once_and_refuses_a_bad_one() 
         )
         .expect("sent")
     };
-    let acks = send_to(1, pose.clone());
+    let acks = send_to(1, with_lens);
     assert!(acks.iter().any(|a| a.spotter_id == 1), "{acks:?}");
     let mut bad = pose.clone();
     bad.world_from_camera_rotation_xyzw = [0.0, 0.0, 0.0, 2.0];
@@ -595,9 +613,12 @@ fn a_spotter_sent_its_pose_saves_it_and_uses_it_at_once_and_refuses_a_bad_one() 
     let good = good_said.expect("spotter 1's status");
     println!("spotter 1: {good}");
     assert!(
-        good.contains("wand 0,150,500") && good.contains("saved"),
+        good.contains("wand 0,150,500") && good.contains("lens saved to cam1.yaml"),
         "{good}"
     );
+    let (_, lens) = mimikry_geometry::read_camera_info(&studio.dir.path().join("cam1.yaml"))
+        .expect("the lens saved");
+    assert!((lens.fx / own.fx - 1.001).abs() < 1e-12 && (lens.cx - own.cx - 0.5).abs() < 1e-12);
     let (bad, calibrated) = bad_said.expect("spotter 2's status");
     println!("spotter 2: {bad}");
     assert!(bad.contains("unit quaternion") && !calibrated, "{bad}");

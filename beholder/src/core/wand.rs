@@ -12,8 +12,8 @@ use std::time::Duration;
 
 use mimikry_calibration::Calibration;
 use mimikry_protocol::{
-    Command, CommandAction, Envelope, Message, Ray, SpotterPose, WandCamera, WandPhase,
-    WandProgress, WandStep,
+    Command, CommandAction, Envelope, Message, Ray, SpotterLens, SpotterPose, WandCamera,
+    WandPhase, WandProgress, WandStep,
 };
 use mimikry_replay::blobs::{BlobFrame, Exposed};
 
@@ -261,19 +261,29 @@ impl Core {
         match (result, &w.solution) {
             (Ok(dir), Some(solution)) => {
                 let mut sent = Vec::new();
-                for ((id, pose), figures) in solution
+                for (((id, pose), lens), figures) in solution
                     .spotter_ids
                     .iter()
                     .zip(&solution.calibration.world_from_camera)
+                    .zip(&solution.calibration.intrinsics)
                     .zip(&solution.calibration.report.cameras)
                 {
                     let q = pose.rotation.coords;
+                    // The refined lens goes with the pose solved for it.
+                    let lens = figures.focal_change_percent.map(|_| SpotterLens {
+                        width_px: lens.width_px,
+                        height_px: lens.height_px,
+                        focal_px: [lens.fx, lens.fy],
+                        principal_point_px: [lens.cx, lens.cy],
+                        distortion: lens.distortion,
+                    });
                     let action = CommandAction::SetPose {
                         pose: SpotterPose {
                             world_from_camera_rotation_xyzw: [q.x, q.y, q.z, q.w],
                             centre_m: pose.translation.vector.into(),
                             reprojection_rms_px: figures.reprojection_rms_px as f32,
                             source: solution.source.clone(),
+                            lens,
                         },
                     };
                     sent.push((*id, action));
