@@ -413,15 +413,7 @@ pub fn write_wand_recording(
         for (i, (cam, seen)) in rig.cameras().iter().zip(seen).enumerate() {
             let id = (i + 1) as u16;
             let mut rng = rng_for(recording.seed, frame, i);
-            let mut detections = Vec::new();
-            for (px, p) in seen.unwrap_or_default().into_iter().zip(&points) {
-                detections.push(Detection {
-                    distorted_px: px,
-                    ray: cam.ray_in_world(px)?,
-                    marker: None,
-                    radius_px: apparent_radius_px(cam, cam.camera_from_world_point(p).z),
-                });
-            }
+            let mut detections = detections_of(cam, seen.unwrap_or_default(), &points)?;
             detections.shuffle(&mut rng);
             let env = Envelope {
                 spotter_id: id,
@@ -443,6 +435,26 @@ pub fn write_wand_recording(
     Ok(frames)
 }
 
+/// The detections of the pixels `seen` of `points` (a blob's size from
+/// its point's depth), in their order.
+fn detections_of(
+    cam: &Camera,
+    seen: Vec<DistortedPx>,
+    points: &[Point3<f64>],
+) -> Result<Vec<Detection>, SimError> {
+    seen.into_iter()
+        .zip(points)
+        .map(|(px, p)| {
+            Ok(Detection {
+                distorted_px: px,
+                ray: cam.ray_in_world(px)?,
+                marker: None,
+                radius_px: apparent_radius_px(cam, cam.camera_from_world_point(p).z),
+            })
+        })
+        .collect()
+}
+
 /// The Rays message of free-running camera `cam` (rig camera `i`) for the
 /// trigger at true time `t_s` of frame `frame`: its newest complete frame,
 /// each point where it was at its row's instant (`None` before its first).
@@ -462,16 +474,8 @@ fn timed_wand_rays(
     let points = as_exposed(cam, timing, start_s, |t| recording.scene_at(t));
     // The same camera frame gives the same blobs, whatever trigger takes it.
     let mut rng = rng_for(recording.seed ^ 0x7761_6e64, k + 1, i);
-    let mut detections = Vec::new();
     let seen = observe_camera(cam, &points, recording.noise_px, &mut rng).unwrap_or_default();
-    for (px, p) in seen.into_iter().zip(&points) {
-        detections.push(Detection {
-            distorted_px: px,
-            ray: cam.ray_in_world(px)?,
-            marker: None,
-            radius_px: apparent_radius_px(cam, cam.camera_from_world_point(p).z),
-        });
-    }
+    let mut detections = detections_of(cam, seen, &points)?;
     detections.shuffle(&mut rng);
     Ok(Some(exposed_rays(
         cam,
