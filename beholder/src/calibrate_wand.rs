@@ -90,7 +90,7 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
 /// `intrinsics_dir/<name>.yaml`, its previous pose (for the report) from
 /// `out_dir/<name>.pose.toml` where there is one; the lenses refined in
 /// the adjustment if `refine_lens`. The beholder's live wand calibration
-/// calls it too (holding the lenses: it sends the spotters poses, not lenses).
+/// calls it too (`[wand] refine_lens`).
 pub fn solve_frames(
     names: &BTreeMap<u16, String>,
     frames: &[BlobFrame],
