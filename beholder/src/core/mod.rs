@@ -31,7 +31,6 @@ use mimikry_reconstruction::alignment::Alignment;
 use mimikry_reconstruction::assembly::{Added, AssembledFrame, Assembler};
 use mimikry_reconstruction::temporal::AlignConfig;
 use mimikry_reconstruction::{Method, Processor, Skeleton};
-use mimikry_replay::blobs::Exposed;
 
 use crate::config::BeholderConfig;
 pub use deadline::Deadline;
@@ -246,11 +245,8 @@ impl Core {
                         now_unix_ns,
                     );
                 }
-                let exposed = r.exposure.as_ref().zip(trigger).and_then(|(e, t)| {
-                    let offset_s = self.clocks.offset_s(id, t.unix_ns)?;
-                    Some(Exposed::from_exposure(e, offset_s))
-                });
-                self.wand_rays(id, env.frame, &r.rays, exposed, at);
+                let trigger_unix_ns = trigger.map(|t| t.unix_ns);
+                self.wand_rays(id, env.frame, &r.rays, r.exposure, trigger_unix_ns, at);
                 if matches!(added, Added::Late | Added::Duplicate) {
                     self.late_or_duplicate += 1;
                 }

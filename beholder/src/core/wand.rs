@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use mimikry_calibration::Calibration;
 use mimikry_protocol::{
-    Command, CommandAction, Envelope, Message, Ray, SpotterLens, SpotterPose, WandCamera,
+    Command, CommandAction, Envelope, Exposure, Message, Ray, SpotterLens, SpotterPose, WandCamera,
     WandPhase, WandProgress, WandStep,
 };
 use mimikry_replay::blobs::{BlobFrame, Exposed};
@@ -161,7 +161,8 @@ impl Core {
         id: u16,
         frame: u64,
         rays: &[Ray],
-        exposed: Option<Exposed>,
+        exposure: Option<Exposure>,
+        trigger_unix_ns: Option<u64>,
         at: Duration,
     ) {
         // Every Rays message comes here: nothing more unless collecting.
@@ -197,6 +198,12 @@ impl Core {
                 cover.cells[i] = cover.cells[i].saturating_add(1);
             }
         }
+        // When the camera exposed them, on the beholder's clock (the
+        // clock offset at the frame's trigger).
+        let exposed = exposure.zip(trigger_unix_ns).and_then(|(e, t)| {
+            let offset_s = self.clocks.offset_s(id, t)?;
+            Some(Exposed::from_exposure(&e, offset_s))
+        });
         // A second Rays message of a spotter for a frame: the first is kept.
         let f = w.frames.entry(frame).or_insert_with(|| BlobFrame {
             frame,
