@@ -1,15 +1,19 @@
 //! Wand calibration with lenses as they come: ring6 with the Pi NoIR v2's
 //! lens spread, each lens given as a chessboard calibration leaves it, the
-//! lenses held against refined in the adjustment.
+//! lenses held against refined in the adjustment, and two of the six
+//! cameras that cannot see the floor's markers.
 
 mod common;
 
 use common::{errors, l_frame_views_believed, print_report, wave_samples_believed};
 use mimikry_calibration::bundle::LensPrior;
-use mimikry_calibration::world::LFrame;
-use mimikry_calibration::{CameraInput, SolveOptions, Wand, WorldFrame, solve};
+use mimikry_calibration::world::{LFrame, LFrameView};
+use mimikry_calibration::{
+    Calibration, CameraInput, SolveOptions, Wand, WandSample, WorldFrame, solve,
+};
 use mimikry_geometry::{Intrinsics, Rig, builtin_rig};
 use mimikry_sim::lenses::lens_difference;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -52,28 +56,78 @@ fn lens_errors(truth: &Rig, lenses: &[Intrinsics]) -> (f64, f64) {
         })
 }
 
+/// The setting: ring6 with the Pi NoIR v2's lens spread, the lenses
+/// as estimated, the L-frame seen by every camera, a 60 s wave at 60 Hz.
+struct Setting {
+    truth: Rig,
+    believed: Vec<Intrinsics>,
+    l_frame: Vec<LFrameView>,
+    samples: Vec<WandSample>,
+    inputs: Vec<CameraInput>,
+}
+
+impl Setting {
+    fn new(seed: u64) -> Self {
+        let truth = mimikry_sim::lenses::spread_lenses(
+            &builtin_rig("ring6").expect("rig"),
+            &mimikry_sim::lenses::LensSpread::PI_NOIR_V2,
+            7,
+        )
+        .expect("lenses");
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let believed = estimated(&truth, &mut rng);
+        let l_frame = l_frame_views_believed(&truth, &believed, 120, &mut rng);
+        let samples = wave_samples_believed(&truth, &believed, 60.0, 60.0, &mut rng);
+        let inputs = truth
+            .cameras()
+            .iter()
+            .zip(&believed)
+            .map(|(c, k)| CameraInput::new(c.name.clone(), *k))
+            .collect();
+        Self {
+            truth,
+            believed,
+            l_frame,
+            samples,
+            inputs,
+        }
+    }
+
+    /// Solved with the lenses refined (the default), in `world`.
+    fn solve(&self, inputs: &[CameraInput], world: &WorldFrame) -> Calibration {
+        let calibration = solve(
+            inputs,
+            &self.samples,
+            &Wand::default_three(),
+            world,
+            &SolveOptions::default(),
+        )
+        .expect("calibrated");
+        print_report(&calibration.report);
+        assert_eq!(
+            calibration.world_from_camera.len(),
+            self.truth.cameras().len()
+        );
+        for camera in &calibration.report.cameras {
+            assert!(camera.samples_used >= 500, "{camera:?}");
+        }
+        calibration
+    }
+}
+
 #[test]
 fn estimated_lenses_refined_in_the_adjustment_bring_the_cameras_closer_to_the_truth() {
-    let truth = mimikry_sim::lenses::spread_lenses(
-        &builtin_rig("ring6").expect("rig"),
-        &mimikry_sim::lenses::LensSpread::PI_NOIR_V2,
-        7,
-    )
-    .expect("lenses");
-    let mut rng = ChaCha8Rng::seed_from_u64(27);
-    let believed = estimated(&truth, &mut rng);
-    let l_frame = l_frame_views_believed(&truth, &believed, 120, &mut rng);
-    let samples = wave_samples_believed(&truth, &believed, 60.0, 60.0, &mut rng);
+    let Setting {
+        truth,
+        believed,
+        l_frame,
+        samples,
+        inputs,
+    } = Setting::new(27);
     let world = WorldFrame::LFrame {
         frame: LFrame::default(),
         views: l_frame,
     };
-    let inputs: Vec<CameraInput> = truth
-        .cameras()
-        .iter()
-        .zip(&believed)
-        .map(|(c, k)| CameraInput::new(c.name.clone(), *k))
-        .collect();
     let mut poses = Vec::new();
     let mut lenses = Vec::new();
     for refine in [None, Some(LensPrior::default())] {
@@ -127,5 +181,83 @@ fn estimated_lenses_refined_in_the_adjustment_bring_the_cameras_closer_to_the_tr
         "principal point: refined {:.3} px, given {:.3}",
         lenses[1].1,
         given.1
+    );
+}
+
+/// Cameras 1 and 4 do not see the floor's markers (the L-frame or the floor
+/// target is outside their view, or hidden from them): they are calibrated
+/// from the wand alone, with the others, as well as when every camera sees
+/// the floor.
+const BLIND: [usize; 2] = [1, 4];
+
+#[test]
+fn two_of_six_cameras_that_cannot_see_the_l_frame_are_calibrated_as_well() {
+    let setting = Setting::new(31);
+    let every = setting.solve(
+        &setting.inputs,
+        &WorldFrame::LFrame {
+            frame: LFrame::default(),
+            views: setting.l_frame.clone(),
+        },
+    );
+    let four = setting.solve(
+        &setting.inputs,
+        &WorldFrame::LFrame {
+            frame: LFrame::default(),
+            views: setting
+                .l_frame
+                .iter()
+                .filter(|v| !BLIND.contains(&v.camera))
+                .cloned()
+                .collect(),
+        },
+    );
+    let (every_mm, every_deg) = errors(&setting.truth, &every.world_from_camera);
+    let (mm, deg) = errors(&setting.truth, &four.world_from_camera);
+    println!(
+        "L-frame seen by six: {every_mm:.3} mm, {every_deg:.5} deg; by four: {mm:.3} mm, {deg:.5} deg"
+    );
+    // Measured: six 0.329 mm, 0.0072 deg; four 0.377 mm, 0.0079 deg.
+    assert!(
+        mm <= 1.5 * every_mm && deg <= 1.5 * every_deg,
+        "four: {mm:.3} mm, {deg:.5} deg; six: {every_mm:.3} mm, {every_deg:.5} deg"
+    );
+    assert!(mm <= 1.0 && deg <= 0.012, "{mm:.3} mm, {deg:.5} deg");
+}
+
+#[test]
+fn two_of_six_cameras_without_a_floor_target_pose_are_calibrated_as_well() {
+    let setting = Setting::new(32);
+    // Each floor-target pose off by about what the studio's rendered
+    // floor target leaves (tests/tests/lenses.rs: about 1 mm, 0.01 deg).
+    let with_target = |blind: &[usize]| -> Vec<CameraInput> {
+        let mut inputs = setting.inputs.clone();
+        for (i, (input, camera)) in inputs.iter_mut().zip(setting.truth.cameras()).enumerate() {
+            if blind.contains(&i) {
+                continue;
+            }
+            let a = i as f64 * 2.1;
+            let offset = Vector3::new(a.cos(), a.sin(), 0.5 * (a * 0.7).cos()) * 0.001;
+            let turn =
+                UnitQuaternion::from_scaled_axis(Vector3::new(a.sin(), a.cos(), 0.3) * 1.5e-4);
+            let truth = camera.world_from_camera();
+            input.floor_target_world_from_camera = Some(Isometry3::from_parts(
+                Translation3::from(truth.translation.vector + offset),
+                turn * truth.rotation,
+            ));
+        }
+        inputs
+    };
+    let every = setting.solve(&with_target(&[]), &WorldFrame::FloorTarget);
+    let four = setting.solve(&with_target(&BLIND), &WorldFrame::FloorTarget);
+    let (every_mm, every_deg) = errors(&setting.truth, &every.world_from_camera);
+    let (mm, deg) = errors(&setting.truth, &four.world_from_camera);
+    println!(
+        "floor-target poses of six: {every_mm:.3} mm, {every_deg:.5} deg; of four: {mm:.3} mm, {deg:.5} deg"
+    );
+    // Measured: six 0.512 mm, 0.0097 deg; four 0.664 mm, 0.0082 deg.
+    assert!(
+        mm <= 1.5 * every_mm && deg <= 1.5 * every_deg,
+        "four: {mm:.3} mm, {deg:.5} deg; six: {every_mm:.3} mm, {every_deg:.5} deg"
     );
 }
