@@ -139,24 +139,29 @@ pub fn detect(
             radius_px: apparent_radius_px(camera, depth),
         });
     }
+    for _ in 0..options.ghosts {
+        out.push(ghost(camera, rng)?);
+    }
+    out.shuffle(rng);
+    Ok(out)
+}
+
+/// A false detection (a reflection, a lamp) anywhere in `camera`'s image.
+pub(crate) fn ghost(camera: &Camera, rng: &mut ChaCha8Rng) -> Result<Detection, SimError> {
     let (w, h) = (
         f64::from(camera.intrinsics.width_px),
         f64::from(camera.intrinsics.height_px),
     );
-    for _ in 0..options.ghosts {
-        let px = DistortedPx {
-            x: rng.random_range(0.0..w - 1.0),
-            y: rng.random_range(0.0..h - 1.0),
-        };
-        out.push(Detection {
-            distorted_px: px,
-            ray: camera.ray_in_world(px)?,
-            marker: None,
-            radius_px: rng.random_range(1.5..4.0),
-        });
-    }
-    out.shuffle(rng);
-    Ok(out)
+    let px = DistortedPx {
+        x: rng.random_range(0.0..w - 1.0),
+        y: rng.random_range(0.0..h - 1.0),
+    };
+    Ok(Detection {
+        distorted_px: px,
+        ray: camera.ray_in_world(px)?,
+        marker: None,
+        radius_px: rng.random_range(1.5..4.0),
+    })
 }
 
 /// The protocol ray of a detection.

@@ -19,7 +19,7 @@ use rand_distr::{Distribution, Normal};
 use mimikry_geometry::{Camera, DistortedPx};
 
 use crate::occlusion::Body;
-use crate::rays::{Detection, RayOptions, apparent_radius_px, observed_px, visible_markers};
+use crate::rays::{Detection, RayOptions, apparent_radius_px, ghost, observed_px, visible_markers};
 use crate::{Motion, SimError};
 
 /// The Raspberry Pi camera v2's (Sony IMX219) rolling-shutter readout in
@@ -213,13 +213,13 @@ pub struct TimedFrame {
     /// When the last row's exposure ended (the frame is complete), true
     /// seconds.
     pub complete_s: f64,
-    /// The markers found, in random order.
+    /// The markers found and the ghosts (`marker` `None`), in random order.
     pub detections: Vec<TimedDetection>,
 }
 
 /// Frame `k` of `camera` timed by `timing`, watching `motion` (its time 0
 /// is true time 0): each visible marker where it was at mid-exposure of
-/// its own row, with the pixel noise and dropouts of `options`.
+/// its own row, with the pixel noise, dropouts and ghosts of `options`.
 pub fn detect_timed(
     camera: &Camera,
     motion: &Motion,
@@ -265,6 +265,12 @@ pub fn detect_timed(
             },
             seen_s,
         });
+    }
+    // Ghosts (`options.ghosts`), each seen at its row's time.
+    for _ in 0..options.ghosts {
+        let detection = ghost(camera, rng)?;
+        let seen_s = timing.row_time_s(start_s, detection.distorted_px.y, height);
+        detections.push(TimedDetection { detection, seen_s });
     }
     rand::seq::SliceRandom::shuffle(detections.as_mut_slice(), rng);
     let jitter = Normal::new(0.0, timing.stamp_jitter_s.max(0.0))
@@ -313,6 +319,50 @@ mod tests {
         assert!(f.detections.len() >= 10);
         assert!(f.detections.iter().all(|d| d.seen_s == 1.5));
         assert_eq!((f.start_s, f.stamp_s, f.complete_s), (1.5, 1.5, 1.5));
+    }
+
+    #[test]
+    fn a_free_running_camera_sees_the_ghosts_asked_for_at_their_rows_times() {
+        let rig = Rig::load("builtin:ring6").unwrap();
+        let camera = &rig.cameras()[0];
+        let motion = Motion::load("builtin:wave", None, MotionOptions::default()).unwrap();
+        let timing = CameraTiming::pi_v2(40.0, 0.004);
+        let frame = |ghosts| {
+            let options = RayOptions {
+                ghosts,
+                ..RayOptions::default()
+            };
+            detect_timed(
+                camera,
+                &motion,
+                &timing,
+                100,
+                &options,
+                &mut rng_for(1, 100, 0),
+            )
+            .unwrap()
+        };
+        let clean = frame(0);
+        let haunted = frame(3);
+        let ghosts: Vec<_> = haunted
+            .detections
+            .iter()
+            .filter(|d| d.detection.marker.is_none())
+            .collect();
+        assert_eq!(ghosts.len(), 3);
+        assert!(
+            clean
+                .detections
+                .iter()
+                .all(|d| d.detection.marker.is_some())
+        );
+        assert_eq!(haunted.detections.len(), clean.detections.len() + 3);
+        let height = f64::from(camera.intrinsics.height_px);
+        for g in ghosts {
+            let row_s = timing.row_time_s(haunted.start_s, g.detection.distorted_px.y, height);
+            assert_eq!(g.seen_s, row_s);
+            assert!(camera.intrinsics.contains(g.detection.distorted_px));
+        }
     }
 
     #[test]
