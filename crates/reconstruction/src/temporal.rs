@@ -9,6 +9,17 @@
 //! there yet. A ray's instant is its row's mid-exposure:
 //! `start + row / height * readout + exposure / 2`.
 //!
+//! A parabola through the frame before as well (following the blob's
+//! acceleration, the straight line's T^2 / 8 error) was measured on
+//! `tests/time_alignment.rs`'s scenes and left out: accurate mode's max
+//! went down on the walk (60 Hz 7.2 -> 5.2 mm, 40 Hz 14.6 -> 10.8) but up
+//! on the CMU take (6.1 -> 7.8, 10.8 -> 12.8), its RMS up on the slow
+//! motions (0.43 -> 0.48 mm: a parabola carries more of the pixel noise),
+//! p99 unchanged (1.68 to 1.71 mm on the walk and the CMU take, whose
+//! triggered floor is 1.37 to 1.48). Used only where it bends the line by
+//! more than the noise (6e-4 rad), the slow motions were unchanged and the
+//! maxima the same (walk 5.8 and 10.8 mm, CMU 7.8 and 12.8).
+//!
 //! Accurate mode asks for an instant every camera has a frame after
 //! (waiting up to one camera frame); low-latency mode asks for the newest
 //! instant and extrapolates. A blob seen in one frame only, or whose
