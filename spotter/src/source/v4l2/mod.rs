@@ -17,9 +17,11 @@
 //! with a growing pause up to 5 s while it keeps failing), so an unplugged
 //! camera comes back by itself. Missed frames are counted from the buffers'
 //! sequence numbers; the buffers' timestamps (`CLOCK_MONOTONIC`) are the
-//! frames' times.
+//! frames' times, taken at the start of exposure or at the end of the frame
+//! as the driver's flags say ([`stamp`]).
 
 pub mod luma;
+pub mod stamp;
 
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -55,7 +57,8 @@ pub struct V4l2Settings {
     pub buffers: u32,
     /// The sensor's rolling-shutter readout (the last row's start after
     /// the first's), microseconds; 0: a global shutter, or not known. The
-    /// beholder times each ray by its row with it.
+    /// beholder times each ray by its row with it, and a driver stamping
+    /// the end of the frame is brought back by it to the first row.
     pub readout_us: u32,
 }
 
@@ -137,6 +140,9 @@ pub struct V4l2Source {
     counters: CameraCounters,
     /// When the last new frame was taken (since the device was opened).
     freshness: Freshness,
+    /// The warning that the driver's stamps are not on CLOCK_MONOTONIC
+    /// was logged (once).
+    unstamped_told: bool,
 }
 
 impl std::fmt::Debug for V4l2Source {
@@ -286,6 +292,7 @@ impl V4l2Source {
             backoff: Backoff::default(),
             counters: CameraCounters::default(),
             freshness: Freshness::default(),
+            unstamped_told: false,
         })
     }
 
@@ -356,8 +363,26 @@ impl V4l2Source {
             // time_t: 64 bits on the spotter's targets (aarch64, x86-64).
             let (sec, usec): (i64, i64) = (meta.timestamp.sec, meta.timestamp.usec);
             let stamp_ns = sec * 1_000_000_000 + usec * 1000;
+            let source = stamp::stamp_source(meta.flags.bits());
+            if source.is_none() && !self.unstamped_told {
+                self.unstamped_told = true;
+                tracing::warn!(
+                    device = %self.device_path,
+                    flags = format_args!("{:#x}", meta.flags.bits()),
+                    "the driver does not stamp its buffers on CLOCK_MONOTONIC: frames go \
+                     without exposure times (the beholder takes them as seen at the trigger)"
+                );
+            }
+            let first_row_ns = source.map(|source| {
+                stamp::start_of_frame_ns(
+                    stamp_ns,
+                    source,
+                    self.settings.exposure_us,
+                    self.settings.readout_us,
+                )
+            });
             self.time = Some(FrameTime {
-                sensor_unix_ns: monotonic_to_unix_ns(stamp_ns),
+                sensor_unix_ns: first_row_ns.and_then(monotonic_to_unix_ns),
                 exposure_us: self.settings.exposure_us,
                 readout_us: Some(self.settings.readout_us),
                 sequence: Some(u64::from(meta.sequence)),
