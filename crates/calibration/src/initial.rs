@@ -4,6 +4,9 @@
 //! front of both cameras, one pass dropping correspondences far off their
 //! epipolar lines), scaled by the wand's length, chained through the camera
 //! graph in the order of most shared samples (a maximum spanning tree).
+//! A single marker has no length: the first pair's baseline is the unit,
+//! and each camera placed after it takes the scale at which its depths
+//! agree with the points the placed cameras triangulate.
 //! The bundle adjustment refines them; they only need to be near.
 
 use nalgebra::{
@@ -217,6 +220,64 @@ fn scaled_relative_pose(
     Ok(pose)
 }
 
+/// `b_from_a` of two cameras seeing a single marker, at the scale of the
+/// cameras `placed` so far (`camera_from_world` each): the median ratio of
+/// each shared sample's depth in `a`, as the placed cameras triangulate it,
+/// to its depth from this pair's unit baseline; the unit baseline itself
+/// while `a` is the only camera placed.
+fn placed_relative_pose(
+    a: usize,
+    b: usize,
+    samples: &[WandSample],
+    placed: &[Option<Isometry3<f64>>],
+) -> Result<Isometry3<f64>, String> {
+    let both = |s: &WandSample| -> Option<(Vector2<f64>, Vector2<f64>)> {
+        let va = s.views.iter().find(|v| v.camera == a)?;
+        let vb = s.views.iter().find(|v| v.camera == b)?;
+        Some((*va.normalized.first()?, *vb.normalized.first()?))
+    };
+    let pairs: Vec<_> = samples.iter().filter_map(both).collect();
+    let mut pose = relative_pose(&pairs)?;
+    let Some(a_from_world) = placed.get(a).copied().flatten() else {
+        return Err("internal: the placed camera has no pose".into());
+    };
+    if placed.iter().flatten().count() < 2 {
+        return Ok(pose);
+    }
+    let r = pose.rotation.to_rotation_matrix().into_inner();
+    let t = pose.translation.vector;
+    let mut ratios: Vec<f64> = samples
+        .iter()
+        .filter_map(|s| {
+            let (na, nb) = both(s)?;
+            let rays: Vec<_> = s
+                .views
+                .iter()
+                .filter_map(|v| {
+                    let pose = placed.get(v.camera).copied().flatten()?;
+                    Some(crate::projection::ray(&pose, v.normalized.first()?))
+                })
+                .collect();
+            if rays.len() < 2 {
+                return None;
+            }
+            let point = crate::projection::least_squares_point(&rays)?;
+            let placed_depth = (a_from_world * point).z;
+            let (pair_depth, _) = depths(&r, &t, &na, &nb)?;
+            let ratio = placed_depth / pair_depth;
+            (ratio.is_finite() && ratio > 0.0).then_some(ratio)
+        })
+        .collect();
+    if ratios.is_empty() {
+        return Err(
+            "no sample seen by both and by two cameras placed before, to carry the scale".into(),
+        );
+    }
+    ratios.sort_by(f64::total_cmp);
+    pose.translation.vector *= ratios[ratios.len() / 2];
+    Ok(pose)
+}
+
 /// Every camera's `camera_from_world`, in the frame of camera `root`
 /// (`root` at the identity), chained from relative poses; a camera is placed
 /// once it shares at least `min_shared` samples with a placed one.
@@ -263,12 +324,15 @@ pub fn chain_poses(
                 needed: min_shared,
             });
         }
-        let u_from_p = scaled_relative_pose(p, u, samples, wand).map_err(|reason| {
-            CalibrationError::RelativePose {
-                a: names[p].clone(),
-                b: names[u].clone(),
-                reason,
-            }
+        let u_from_p = if wand.is_single() {
+            placed_relative_pose(p, u, samples, &poses)
+        } else {
+            scaled_relative_pose(p, u, samples, wand)
+        }
+        .map_err(|reason| CalibrationError::RelativePose {
+            a: names[p].clone(),
+            b: names[u].clone(),
+            reason,
         })?;
         let p_from_world = poses[p].ok_or_else(|| CalibrationError::Input {
             reason: "internal: a placed camera has no pose".into(),

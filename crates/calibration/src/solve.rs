@@ -6,7 +6,9 @@ use nalgebra::{Isometry3, Point3, Vector2};
 use crate::bundle::{BundleOptions, adjust};
 use crate::initial::chain_poses;
 use crate::report::report;
-use crate::world::{LFrame, LFrameView, find_l_frame, world_from_centres, world_from_l_frame};
+use crate::world::{
+    LFrame, LFrameView, find_l_frame, l_frame_scale, world_from_centres, world_from_l_frame,
+};
 use crate::{CalibrationError, Report, Wand, WandSample};
 
 /// One camera to calibrate.
@@ -130,7 +132,11 @@ pub fn solve(
         )
     };
     let given: Vec<Intrinsics> = cameras.iter().map(|c| c.intrinsics).collect();
-    let bundle = adjust(&initial, &given, samples, wand, fixed, &options.bundle)?;
+    let mut bundle = adjust(&initial, &given, samples, wand, fixed, &options.bundle)?;
+    if wand.is_single() {
+        let scale = single_marker_scale(cameras, &bundle, world)?;
+        bundle = scaled(bundle, scale);
+    }
     // With refined lenses every normalised point is undistorted again.
     let refined_samples;
     let samples = if bundle.lenses == given {
@@ -262,6 +268,78 @@ fn bundle_in_world(
     for w in bundle.wands.iter_mut().flatten() {
         w.first = world_from_solve * w.first;
         w.direction = world_from_solve.rotation * w.direction;
+    }
+    bundle
+}
+
+/// A single marker's solve has the initial poses' scale: the factor that
+/// brings it to metres, from the L-frame's arms as the solved cameras
+/// triangulate them, or from the spread of the floor-target poses' centres
+/// against the solved ones (a similarity's scale).
+fn single_marker_scale(
+    cameras: &[CameraInput],
+    bundle: &crate::bundle::Bundle,
+    world: &WorldFrame,
+) -> Result<f64, CalibrationError> {
+    let scale = match world {
+        WorldFrame::LFrame { frame, views } => {
+            let views = undistort_l_frame(views, &bundle.lenses)?;
+            l_frame_scale(&bundle.camera_from_world, &views, frame)?
+        }
+        WorldFrame::FloorTarget => {
+            let (solved, target): (Vec<Point3<f64>>, Vec<Point3<f64>>) = cameras
+                .iter()
+                .zip(&bundle.camera_from_world)
+                .filter_map(|(c, solved)| {
+                    let target = c.floor_target_world_from_camera?;
+                    Some((
+                        Point3::from(solved.inverse().translation.vector),
+                        Point3::from(target.translation.vector),
+                    ))
+                })
+                .unzip();
+            let spread = |points: &[Point3<f64>]| {
+                let mean = points
+                    .iter()
+                    .map(|p| p.coords)
+                    .sum::<nalgebra::Vector3<f64>>()
+                    / points.len().max(1) as f64;
+                points
+                    .iter()
+                    .map(|p| (p.coords - mean).norm_squared())
+                    .sum::<f64>()
+            };
+            if solved.len() < 2 {
+                return Err(CalibrationError::World {
+                    reason: format!(
+                        "a single marker takes its scale from the floor target's poses, and {} camera(s) have one (needs 2)",
+                        solved.len()
+                    ),
+                });
+            }
+            (spread(&target) / spread(&solved)).sqrt()
+        }
+        WorldFrame::FirstCamera => {
+            return Err(CalibrationError::World {
+                reason: "a single marker has no length to set the scale: lay the L-frame, or give the floor target's poses".into(),
+            });
+        }
+    };
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(CalibrationError::World {
+            reason: format!("the single marker's scale came out {scale}"),
+        });
+    }
+    Ok(scale)
+}
+
+/// The bundle with every length times `scale` (about the solve's origin).
+fn scaled(mut bundle: crate::bundle::Bundle, scale: f64) -> crate::bundle::Bundle {
+    for c in &mut bundle.camera_from_world {
+        c.translation.vector *= scale;
+    }
+    for w in bundle.wands.iter_mut().flatten() {
+        w.first.coords *= scale;
     }
     bundle
 }

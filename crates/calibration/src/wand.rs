@@ -26,9 +26,12 @@ impl Wand {
     /// the length somewhere), so that each camera can tell its ends apart.
     pub fn new(offsets_m: Vec<f64>) -> Result<Wand, CalibrationError> {
         let bad = |reason: String| Err(CalibrationError::Wand { reason });
+        if offsets_m == [0.0] {
+            return Ok(Wand::single());
+        }
         if offsets_m.len() < 3 {
             return bad(format!(
-                "needs at least 3 markers to tell its ends apart, got {}",
+                "needs at least 3 markers to tell its ends apart (or one, a single marker at 0), got {}",
                 offsets_m.len()
             ));
         }
@@ -67,7 +70,21 @@ impl Wand {
         }
     }
 
-    /// Parses `0,150,500` (millimetres, as `--wand-mm` takes them).
+    /// A single waved marker: no length, so the scale comes from the
+    /// L-frame or the floor target's poses ([`crate::solve`]).
+    pub fn single() -> Wand {
+        Wand {
+            offsets_m: vec![0.0],
+        }
+    }
+
+    /// Whether this is a single marker rather than a rigid wand.
+    pub fn is_single(&self) -> bool {
+        self.offsets_m.len() == 1
+    }
+
+    /// Parses `0,150,500` (millimetres, as `--wand-mm` takes them; `0`: a
+    /// single marker).
     pub fn from_mm_list(text: &str) -> Result<Wand, CalibrationError> {
         let offsets = text
             .split(',')
@@ -93,7 +110,8 @@ impl Wand {
         self.offsets_m.iter().map(|v| v * 1000.0).collect()
     }
 
-    /// The distance of the first marker from the last, metres.
+    /// The distance of the first marker from the last, metres (0 for a
+    /// single marker).
     pub fn length_m(&self) -> f64 {
         self.offsets_m[self.offsets_m.len() - 1]
     }
@@ -103,7 +121,7 @@ impl Wand {
         self.offsets_m.len()
     }
 
-    /// Always false: a wand has at least three markers.
+    /// Always false: a wand has one marker or at least three.
     pub fn is_empty(&self) -> bool {
         false
     }
@@ -189,7 +207,7 @@ pub enum Rejection {
 /// The wand's markers among `blobs` (one camera, one instant): exactly as
 /// many blobs as markers, on one straight line after undistortion, spaced as
 /// the wand's markers are, in either direction. Returns them in the wand's
-/// order.
+/// order. A single marker is the one blob of a camera that sees one.
 pub fn identify(
     camera: usize,
     intrinsics: &Intrinsics,
@@ -199,6 +217,16 @@ pub fn identify(
 ) -> Result<WandView, Rejection> {
     if blobs.len() != wand.len() {
         return Err(Rejection::BlobCount);
+    }
+    if wand.is_single() {
+        let n = intrinsics
+            .undistort(blobs[0])
+            .map_err(|_| Rejection::Undistortion)?;
+        return Ok(WandView {
+            camera,
+            pixels: blobs.to_vec(),
+            normalized: vec![Vector2::new(n.x, n.y)],
+        });
     }
     let normalized = blobs
         .iter()
@@ -390,5 +418,23 @@ mod tests {
         let wand = Wand::from_mm_list("0, 150, 500").expect("wand");
         assert_eq!(wand.offsets_mm(), vec![0.0, 150.0, 500.0]);
         assert!((wand.length_m() - 0.5).abs() < 1e-12);
+        assert!(!wand.is_single());
+    }
+
+    #[test]
+    fn a_single_marker_is_its_cameras_one_blob() {
+        let single = Wand::from_mm_list("0").expect("a single marker");
+        assert!(single.is_single());
+        assert_eq!((single.len(), single.length_m()), (1, 0.0));
+        for bad in ["5", "0,0"] {
+            assert!(Wand::from_mm_list(bad).is_err(), "{bad}");
+        }
+        let k = pinhole();
+        let o = IdentifyOptions::default();
+        let view = identify(2, &k, &[px(819.5, 615.5)], &single, &o).expect("one blob");
+        assert_eq!(view.pixels, vec![px(819.5, 615.5)]);
+        assert!(view.normalized[0].norm() < 1e-9);
+        let two = [px(100.0, 50.0), px(200.0, 50.0)];
+        assert_eq!(identify(2, &k, &two, &single, &o), Err(Rejection::BlobCount));
     }
 }

@@ -62,6 +62,77 @@ pub fn find_l_frame(
     views: &[LFrameView],
     frame: &LFrame,
 ) -> Result<LFrameFound, CalibrationError> {
+    let found = l_frame_points(poses, views)?;
+    // Which is the corner: the arms' lengths tell.
+    let mut best: Option<(f64, [usize; 3])> = None;
+    for [corner, long, short] in [
+        [0, 1, 2],
+        [0, 2, 1],
+        [1, 0, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [2, 1, 0],
+    ] {
+        let err = ((found[long].0 - found[corner].0).norm() - frame.long_arm_m).abs()
+            + ((found[short].0 - found[corner].0).norm() - frame.short_arm_m).abs();
+        if best.is_none_or(|(e, _)| err < e) {
+            best = Some((err, [corner, long, short]));
+        }
+    }
+    let Some((err, [corner, long, short])) = best else {
+        return Err(CalibrationError::World {
+            reason: "internal: no labelling of the L-frame".into(),
+        });
+    };
+    if err > 0.03 {
+        return Err(CalibrationError::World {
+            reason: format!(
+                "the three markers found are not the L-frame's ({} mm and {} mm arms): off by {:.1} mm",
+                frame.long_arm_m * 1000.0,
+                frame.short_arm_m * 1000.0,
+                err * 1000.0
+            ),
+        });
+    }
+    Ok(LFrameFound {
+        markers: [found[corner].0, found[long].0, found[short].0],
+        rays: [found[corner].1, found[long].1, found[short].1],
+    })
+}
+
+/// How many times the L-frame's arms are longer than they are in a
+/// solve of unknown scale (a single waved marker's): the three markers
+/// found as [`find_l_frame`] finds them, the corner the one off the longest
+/// side, the scale the known arms' sum over the found ones'.
+pub fn l_frame_scale(
+    poses: &[Isometry3<f64>],
+    views: &[LFrameView],
+    frame: &LFrame,
+) -> Result<f64, CalibrationError> {
+    let found = l_frame_points(poses, views)?;
+    let d = |a: usize, b: usize| (found[a].0 - found[b].0).norm();
+    // The side between the arms' ends is the longest; the corner is off it.
+    let corner = [(0, d(1, 2)), (1, d(0, 2)), (2, d(0, 1))]
+        .into_iter()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(0, |(c, _)| c);
+    let arms: f64 = (0..3).filter(|&i| i != corner).map(|i| d(corner, i)).sum();
+    let scale = (frame.long_arm_m + frame.short_arm_m) / arms;
+    if scale.is_finite() && scale > 0.0 {
+        Ok(scale)
+    } else {
+        Err(CalibrationError::World {
+            reason: format!("the L-frame's markers coincide (arms {arms})"),
+        })
+    }
+}
+
+/// The L-frame's three markers in the solve's frame, each with the number
+/// of cameras' rays it was refined from.
+fn l_frame_points(
+    poses: &[Isometry3<f64>],
+    views: &[LFrameView],
+) -> Result<[(Point3<f64>, usize); 3], CalibrationError> {
     let rays: Vec<(usize, Ray)> = views
         .iter()
         .filter(|v| v.camera < poses.len())
@@ -125,41 +196,7 @@ pub fn find_l_frame(
         let p = least_squares_point(&used).unwrap_or(*guess);
         *slot = (p, used.len());
     }
-    // Which is the corner: the arms' lengths tell.
-    let mut best: Option<(f64, [usize; 3])> = None;
-    for [corner, long, short] in [
-        [0, 1, 2],
-        [0, 2, 1],
-        [1, 0, 2],
-        [1, 2, 0],
-        [2, 0, 1],
-        [2, 1, 0],
-    ] {
-        let err = ((found[long].0 - found[corner].0).norm() - frame.long_arm_m).abs()
-            + ((found[short].0 - found[corner].0).norm() - frame.short_arm_m).abs();
-        if best.is_none_or(|(e, _)| err < e) {
-            best = Some((err, [corner, long, short]));
-        }
-    }
-    let Some((err, [corner, long, short])) = best else {
-        return Err(CalibrationError::World {
-            reason: "internal: no labelling of the L-frame".into(),
-        });
-    };
-    if err > 0.03 {
-        return Err(CalibrationError::World {
-            reason: format!(
-                "the three markers found are not the L-frame's ({} mm and {} mm arms): off by {:.1} mm",
-                frame.long_arm_m * 1000.0,
-                frame.short_arm_m * 1000.0,
-                err * 1000.0
-            ),
-        });
-    }
-    Ok(LFrameFound {
-        markers: [found[corner].0, found[long].0, found[short].0],
-        rays: [found[corner].1, found[long].1, found[short].1],
-    })
+    Ok(found)
 }
 
 /// `world_from_solve` that puts the L-frame's corner at the origin, its

@@ -111,6 +111,29 @@ pub struct Bundle {
     pub rounds: usize,
 }
 
+/// The camera translation to hold for the scale of a single marker's
+/// solve: the component that a scaling about the fixed camera's centre
+/// moves most (camera, axis).
+fn scale_hold(camera_from_world: &[Isometry3<f64>], fixed: usize) -> Option<(usize, usize)> {
+    let centre = |p: &Isometry3<f64>| p.inverse().translation.vector;
+    let fixed_centre = centre(camera_from_world.get(fixed)?);
+    let mut best = None;
+    let mut largest = 0.0;
+    for (c, pose) in camera_from_world.iter().enumerate() {
+        if c == fixed {
+            continue;
+        }
+        let moved = pose.rotation * (centre(pose) - fixed_centre);
+        for axis in 0..3 {
+            if moved[axis].abs() > largest {
+                largest = moved[axis].abs();
+                best = Some((c, axis));
+            }
+        }
+    }
+    best
+}
+
 /// Each sample's wand triangulated with `poses` from the kept views;
 /// `None` where fewer than two views are kept.
 pub fn triangulate_wands(
@@ -141,8 +164,15 @@ pub fn triangulate_wands(
                     .collect();
                 least_squares_point(&rays)
             };
-            let (first, end) = (point(0)?, point(last)?);
-            let direction = Unit::try_new(end - first, 1e-9)?;
+            let first = point(0)?;
+            if wand.is_single() {
+                // A single marker has no direction; any keeps the solve's shape.
+                return Some(WandPose {
+                    first,
+                    direction: Vector3::z_axis(),
+                });
+            }
+            let direction = Unit::try_new(point(last)? - first, 1e-9)?;
             Some(WandPose { first, direction })
         })
         .collect()
@@ -207,6 +237,10 @@ pub fn adjust(
         samples,
         wand,
         fixed,
+        scale_held: wand
+            .is_single()
+            .then(|| scale_hold(initial, fixed))
+            .flatten(),
         poses: initial.to_vec(),
         lenses: lenses.to_vec(),
         wands,

@@ -37,6 +37,10 @@ pub(super) struct State<'a> {
     pub(super) samples: &'a [WandSample],
     pub(super) wand: &'a Wand,
     pub(super) fixed: usize,
+    /// A single marker has no length to set the scale: this camera's
+    /// translation along this axis is held instead (then the scale is the
+    /// initial poses', set right by the world frame).
+    pub(super) scale_held: Option<(usize, usize)>,
     pub(super) poses: Vec<Isometry3<f64>>,
     pub(super) lenses: Vec<Intrinsics>,
     pub(super) wands: Vec<Option<WandPose>>,
@@ -50,7 +54,7 @@ impl State<'_> {
     /// Whether camera `c`'s unknown `k` is solved for.
     fn free(&self, c: usize, k: usize) -> bool {
         if k < POSE_PARAMS {
-            c != self.fixed
+            c != self.fixed && self.scale_held != Some((c, k.wrapping_sub(3)))
         } else {
             self.refine_lens.is_some()
         }
@@ -149,6 +153,11 @@ impl State<'_> {
                     b.g += jst * l.r;
                 }
                 b.w.push((c, w));
+            }
+            if self.wand.is_single() {
+                // No direction to solve for (its Jacobian is nil): held.
+                b.v[(3, 3)] += 1.0;
+                b.v[(4, 4)] += 1.0;
             }
             blocks.push(b);
         }
