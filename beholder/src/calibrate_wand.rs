@@ -192,14 +192,18 @@ pub fn solve_frames(
         options.bundle.refine_lens = None;
     }
     let calibration = solve(&cameras, &samples, wand, &world, &options)?;
-    let source = format!(
-        "wand {}",
-        wand.offsets_mm()
-            .iter()
-            .map(|v| format!("{v}"))
-            .collect::<Vec<_>>()
-            .join(",")
-    );
+    let source = if wand.is_single() {
+        "single marker".to_string()
+    } else {
+        format!(
+            "wand {}",
+            wand.offsets_mm()
+                .iter()
+                .map(|v| format!("{v}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        )
+    };
     Ok(WandSolution {
         spotter_ids: ids,
         names: cameras.into_iter().map(|c| c.name).collect(),

@@ -151,7 +151,8 @@ impl Default for SkeletonConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct WandConfig {
     /// The wand's marker offsets along it, millimetres (the first 0,
-    /// increasing, asymmetric).
+    /// increasing, asymmetric; `[0]`: a single waved marker, the scale then
+    /// from the L-frame or the floor target's poses).
     pub markers_mm: Vec<f64>,
     /// The spotters' camera_info YAML files, `<spotter name>.yaml`.
     pub intrinsics_dir: PathBuf,

@@ -108,7 +108,8 @@ enum Command {
         /// Directory of the spotters' camera_info YAML files, NAME.yaml.
         #[arg(long)]
         intrinsics: PathBuf,
-        /// The wand's markers along it, millimetres from the first.
+        /// The wand's markers along it, millimetres from the first (`0`: a
+        /// single waved marker, the scale then from the L-frame).
         #[arg(long, default_value = "0,150,500")]
         wand_mm: String,
         /// Where the pose files and the report go.
@@ -389,12 +390,16 @@ fn real_main(cli: Cli) -> Result<()> {
                 },
             )?;
             let r = &s.report;
+            let length = if r.wand_mm.len() == 1 {
+                "a single marker (no length)".to_string()
+            } else {
+                format!("wand length {:.3} mm RMS", r.wand_length_rms_mm)
+            };
             println!(
-                "{:?}: mean ray error {:.3} mm, wand length {:.3} mm RMS, reprojection {:.3} px RMS; \
+                "{:?}: mean ray error {:.3} mm, {length}, reprojection {:.3} px RMS; \
                  {} wand samples ({} used{}), L-frame still for {} frames, arms {}",
                 r.grade,
                 r.mean_ray_error_mm,
-                r.wand_length_rms_mm,
                 r.reprojection_rms_px,
                 s.samples,
                 r.samples_used,

@@ -39,6 +39,11 @@ fn calibrate(recording: &Path, intrinsics: &Path, out: &Path, extra: &[&str]) ->
 /// The worst camera of the pose files in `out` against `rig`'s truth:
 /// centre mm, orientation degrees.
 fn worst_pose_error(rig: &Rig, out: &Path) -> (f64, f64) {
+    worst_pose_error_of(rig, out, "wand 0,150,500")
+}
+
+/// [`worst_pose_error`] of pose files whose source is `board`.
+fn worst_pose_error_of(rig: &Rig, out: &Path, board: &str) -> (f64, f64) {
     let mut worst = (0.0f64, 0.0f64);
     for camera in rig.cameras() {
         let path = out.join(format!("{}.pose.toml", camera.name));
@@ -51,7 +56,7 @@ fn worst_pose_error(rig: &Rig, out: &Path) -> (f64, f64) {
             "{}: {centre_mm:.3} mm, {angle_deg:.5} deg, {:.3} px RMS",
             camera.name, pose.reprojection_rms_px
         );
-        assert_eq!(pose.board, "wand 0,150,500");
+        assert_eq!(pose.board, board);
         worst = (worst.0.max(centre_mm), worst.1.max(angle_deg));
     }
     worst
@@ -88,6 +93,34 @@ fn free_running_pi_cameras_with_their_own_clocks_are_calibrated_from_views_broug
     let rig = Rig::load("builtin:ring6").expect("ring6");
     let (mm, deg) = worst_pose_error(&rig, &out);
     println!("free-running Pi v2: worst camera {mm:.3} mm, {deg:.5} deg");
+    assert!(mm <= 1.0 && deg <= 0.01, "worst {mm:.3} mm, {deg:.5} deg");
+}
+
+#[test]
+fn a_single_waved_marker_calibrates_ring6_with_the_l_frames_scale() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let recording = dir.path().join("wand.mrec");
+    let intrinsics = dir.path().join("intrinsics");
+    let out = dir.path().join("calibration");
+    run_ok(
+        Command::new(binary("mimikry-sim"))
+            .args(["wand", "--rig", "builtin:ring6", "--seconds", "60"])
+            .args(["--noise-px", "0.2", "--seed", "9", "--wand-mm", "0"])
+            .arg("--out")
+            .arg(&recording)
+            .arg("--intrinsics")
+            .arg(&intrinsics),
+    );
+    let stdout = calibrate(&recording, &intrinsics, &out, &["--wand-mm", "0"]);
+    assert!(stdout.contains("a single marker (no length)"), "{stdout}");
+    assert!(
+        stdout.starts_with("Excellent") || stdout.starts_with("Exceptional"),
+        "{stdout}"
+    );
+    let rig = Rig::load("builtin:ring6").expect("ring6");
+    let (mm, deg) = worst_pose_error_of(&rig, &out, "single marker");
+    // Measured 0.29 mm, 0.0037 deg (the L-frame sets the scale).
+    println!("single marker: worst camera {mm:.3} mm, {deg:.5} deg");
     assert!(mm <= 1.0 && deg <= 0.01, "worst {mm:.3} mm, {deg:.5} deg");
 }
 

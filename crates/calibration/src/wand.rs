@@ -435,6 +435,9 @@ mod tests {
         assert_eq!(view.pixels, vec![px(819.5, 615.5)]);
         assert!(view.normalized[0].norm() < 1e-9);
         let two = [px(100.0, 50.0), px(200.0, 50.0)];
-        assert_eq!(identify(2, &k, &two, &single, &o), Err(Rejection::BlobCount));
+        assert_eq!(
+            identify(2, &k, &two, &single, &o),
+            Err(Rejection::BlobCount)
+        );
     }
 }

@@ -143,8 +143,31 @@ struct WandArgs {
     /// A directory to write each camera's intrinsics to, as NAME.yaml.
     #[arg(long)]
     intrinsics: Option<PathBuf>,
+    /// The wand's markers along it, millimetres from the first (`0`: a
+    /// single waved marker).
+    #[arg(long, default_value = "0,150,500")]
+    wand_mm: String,
     #[command(flatten)]
     timing: TimingArgs,
+}
+
+/// The wand's marker offsets of `--wand-mm`, metres: the first at 0, each
+/// further along than the one before.
+fn wand_offsets_m(text: &str) -> Result<Vec<f64>> {
+    let offsets = text
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map(|mm| mm / 1000.0)
+                .with_context(|| format!("--wand-mm: {v:?} in {text:?} is not millimetres"))
+        })
+        .collect::<Result<Vec<f64>>>()?;
+    let increasing = offsets.windows(2).all(|w| w[1] > w[0]);
+    if offsets.first() != Some(&0.0) || !increasing || offsets.iter().any(|v| !v.is_finite()) {
+        bail!("--wand-mm must start at 0 and increase, got {text:?}");
+    }
+    Ok(offsets)
 }
 
 #[derive(Debug, Args)]
@@ -324,6 +347,10 @@ fn wand(a: WandArgs) -> Result<()> {
         bail!("--noise-px must be zero or positive, got {}", a.noise_px);
     }
     let recording = mimikry_sim::wand::WandRecording {
+        wave: mimikry_sim::wand::WandWave {
+            offsets_m: wand_offsets_m(&a.wand_mm)?,
+            ..Default::default()
+        },
         l_frame_s: a.l_frame_s,
         wave_s: a.seconds,
         rate_hz: a.fps,
