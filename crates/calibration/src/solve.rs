@@ -157,17 +157,7 @@ pub fn solve(
             (world_from_l_frame(&found)?, "l_frame", Some(arms))
         }
         WorldFrame::FloorTarget => {
-            let (solved, target): (Vec<Point3<f64>>, Vec<Point3<f64>>) = cameras
-                .iter()
-                .zip(&bundle.camera_from_world)
-                .filter_map(|(c, solved)| {
-                    let target = c.floor_target_world_from_camera?;
-                    Some((
-                        Point3::from(solved.inverse().translation.vector),
-                        Point3::from(target.translation.vector),
-                    ))
-                })
-                .unzip();
+            let (solved, target) = floor_target_centres(cameras, &bundle.camera_from_world);
             (world_from_centres(&solved, &target)?, "floor_target", None)
         }
         // The world is camera 0's frame: world_from_solve = camera0_from_solve.
@@ -287,17 +277,7 @@ fn single_marker_scale(
             l_frame_scale(&bundle.camera_from_world, &views, frame)?
         }
         WorldFrame::FloorTarget => {
-            let (solved, target): (Vec<Point3<f64>>, Vec<Point3<f64>>) = cameras
-                .iter()
-                .zip(&bundle.camera_from_world)
-                .filter_map(|(c, solved)| {
-                    let target = c.floor_target_world_from_camera?;
-                    Some((
-                        Point3::from(solved.inverse().translation.vector),
-                        Point3::from(target.translation.vector),
-                    ))
-                })
-                .unzip();
+            let (solved, target) = floor_target_centres(cameras, &bundle.camera_from_world);
             let spread = |points: &[Point3<f64>]| {
                 let mean = points
                     .iter()
@@ -342,4 +322,23 @@ fn scaled(mut bundle: crate::bundle::Bundle, scale: f64) -> crate::bundle::Bundl
         w.first.coords *= scale;
     }
     bundle
+}
+
+/// The solved and the floor-target camera centres of every camera that has
+/// a floor-target pose.
+fn floor_target_centres(
+    cameras: &[CameraInput],
+    camera_from_world: &[Isometry3<f64>],
+) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
+    cameras
+        .iter()
+        .zip(camera_from_world)
+        .filter_map(|(c, solved)| {
+            let target = c.floor_target_world_from_camera?;
+            Some((
+                Point3::from(solved.inverse().translation.vector),
+                Point3::from(target.translation.vector),
+            ))
+        })
+        .unzip()
 }
