@@ -11,7 +11,7 @@
 //! the beholder records them; and the beholder's live wand calibration
 //! (the mimic's window) collects, solves, saves and sends the poses.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use mimikry_geometry::{PoseFile, Rig};
@@ -34,6 +34,23 @@ fn calibrate(recording: &Path, intrinsics: &Path, out: &Path, extra: &[&str]) ->
     let stdout = String::from_utf8_lossy(&output.stdout).to_string();
     println!("{stdout}");
     stdout
+}
+
+/// Records a wand take with `mimikry-sim wand ARGS` into `dir`:
+/// `dir/wand.mrec` and each camera's intrinsics in `dir/intrinsics`.
+fn record_wave(dir: &Path, args: &[&str]) -> (PathBuf, PathBuf) {
+    let recording = dir.join("wand.mrec");
+    let intrinsics = dir.join("intrinsics");
+    run_ok(
+        Command::new(binary("mimikry-sim"))
+            .arg("wand")
+            .args(args)
+            .arg("--out")
+            .arg(&recording)
+            .arg("--intrinsics")
+            .arg(&intrinsics),
+    );
+    (recording, intrinsics)
 }
 
 /// The worst camera of the pose files in `out` against `rig`'s truth:
@@ -68,19 +85,26 @@ fn free_running_pi_cameras_with_their_own_clocks_are_calibrated_from_views_broug
     // Pi v2 cameras at 40 Hz (rolling shutter, each its own phase, clocks
     // up to 20 ms apart), the beholder triggering at 60 Hz.
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let recording = dir.path().join("wand.mrec");
-    let intrinsics = dir.path().join("intrinsics");
-    let out = dir.path().join("calibration");
-    run_ok(
-        Command::new(binary("mimikry-sim"))
-            .args(["wand", "--rig", "builtin:ring6", "--seconds", "60"])
-            .args(["--noise-px", "0.2", "--seed", "7", "--timing", "pi-v2"])
-            .args(["--camera-fps", "40", "--clock-offset-ms", "20"])
-            .arg("--out")
-            .arg(&recording)
-            .arg("--intrinsics")
-            .arg(&intrinsics),
+    let (recording, intrinsics) = record_wave(
+        dir.path(),
+        &[
+            "--rig",
+            "builtin:ring6",
+            "--seconds",
+            "60",
+            "--noise-px",
+            "0.2",
+            "--seed",
+            "7",
+            "--timing",
+            "pi-v2",
+            "--camera-fps",
+            "40",
+            "--clock-offset-ms",
+            "20",
+        ],
     );
+    let out = dir.path().join("calibration");
     let stdout = calibrate(&recording, &intrinsics, &out, &[]);
     assert!(
         stdout.contains("brought to common instants by the cameras' exposure times"),
@@ -99,18 +123,22 @@ fn free_running_pi_cameras_with_their_own_clocks_are_calibrated_from_views_broug
 #[test]
 fn a_single_waved_marker_calibrates_ring6_with_the_l_frames_scale() {
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let recording = dir.path().join("wand.mrec");
-    let intrinsics = dir.path().join("intrinsics");
-    let out = dir.path().join("calibration");
-    run_ok(
-        Command::new(binary("mimikry-sim"))
-            .args(["wand", "--rig", "builtin:ring6", "--seconds", "60"])
-            .args(["--noise-px", "0.2", "--seed", "9", "--wand-mm", "0"])
-            .arg("--out")
-            .arg(&recording)
-            .arg("--intrinsics")
-            .arg(&intrinsics),
+    let (recording, intrinsics) = record_wave(
+        dir.path(),
+        &[
+            "--rig",
+            "builtin:ring6",
+            "--seconds",
+            "60",
+            "--noise-px",
+            "0.2",
+            "--seed",
+            "9",
+            "--wand-mm",
+            "0",
+        ],
     );
+    let out = dir.path().join("calibration");
     let stdout = calibrate(&recording, &intrinsics, &out, &["--wand-mm", "0"]);
     assert!(stdout.contains("a single marker (no length)"), "{stdout}");
     assert!(
@@ -127,27 +155,20 @@ fn a_single_waved_marker_calibrates_ring6_with_the_l_frames_scale() {
 #[test]
 fn a_recorded_wave_calibrates_ring6_within_a_millimetre_and_a_hundredth_of_a_degree() {
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let recording = dir.path().join("wand.mrec");
-    let intrinsics = dir.path().join("intrinsics");
-    let out = dir.path().join("calibration");
-    run_ok(
-        Command::new(binary("mimikry-sim"))
-            .args([
-                "wand",
-                "--rig",
-                "builtin:ring6",
-                "--seconds",
-                "60",
-                "--noise-px",
-                "0.2",
-                "--seed",
-                "7",
-            ])
-            .arg("--out")
-            .arg(&recording)
-            .arg("--intrinsics")
-            .arg(&intrinsics),
+    let (recording, intrinsics) = record_wave(
+        dir.path(),
+        &[
+            "--rig",
+            "builtin:ring6",
+            "--seconds",
+            "60",
+            "--noise-px",
+            "0.2",
+            "--seed",
+            "7",
+        ],
     );
+    let out = dir.path().join("calibration");
     let stdout = calibrate(&recording, &intrinsics, &out, &[]);
     assert!(
         stdout.starts_with("Excellent") || stdout.starts_with("Exceptional"),
@@ -209,16 +230,8 @@ fn a_recorded_wave_calibrates_ring6_within_a_millimetre_and_a_hundredth_of_a_deg
 #[test]
 fn a_missing_intrinsics_file_a_take_without_the_l_frame_and_a_bad_wand_are_one_clear_error_each() {
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let recording = dir.path().join("wand.mrec");
-    let intrinsics = dir.path().join("intrinsics");
-    run_ok(
-        Command::new(binary("mimikry-sim"))
-            .args(["wand", "--rig", "builtin:ring4", "--seconds", "5"])
-            .arg("--out")
-            .arg(&recording)
-            .arg("--intrinsics")
-            .arg(&intrinsics),
-    );
+    let (recording, intrinsics) =
+        record_wave(dir.path(), &["--rig", "builtin:ring4", "--seconds", "5"]);
     // A take that does not start with the L-frame (an actor's walk).
     let walk = dir.path().join("walk.mrec");
     run_ok(
@@ -374,15 +387,18 @@ fn a_live_wand_calibration_collects_solves_saves_and_sends_each_spotter_its_pose
         60.0,
         "[wand]\nintrinsics_dir = \"intrinsics\"\nout_dir = \"calibration\"\n",
     );
-    let recording = studio.dir.path().join("wand.mrec");
-    run_ok(
-        Command::new(binary("mimikry-sim"))
-            .args(["wand", "--rig", "builtin:ring6", "--seconds", "30"])
-            .args(["--noise-px", "0.2", "--seed", "11"])
-            .arg("--out")
-            .arg(&recording)
-            .arg("--intrinsics")
-            .arg(studio.dir.path().join("intrinsics")),
+    let (recording, _) = record_wave(
+        studio.dir.path(),
+        &[
+            "--rig",
+            "builtin:ring6",
+            "--seconds",
+            "30",
+            "--noise-px",
+            "0.2",
+            "--seed",
+            "11",
+        ],
     );
     let ctx = zmq::Context::new();
     let commands = ctx.socket(zmq::SUB).expect("a SUB socket");
