@@ -379,6 +379,7 @@ fn real_main(cli: Cli) -> Result<()> {
             hold_lens,
         } => {
             let wand = mimikry_calibration::Wand::from_mm_list(&wand_mm).context("--wand-mm")?;
+            let single = wand.is_single();
             let s = beholder::calibrate_wand::calibrate_wand(
                 &beholder::calibrate_wand::CalibrateWand {
                     recording,
@@ -390,7 +391,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 },
             )?;
             let r = &s.report;
-            let length = if r.wand_mm.len() == 1 {
+            let length = if single {
                 "a single marker (no length)".to_string()
             } else {
                 format!("wand length {:.3} mm RMS", r.wand_length_rms_mm)
