@@ -259,8 +259,10 @@ pub(crate) fn exposed_rays(
 
 /// The Rays message of free-running camera `cam` (spotter `id`) for the
 /// trigger at true time `t_s` of beholder frame `frame`: its newest frame
-/// complete by then (`None` before its first).
-fn timed_rays(
+/// complete by then (`None` before its first). Its capture and send
+/// times are 0.3 and 3 ms after the trigger, on the spotter's clock (a
+/// test of a slower spotter sets its own).
+pub fn newest_timed_rays(
     cam: &Camera,
     id: u16,
     timing: &CameraTiming,
@@ -481,7 +483,8 @@ fn write_recording(
         if let Some(timings) = timings {
             for (i, (cam, timing)) in rig.cameras().iter().zip(timings).enumerate() {
                 let id = (i + 1) as u16;
-                let Some(env) = timed_rays(cam, id, timing, motion, t, frame, options)? else {
+                let Some(env) = newest_timed_rays(cam, id, timing, motion, t, frame, options)?
+                else {
                     continue;
                 };
                 if let Message::Rays(r) = &env.message {
