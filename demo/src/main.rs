@@ -370,6 +370,8 @@ fn drive(
     let mut second = Second::default();
     let mut spotters = (0, n);
     let mut deadline_us = 0;
+    // The spotters' clock offsets in the beholder's last Status, µs.
+    let mut offsets_us: Vec<i64> = Vec::new();
     let start = Instant::now();
     let mut tracking_since: Option<Instant> = None;
     let mut last_line = Instant::now();
@@ -413,6 +415,9 @@ fn drive(
             Message::Status(s) if s.daemon == DaemonKind::Beholder => {
                 let get = |name| s.counter(name).unwrap_or(0);
                 deadline_us = get(CounterName::FrameDeadlineUs);
+                offsets_us = (1..=u16::try_from(cli.cameras).unwrap_or(u16::MAX))
+                    .filter_map(|id| s.signed_counter(CounterName::SpotterClockOffsetUs(id)))
+                    .collect();
                 spotters = (
                     get(CounterName::SpottersOnline),
                     get(CounterName::SpottersKnown),
@@ -430,6 +435,12 @@ fn drive(
         s.max_mm,
         s.labels_right * 100.0
     );
+    if let Some(worst) = offsets_us.iter().map(|o| o.unsigned_abs()).max() {
+        println!(
+            "clock offsets: every process runs on this machine's one clock, so each spotter's is 0; estimated within {:.3} ms",
+            worst as f64 / 1000.0
+        );
+    }
     Ok(())
 }
 

@@ -16,7 +16,8 @@ pub enum CounterName {
     Frames,
     /// Messages that failed to decode.
     BadMessages,
-    /// Beholder: messages the socket thread dropped because processing was behind.
+    /// Messages a socket thread dropped because processing was behind
+    /// (beholder: rays and commands; spotter: triggers and commands).
     DroppedMessages,
     /// Beholder: rays that came after their frame was closed.
     LateRays,

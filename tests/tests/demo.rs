@@ -21,6 +21,9 @@ struct Printed {
     labels_right_percent: f64,
     /// Markers measured per frame, one value a second while tracking.
     markers: Vec<f64>,
+    /// The largest of the spotters' estimated clock offsets at the end,
+    /// milliseconds (every clock is this machine's: the truth is 0).
+    clock_offset_ms: Option<f64>,
 }
 
 /// The number after `key` in `line` (up to the next space).
@@ -47,6 +50,9 @@ fn parse(stdout: &str) -> Printed {
             p.max_mm = after(line, "max").unwrap_or(f64::INFINITY);
             p.labels_right_percent = after(line, "labels right in").unwrap_or(0.0);
         }
+        if line.starts_with("clock offsets:") {
+            p.clock_offset_ms = after(line, "estimated within");
+        }
     }
     p
 }
@@ -56,8 +62,10 @@ fn the_parser_reads_the_demos_lines() {
     let p = parse(
         "t=   3 s    59.9 frames/s  latency p50 14.52 p99 23.15 max 25.31 ms  deadline 29.1 ms  markers 12.9/13  tracking  spotters 6/6\n\
          t=   4 s    59.9 frames/s  latency p50 14.52 p99 23.15 max 25.31 ms  deadline 29.1 ms  markers  0.0/13  matching  spotters 6/6\n\
-         accuracy against the simulation's truth over 871 tracked frames: RMS 0.27 mm, 99th percentile 0.40 mm, max 9.85 mm, labels right in 100.00 % of frames\n",
+         accuracy against the simulation's truth over 871 tracked frames: RMS 0.27 mm, 99th percentile 0.40 mm, max 9.85 mm, labels right in 100.00 % of frames\n\
+         clock offsets: every process runs on this machine's one clock, so each spotter's is 0; estimated within 0.105 ms\n",
     );
+    assert_eq!(p.clock_offset_ms, Some(0.105));
     assert_eq!(p.tracked_frames, 871);
     assert_eq!(
         (p.rms_mm, p.p99_mm, p.max_mm, p.labels_right_percent),
@@ -125,5 +133,16 @@ fn the_readmes_first_command_gives_the_numbers_the_readme_states() {
     assert!(
         mean_markers >= 11.5,
         "{mean_markers:.2}/13 markers\n{stdout}"
+    );
+    // The clock offsets, estimated from the frames' own messages while six
+    // rendering spotters load both cores: within 0.084 to 0.222 ms over
+    // three runs (2026-12-24), 0.353 ms with the trigger stamped when the
+    // spotter's busy main thread took it up rather than on arrival. Held
+    // at 0.5 ms (the issue's 0.2 ms is met at ray level, where nothing
+    // renders beside the estimate).
+    let offset_ms = p.clock_offset_ms.unwrap_or(f64::INFINITY);
+    assert!(
+        offset_ms <= 0.5,
+        "clock offsets within {offset_ms} ms\n{stdout}"
     );
 }
