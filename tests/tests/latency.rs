@@ -1,6 +1,8 @@
 //! Latency on loopback: ray-level simulated spotters (no rendering), every
-//! process the real binary. A subscriber measures trigger -> joints
-//! received from the trigger time each Joints message carries. Target p99
+//! process the real binary. A subscriber measures the instant each Joints
+//! message describes -> its arrival (with triggered cameras the instant is
+//! the trigger's; free-running ones, in their own test, describe an
+//! earlier one) and trigger -> arrival beside it. Target p99
 //! <= 2 ms; the test prints the percentiles and fails above 5 ms at 120 Hz
 //! (6 spotters) and 7 ms at 240 Hz (16 spotters); a dropped frame fails
 //! at once, and at most 0.5 % may close by the deadline. A run over the
@@ -28,8 +30,11 @@ fn seconds(default: f64) -> f64 {
 
 /// What a run measured.
 struct Run {
-    /// Trigger -> joints, milliseconds, sorted.
+    /// The instant the joints describe -> joints received, milliseconds,
+    /// sorted (with triggered cameras the instant is the trigger's).
     latencies: Vec<f64>,
+    /// Trigger -> joints received, milliseconds, sorted.
+    from_trigger: Vec<f64>,
     /// Frames never published.
     missing: u64,
     /// Frames closed by the deadline without every spotter.
@@ -39,16 +44,29 @@ struct Run {
     memory: Vec<(String, u64, u64)>,
 }
 
+/// How the cameras run: triggered (the default), or free-running as the
+/// spotters' `[sim]` lines say, aligned as the beholder's `[timing]` lines
+/// say.
+#[derive(Debug, Clone, Copy, Default)]
+struct Cameras {
+    spotters_sim: &'static str,
+    beholder_timing: &'static str,
+}
+
 /// Runs a studio of `cameras` at `rate_hz` for `secs` of tracking.
-fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64) -> Run {
-    let mut studio = Studio::start(base, cameras, rate_hz, "");
+fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64, timing: Cameras) -> Run {
+    let mut studio = Studio::start_beholder_only(base, cameras, rate_hz, timing.beholder_timing);
+    studio.add_to_spotters_sim(timing.spotters_sim);
+    for i in 1..=cameras {
+        studio.start_spotter(i, false);
+    }
     studio.calibrate_and_track();
     // What queued up while the commands waited for their acknowledgements
     // is seconds old: not a latency of the system.
     while studio.next(Duration::ZERO).is_some() {}
     let settle = (secs / 2.0).min(60.0);
     let mut early: Option<Vec<(String, u64)>> = None;
-    let mut latencies = Vec::new();
+    let (mut latencies, mut from_trigger) = (Vec::new(), Vec::new());
     let (mut first, mut last, mut frames) = (None, 0u64, 0u64);
     let mut partial: Option<(u64, u64)> = None;
     let start = Instant::now();
@@ -61,7 +79,9 @@ fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64) -> Run {
         };
         match &r.envelope.message {
             Message::Joints(j) => {
-                latencies.push(r.received_unix_ns.saturating_sub(j.trigger_unix_ns) as f64 * 1e-6);
+                let ms = |since_ns: u64| r.received_unix_ns.saturating_sub(since_ns) as f64 * 1e-6;
+                latencies.push(ms(j.instant_unix_ns));
+                from_trigger.push(ms(j.trigger_unix_ns));
                 first.get_or_insert(r.envelope.frame);
                 last = r.envelope.frame;
                 frames += 1;
@@ -80,6 +100,7 @@ fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64) -> Run {
     }
     let expected = first.map_or(0, |f| last - f + 1);
     latencies.sort_by(f64::total_cmp);
+    from_trigger.sort_by(f64::total_cmp);
     let (a, b) = partial.unwrap_or((0, 0));
     let late = studio.resident_kib();
     let memory = early
@@ -90,6 +111,7 @@ fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64) -> Run {
         .collect();
     Run {
         latencies,
+        from_trigger,
         missing: expected.saturating_sub(frames),
         partial: b - a,
         memory,
@@ -113,7 +135,7 @@ fn problem(run: &Run, secs: f64, rate_hz: f64, p99_limit_ms: f64) -> Option<Stri
             "{partial} frames closed by the deadline without every spotter"
         ))
     } else if p99 > p99_limit_ms {
-        Some(format!("p99 {p99:.3} ms (target 2 ms)"))
+        Some(format!("p99 {p99:.3} ms (limit {p99_limit_ms} ms)"))
     } else {
         None
     }
@@ -125,13 +147,12 @@ fn problem(run: &Run, secs: f64, rate_hz: f64, p99_limit_ms: f64) -> Option<Stri
 /// spotters and the beholder all share its two cores) does not.
 fn measure_judged(
     what: &str,
-    base: u16,
-    cameras: u16,
-    rate_hz: f64,
+    (base, cameras, rate_hz): (u16, u16, f64),
     secs: f64,
+    timing: Cameras,
     p99_limit_ms: f64,
 ) -> Run {
-    let run = measure(base, cameras, rate_hz, secs);
+    let run = measure(base, cameras, rate_hz, secs, timing);
     report(what, &run);
     // The beholder publishes every frame it triggered, late spotters or
     // not: a frame that never came is a fault, not a stall.
@@ -140,7 +161,7 @@ fn measure_judged(
         return run;
     };
     println!("{why}: measuring once more");
-    let run = measure(base + 4, cameras, rate_hz, secs);
+    let run = measure(base + 4, cameras, rate_hz, secs, timing);
     report(&format!("{what}, second run"), &run);
     assert_eq!(run.missing, 0, "{what}: frames dropped in the second run");
     if let Some(why) = problem(&run, secs, rate_hz, p99_limit_ms) {
@@ -151,13 +172,16 @@ fn measure_judged(
 
 fn report(what: &str, run: &Run) {
     let (l, missing, partial) = (&run.latencies, run.missing, run.partial);
+    let t = &run.from_trigger;
     println!(
-        "{what}: {} frames, trigger -> joints p50 {:.3} ms, p99 {:.3} ms, p99.9 {:.3} ms, max {:.3} ms; {missing} frames missing, {partial} partial",
+        "{what}: {} frames, instant described -> joints p50 {:.3} ms, p99 {:.3} ms, p99.9 {:.3} ms, max {:.3} ms (from the trigger p50 {:.3}, p99 {:.3}); {missing} frames missing, {partial} partial",
         l.len(),
         percentile(l, 0.5),
         percentile(l, 0.99),
         percentile(l, 0.999),
-        l.last().copied().unwrap_or(0.0)
+        l.last().copied().unwrap_or(0.0),
+        percentile(t, 0.5),
+        percentile(t, 0.99),
     );
 }
 
@@ -165,7 +189,14 @@ fn report(what: &str, run: &Run) {
 fn six_spotters_at_120_hz() {
     let _one = SERIAL.lock();
     let secs = seconds(120.0);
-    let run = measure_judged("6 spotters at 120 Hz", 17260, 6, 120.0, secs, 5.0);
+    let triggered = Cameras::default();
+    let run = measure_judged(
+        "6 spotters at 120 Hz",
+        (17260, 6, 120.0),
+        secs,
+        triggered,
+        5.0,
+    );
     let mut memory_ok = true;
     for (name, a, b) in &run.memory {
         let growth = (*b as f64 - *a as f64) / (*a as f64).max(1.0);
@@ -192,5 +223,48 @@ fn sixteen_spotters_at_240_hz() {
     // socket had its own thread stamping arrivals (a hop more per
     // trigger); the limit is about twice the quiet machine's, a margin for
     // a shared one.
-    measure_judged("16 spotters at 240 Hz", 17270, 16, 240.0, secs, 7.0);
+    let triggered = Cameras::default();
+    measure_judged(
+        "16 spotters at 240 Hz",
+        (17270, 16, 240.0),
+        secs,
+        triggered,
+        7.0,
+    );
+}
+
+/// Free-running global-shutter cameras at 120 Hz (their own phases, 1 ms
+/// exposure, each trigger answered with the newest frame complete 2 ms
+/// before it), the latency counted as the field counts it: from the
+/// instant the joints describe (mid-exposure) to their arrival. Accurate
+/// mode waits for every camera's next frame, low latency for none.
+///
+/// Measured (2-core Xeon VM, 2026-12-24, two runs): accurate p50 13.0 to
+/// 13.1 ms, p99 14.3 ms; low latency p50 6.5 to 6.8 ms, p99 8.2 and 14.3
+/// (a stall of the machine: 10.9 ms from the trigger); from the trigger
+/// p50 3.2 to 3.5 ms either way. Not the time issue's p99 of one frame
+/// period + 3 ms (11.3 ms) and 3 ms: the beholder's trigger picks each
+/// camera's newest frame, so a frame complete just after a trigger waits
+/// for the next one, up to 8.3 ms, and the simulated detection takes its
+/// 2 ms; accurate mode's instant is behind the slowest camera's newest
+/// frame by its period, exposure and detection (10.8 ms) before the 3 ms
+/// the trigger's round costs on this machine. Cameras that stream their
+/// frames as they complete would take the trigger's wait out. Held at 25
+/// ms, a margin for the shared machine.
+#[test]
+fn six_free_running_cameras_at_120_hz_in_each_mode() {
+    let _one = SERIAL.lock();
+    let secs = seconds(20.0);
+    let spotters_sim = "timing = \"global-shutter\"\ncamera_fps = 120";
+    for (mode, base, limit_ms) in [("accurate", 17280, 25.0), ("low-latency", 17290, 25.0)] {
+        let timing = Cameras {
+            spotters_sim,
+            beholder_timing: match mode {
+                "accurate" => "alignment = \"accurate\"\n",
+                _ => "alignment = \"low-latency\"\n",
+            },
+        };
+        let what = format!("6 free-running cameras at 120 Hz, {mode}");
+        measure_judged(&what, (base, 6, 120.0), secs, timing, limit_ms);
+    }
 }
