@@ -367,7 +367,8 @@ pub struct WandProgress {
     pub grade: Option<String>,
     /// After the solve: mean distance of the rays from their markers, millimetres.
     pub mean_ray_error_mm: Option<f32>,
-    /// After the solve: RMS of the wand's length error, millimetres.
+    /// After the solve: RMS of the wand's length error, millimetres
+    /// (`None` for a single waved marker, which has no length).
     pub wand_length_rms_mm: Option<f32>,
     /// After the solve: wand samples used.
     pub samples_used: Option<u32>,

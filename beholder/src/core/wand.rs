@@ -390,7 +390,10 @@ impl Core {
             cameras,
             grade: report.map(|r| format!("{:?}", r.grade)),
             mean_ray_error_mm: report.map(|r| r.mean_ray_error_mm as f32),
-            wand_length_rms_mm: report.map(|r| r.wand_length_rms_mm as f32),
+            // A single marker has no length to hold.
+            wand_length_rms_mm: report
+                .filter(|_| self.cfg.wand.markers_mm.len() > 1)
+                .map(|r| r.wand_length_rms_mm as f32),
             samples_used: report.map(|r| r.samples_used as u32),
             message: w.message.clone(),
         };

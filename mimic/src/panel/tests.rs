@@ -277,6 +277,12 @@ fn the_wand_window_offers_the_steps_that_make_sense_and_says_the_result() {
         result_line(&progress).as_deref(),
         Some("Excellent: mean ray error 0.51 mm, wand length RMS 0.47 mm, 3400 samples")
     );
+    // A single waved marker has no length.
+    progress.wand_length_rms_mm = None;
+    assert_eq!(
+        result_line(&progress).as_deref(),
+        Some("Excellent: mean ray error 0.51 mm, a single marker (no length), 3400 samples")
+    );
     let grades = grades_text();
     assert!(
         grades.contains("Exceptional <= 0.5 / 0.3") && grades.ends_with("else Poor"),

@@ -104,10 +104,14 @@ fn name(c: &WandCamera) -> String {
 /// The result's line: grade and figures.
 pub(crate) fn result_line(p: &WandProgress) -> Option<String> {
     let grade = p.grade.as_ref()?;
+    let length = p
+        .wand_length_rms_mm
+        .map_or("a single marker (no length)".to_string(), |mm| {
+            format!("wand length RMS {mm:.2} mm")
+        });
     Some(format!(
-        "{grade}: mean ray error {:.2} mm, wand length RMS {:.2} mm, {} samples",
+        "{grade}: mean ray error {:.2} mm, {length}, {} samples",
         p.mean_ray_error_mm.unwrap_or(f32::NAN),
-        p.wand_length_rms_mm.unwrap_or(f32::NAN),
         p.samples_used.unwrap_or(0)
     ))
 }

@@ -202,6 +202,24 @@ fn collecting_counts_each_cameras_wand_views_where_they_fall_in_its_image() {
 }
 
 #[test]
+fn a_single_markers_solve_reports_no_wand_length() {
+    let mut cfg = BeholderConfig::default();
+    cfg.wand.markers_mm = vec![0.0];
+    let mut core = Core::new(cfg, EPOCH, false);
+    for id in [3, 5] {
+        feed(&mut core, hello(id, false), b"h", MS);
+    }
+    step(&mut core, WandStep::Start, 10 * MS);
+    step(&mut core, WandStep::Stop, 30 * MS);
+    let mut out = Vec::new();
+    core.wand_solved(Ok(solution(&[3, 5])), 40 * MS, 9, &mut out);
+    let p = &progress(&out)[0];
+    assert_eq!(p.phase, WandPhase::Solved);
+    assert_eq!(p.mean_ray_error_mm, Some(0.51));
+    assert_eq!(p.wand_length_rms_mm, None);
+}
+
+#[test]
 fn a_solved_calibration_is_saved_then_its_poses_go_to_each_spotter() {
     let mut core = core();
     for id in [3, 5] {
