@@ -16,8 +16,7 @@ pub enum CounterName {
     Frames,
     /// Messages that failed to decode.
     BadMessages,
-    /// Messages a socket thread dropped because processing was behind
-    /// (beholder: rays and commands; spotter: triggers and commands).
+    /// Beholder: messages the socket thread dropped because processing was behind.
     DroppedMessages,
     /// Beholder: rays that came after their frame was closed.
     LateRays,

@@ -95,12 +95,9 @@ pub struct Ray {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(test, derive(Arbitrary))]
 pub struct Rays {
-    /// When the trigger arrived at the spotter, on its clock, nanoseconds
-    /// since the Unix epoch (the beholder's clock offset estimate uses it
-    /// with the trigger's and the header's times). Stamped on arrival by
-    /// the spotter's socket thread, not when its main thread takes the
-    /// trigger up: a spotter busy with the last frame would otherwise seem
-    /// ahead by half its wait.
+    /// When the spotter took the trigger up and started its capture, on
+    /// its clock, nanoseconds since the Unix epoch (the beholder's clock
+    /// offset estimate uses it with the trigger's and the header's times).
     pub captured_unix_ns: u64,
     /// The rays, in no particular order.
     pub rays: Vec<Ray>,

@@ -1,8 +1,7 @@
-//! `spotter run`: the camera daemon. One named main thread owns the rays
-//! socket, the camera and the state machine; the commands socket
-//! (`inbox.rs`: every message stamped on arrival), pose estimation and
-//! frame recording run on their own named threads behind bounded channels,
-//! so none stalls the trigger loop.
+//! `spotter run`: the camera daemon. One named main thread owns the sockets,
+//! the camera and the state machine; pose estimation and frame recording run
+//! on their own named threads behind bounded channels, so neither stalls
+//! the trigger loop.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -21,7 +20,6 @@ use nalgebra::Isometry3;
 
 use crate::calib::{BoardSpec, PoseEstimate, estimate_pose};
 use crate::config::SpotterConfig;
-use crate::inbox::Inbox;
 use crate::leds::{Leds, Lighting, LightsOffOnDrop};
 use crate::preview::encode_preview;
 use crate::source::{CaptureRequest, FrameSource};
@@ -225,7 +223,7 @@ struct Daemon {
     machine: Machine,
     detector: Detector,
     push: zmq::Socket,
-    inbox: Inbox,
+    sub: zmq::Socket,
     epoch: u64,
     beholder_epoch: Option<u64>,
     limits: DecodeLimits,
@@ -267,7 +265,6 @@ pub fn run(cfg: SpotterConfig, parts: RunParts, stop: Arc<AtomicBool>) -> Result
                 cfg.network.commands_connect
             )
         })?;
-    let inbox = Inbox::spawn(sub)?;
     let board = BoardSpec::parse(&cfg.pose.board, cfg.pose.square_mm)?;
     let (pose_tx, pose_rx) = spawn_pose_worker(board)?;
     let (camera, pose_rms_px) = match &parts.pose {
@@ -293,7 +290,7 @@ pub fn run(cfg: SpotterConfig, parts: RunParts, stop: Arc<AtomicBool>) -> Result
         machine,
         detector: Detector::new(),
         push,
-        inbox,
+        sub,
         epoch: rand::random::<u64>() | 1,
         beholder_epoch: None,
         limits,
@@ -344,8 +341,8 @@ impl Daemon {
                 return Ok(());
             }
             let trigger = self.receive(Duration::from_millis(20))?;
-            if let Some((frame, trigger_unix_ns, arrived_unix_ns)) = trigger {
-                self.on_trigger(frame, trigger_unix_ns, arrived_unix_ns);
+            if let Some((frame, trigger_unix_ns)) = trigger {
+                self.on_trigger(frame, trigger_unix_ns);
             }
             self.poll_pose();
             if self.last_status.elapsed() >= Duration::from_secs(1) {
@@ -354,15 +351,26 @@ impl Daemon {
         }
     }
 
-    /// Drains the commands that came (waiting up to `wait` for the
-    /// first); returns the newest trigger's frame number, send time
-    /// (beholder clock) and arrival (this spotter's clock).
-    fn receive(&mut self, wait: Duration) -> Result<Option<(u64, u64, u64)>> {
-        let mut newest: Option<(u64, u64, u64)> = None;
-        let mut next = self.inbox.next(wait)?;
-        while let Some(arrived) = next.take() {
-            next = self.inbox.ready();
-            let env = match decode(&arrived.bytes, &self.limits) {
+    /// Drains the commands socket (waiting up to `wait` for the first
+    /// message); returns the newest trigger's frame number and send time.
+    fn receive(&mut self, wait: Duration) -> Result<Option<(u64, u64)>> {
+        let mut newest: Option<(u64, u64)> = None;
+        let ready = match self.sub.poll(zmq::POLLIN, wait.as_millis() as i64) {
+            Ok(n) => n,
+            // A signal: the main loop looks at the stop flag next.
+            Err(zmq::Error::EINTR) => return Ok(None),
+            Err(e) => return Err(e).context("polling the commands socket"),
+        };
+        if ready == 0 {
+            return Ok(None);
+        }
+        loop {
+            let bytes = match self.sub.recv_bytes(zmq::DONTWAIT) {
+                Ok(b) => b,
+                Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => return Ok(newest),
+                Err(e) => return Err(e).context("receiving from the beholder"),
+            };
+            let env = match decode(&bytes, &self.limits) {
                 Ok(env) => env,
                 Err(e) => {
                     if let Some(line) = self.bad_log.record(&e, self.start.elapsed()) {
@@ -384,7 +392,7 @@ impl Daemon {
                     // Only the newest is served; the frames skipped count
                     // as dropped when it is (see on_trigger).
                     self.counters.triggers += 1;
-                    newest = Some((env.frame, t.trigger_unix_ns, arrived.arrived_unix_ns));
+                    newest = Some((env.frame, t.trigger_unix_ns));
                 }
                 Message::Command(c) if env.spotter_id == 0 || env.spotter_id == self.cfg.id => {
                     tracing::info!(id = c.command_id, action = ?c.action, "command");
@@ -396,12 +404,9 @@ impl Daemon {
                 _ => {}
             }
         }
-        Ok(newest)
     }
 
-    /// The trigger for `frame`, sent at `trigger_unix_ns` (beholder clock),
-    /// arrived at `arrived_unix_ns` (this spotter's clock).
-    fn on_trigger(&mut self, frame: u64, trigger_unix_ns: u64, arrived_unix_ns: u64) {
+    fn on_trigger(&mut self, frame: u64, trigger_unix_ns: u64) {
         if let Some(last) = self.last_frame
             && frame > last + 1
         {
@@ -414,7 +419,7 @@ impl Daemon {
         match action {
             OnTrigger::Ignore => {}
             OnTrigger::EstimatePose => self.capture_for_pose(frame, trigger_unix_ns),
-            OnTrigger::Detect => self.detect(frame, trigger_unix_ns, arrived_unix_ns),
+            OnTrigger::Detect => self.detect(frame, trigger_unix_ns),
         }
     }
 
@@ -545,16 +550,14 @@ impl Daemon {
         }
     }
 
-    fn detect(&mut self, frame: u64, trigger_unix_ns: u64, arrived_unix_ns: u64) {
+    fn detect(&mut self, frame: u64, trigger_unix_ns: u64) {
         let _span = tracing::trace_span!("detect", frame).entered();
         let request = CaptureRequest {
             frame,
             trigger_unix_ns,
             lighting: self.machine.state().lighting(),
         };
-        // The clock exchange's t2: when the trigger arrived, not when this
-        // thread got round to it (inbox.rs).
-        let captured_unix_ns = arrived_unix_ns;
+        let captured_unix_ns = unix_ns();
         // The ray-level virtual studio knows its blobs without a frame.
         if let Some(found) = self.source.detections(&request) {
             match found {
@@ -769,7 +772,6 @@ impl Daemon {
             counter(CounterName::SendDropped, c.send_dropped),
             counter(CounterName::Previews, c.previews),
             counter(CounterName::BadMessages, self.bad_log.total()),
-            counter(CounterName::DroppedMessages, self.inbox.dropped()),
             counter(CounterName::Threshold, u64::from(self.machine.threshold())),
         ];
         let mut message = self.machine.message().map(str::to_string);

@@ -19,7 +19,6 @@
 pub mod calib;
 pub mod config;
 pub mod daemon;
-pub mod inbox;
 pub mod leds;
 pub mod offline;
 pub mod preview;

@@ -135,14 +135,17 @@ fn the_readmes_first_command_gives_the_numbers_the_readme_states() {
         "{mean_markers:.2}/13 markers\n{stdout}"
     );
     // The clock offsets, estimated from the frames' own messages while six
-    // rendering spotters load both cores: within 0.084 to 0.222 ms over
-    // three runs (2026-12-24), 0.353 ms with the trigger stamped when the
-    // spotter's busy main thread took it up rather than on arrival. Held
-    // at 0.5 ms (the 0.2 ms is met at ray level, where nothing
-    // renders beside the estimate).
+    // rendering spotters load both cores: within 0.353 ms (2026-12-24, one
+    // run; the 0.2 ms is met at ray level, where nothing renders
+    // beside the estimate). A spotter stamps the trigger when its main
+    // thread takes it up, so one busy when triggers come seems ahead by
+    // half its wait; a commands thread stamping arrivals gave 0.084 to
+    // 0.222 ms over three runs, but was taken out again after the one CI
+    // run with it collapsed in the 16-spotter latency test (unexplained).
+    // Held at 2 ms, where misalignment would start to cost millimetres.
     let offset_ms = p.clock_offset_ms.unwrap_or(f64::INFINITY);
     assert!(
-        offset_ms <= 0.5,
+        offset_ms <= 2.0,
         "clock offsets within {offset_ms} ms\n{stdout}"
     );
 }

@@ -217,12 +217,9 @@ fn sixteen_spotters_at_240_hz() {
     let _one = SERIAL.lock();
     let secs = seconds(20.0);
     // 17 processes on two cores: p99 3.3 to 4.1 ms measured on the 2-core
-    // Xeon VM (2026-12-22, three runs), 3.73 ms in the README; on
-    // 2026-12-24 4.1 and 6.4 ms (two runs), and 4.0 to 7.6 ms (seven runs,
-    // one over 7 and its second run 6.4) once each spotter's commands
-    // socket had its own thread stamping arrivals (a hop more per
-    // trigger); the limit is about twice the quiet machine's, a margin for
-    // a shared one.
+    // Xeon VM (2026-12-22, three runs), 3.73 ms in the README, 4.1 and 6.4
+    // ms on 2026-12-24 (two runs); the limit is about twice the quiet
+    // machine's, a margin for a shared one.
     let triggered = Cameras::default();
     measure_judged(
         "16 spotters at 240 Hz",

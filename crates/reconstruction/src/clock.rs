@@ -1,6 +1,6 @@
 //! Each spotter's clock against the beholder's, from the messages a frame
 //! already carries: the trigger leaves the beholder at `t1` (its clock),
-//! it arrives at the spotter at `t2`, which sends its rays at `t3` (its clock),
+//! the spotter takes it up at `t2` and sends its rays at `t3` (its clock),
 //! the rays arrive at `t4` (the beholder's). As in NTP, the spotter's clock
 //! is ahead by `((t2 - t1) + (t3 - t4)) / 2`, exactly so when both ways
 //! take as long; a sample's round trip `(t4 - t1) - (t3 - t2)` bounds how
@@ -10,9 +10,8 @@
 //! the last [`SPAN_S`] seconds. No PTP, no extra messages; chrony or PTP on
 //! the machines only make the line flat.
 //!
-//! `t2` is when the trigger arrived at the spotter (the Rays'
-//! `captured_unix_ns`, stamped by its socket thread however busy its main
-//! thread is), not when its camera exposed the frame (the Rays'
+//! `t2` is when the spotter took the trigger up (the Rays'
+//! `captured_unix_ns`), not when its camera exposed the frame (the Rays'
 //! `exposure`, which the offset brings to the beholder's clock). Pure: the
 //! live beholder and a replay (from the recorded triggers, rays and
 //! receipt times) estimate alike.
