@@ -230,8 +230,8 @@ mod tests {
         });
         if swap {
             joints.swap(
-                mimikry_protocol::joint::LEFT_HAND,
-                mimikry_protocol::joint::RIGHT_HAND,
+                mimikry_sim::Joint::LeftHand.index(),
+                mimikry_sim::Joint::RightHand.index(),
             );
         }
         Joints {
@@ -262,8 +262,8 @@ mod tests {
         assert!(sum.max_mm > 500.0, "{sum:?}");
         assert!((sum.labels_right - 0.99).abs() < 1e-9, "{sum:?}");
         let mut hands = [0; JOINT_COUNT];
-        hands[mimikry_protocol::joint::LEFT_HAND] = 1;
-        hands[mimikry_protocol::joint::RIGHT_HAND] = 1;
+        hands[mimikry_sim::Joint::LeftHand.index()] = 1;
+        hands[mimikry_sim::Joint::RightHand.index()] = 1;
         assert_eq!(sum.mislabelled_joints, hands);
         let mut lost = joints_at(&motion, 120, 0.0, false);
         lost.state = TrackingState::Lost;

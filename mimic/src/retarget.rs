@@ -10,7 +10,7 @@
 //! rig's own space (the caller converts world markers into it).
 
 use bevy::math::{Affine3A, Mat3, Quat, Vec3};
-use mimikry_protocol::joint;
+use mimikry_body::{Joint, JointMap};
 use serde::{Deserialize, Serialize};
 
 /// The bones the markers drive.
@@ -104,38 +104,34 @@ impl Role {
     fn aim(self) -> Option<(Role, Option<Aim>, Aim)> {
         use Aim::Marker as M;
         Some(match self {
-            Role::Neck => (Role::Head, Some(Aim::MidShoulders), M(joint::HEAD)),
+            Role::Neck => (Role::Head, Some(Aim::MidShoulders), M(Joint::Head)),
             Role::LeftUpperArm => (
                 Role::LeftLowerArm,
-                Some(M(joint::LEFT_SHOULDER)),
-                M(joint::LEFT_ELBOW),
+                Some(M(Joint::LeftShoulder)),
+                M(Joint::LeftElbow),
             ),
             Role::LeftLowerArm => (
                 Role::LeftHand,
-                Some(M(joint::LEFT_ELBOW)),
-                M(joint::LEFT_HAND),
+                Some(M(Joint::LeftElbow)),
+                M(Joint::LeftHand),
             ),
             Role::RightUpperArm => (
                 Role::RightLowerArm,
-                Some(M(joint::RIGHT_SHOULDER)),
-                M(joint::RIGHT_ELBOW),
+                Some(M(Joint::RightShoulder)),
+                M(Joint::RightElbow),
             ),
             Role::RightLowerArm => (
                 Role::RightHand,
-                Some(M(joint::RIGHT_ELBOW)),
-                M(joint::RIGHT_HAND),
+                Some(M(Joint::RightElbow)),
+                M(Joint::RightHand),
             ),
-            Role::LeftUpperLeg => (Role::LeftLowerLeg, None, M(joint::LEFT_KNEE)),
-            Role::LeftLowerLeg => (
-                Role::LeftFoot,
-                Some(M(joint::LEFT_KNEE)),
-                M(joint::LEFT_FOOT),
-            ),
-            Role::RightUpperLeg => (Role::RightLowerLeg, None, M(joint::RIGHT_KNEE)),
+            Role::LeftUpperLeg => (Role::LeftLowerLeg, None, M(Joint::LeftKnee)),
+            Role::LeftLowerLeg => (Role::LeftFoot, Some(M(Joint::LeftKnee)), M(Joint::LeftFoot)),
+            Role::RightUpperLeg => (Role::RightLowerLeg, None, M(Joint::RightKnee)),
             Role::RightLowerLeg => (
                 Role::RightFoot,
-                Some(M(joint::RIGHT_KNEE)),
-                M(joint::RIGHT_FOOT),
+                Some(M(Joint::RightKnee)),
+                M(Joint::RightFoot),
             ),
             _ => return None,
         })
@@ -144,7 +140,7 @@ impl Role {
 
 #[derive(Debug, Clone, Copy)]
 enum Aim {
-    Marker(usize),
+    Marker(Joint),
     MidShoulders,
 }
 
@@ -301,10 +297,10 @@ impl RestSkeleton {
 
     /// Solves the pose for the markers (rig space; `None` = unknown). Without
     /// hip and both shoulders there is no torso frame and no pose.
-    pub fn solve(&self, markers: &[Option<Vec3>; 13]) -> Option<Posed> {
-        let hip = markers[joint::HIP]?;
-        let ls = markers[joint::LEFT_SHOULDER]?;
-        let rs = markers[joint::RIGHT_SHOULDER]?;
+    pub fn solve(&self, markers: &JointMap<Option<Vec3>>) -> Option<Posed> {
+        let hip = markers[Joint::Hip]?;
+        let ls = markers[Joint::LeftShoulder]?;
+        let rs = markers[Joint::RightShoulder]?;
         let mid = (ls + rs) * 0.5;
         let torso = frame(mid - hip, rs - ls)? * self.torso_rest.inverse();
         let hips = self.bone(Role::Hips)?;
@@ -383,7 +379,7 @@ impl RestSkeleton {
         from: Option<Aim>,
         to: Aim,
         head: Vec3,
-        markers: &[Option<Vec3>; 13],
+        markers: &JointMap<Option<Vec3>>,
         mid: Vec3,
     ) -> Option<Quat> {
         let point = |a: Aim| match a {
@@ -433,24 +429,24 @@ mod tests {
 
     /// A pose of the markers: the mannequin's T-pose turned by `yaw`, with
     /// the left arm raised forward and the right knee bent.
-    fn markers(yaw: f32) -> [Option<Vec3>; 13] {
+    fn markers(yaw: f32) -> JointMap<Option<Vec3>> {
         let q = Quat::from_rotation_z(yaw);
         let offset = Vec3::new(0.4, -0.2, 0.0);
         let p = |x: f32, y: f32, z: f32| Some(q * Vec3::new(x, y, z) + offset);
-        let mut m = [None; 13];
-        m[joint::HEAD] = p(0.0, 0.0, 1.62);
-        m[joint::CHEST] = p(0.0, -0.1, 1.3);
-        m[joint::HIP] = p(0.0, 0.0, 0.95);
-        m[joint::LEFT_SHOULDER] = p(0.18, 0.0, 1.42);
-        m[joint::LEFT_ELBOW] = p(0.18, -0.28, 1.42);
-        m[joint::LEFT_HAND] = p(0.18, -0.54, 1.5);
-        m[joint::RIGHT_SHOULDER] = p(-0.18, 0.0, 1.42);
-        m[joint::RIGHT_ELBOW] = p(-0.46, 0.0, 1.42);
-        m[joint::RIGHT_HAND] = p(-0.72, 0.0, 1.2);
-        m[joint::LEFT_KNEE] = p(0.1, 0.0, 0.5);
-        m[joint::LEFT_FOOT] = p(0.1, 0.0, 0.08);
-        m[joint::RIGHT_KNEE] = p(-0.1, -0.3, 0.6);
-        m[joint::RIGHT_FOOT] = p(-0.1, -0.2, 0.15);
+        let mut m = JointMap::from_fn(|_| None);
+        m[Joint::Head] = p(0.0, 0.0, 1.62);
+        m[Joint::Chest] = p(0.0, -0.1, 1.3);
+        m[Joint::Hip] = p(0.0, 0.0, 0.95);
+        m[Joint::LeftShoulder] = p(0.18, 0.0, 1.42);
+        m[Joint::LeftElbow] = p(0.18, -0.28, 1.42);
+        m[Joint::LeftHand] = p(0.18, -0.54, 1.5);
+        m[Joint::RightShoulder] = p(-0.18, 0.0, 1.42);
+        m[Joint::RightElbow] = p(-0.46, 0.0, 1.42);
+        m[Joint::RightHand] = p(-0.72, 0.0, 1.2);
+        m[Joint::LeftKnee] = p(0.1, 0.0, 0.5);
+        m[Joint::LeftFoot] = p(0.1, 0.0, 0.08);
+        m[Joint::RightKnee] = p(-0.1, -0.3, 0.6);
+        m[Joint::RightFoot] = p(-0.1, -0.2, 0.15);
         m
     }
 
@@ -465,43 +461,43 @@ mod tests {
             let m = markers(yaw);
             let posed = skeleton.solve(&m).expect("torso markers are there");
             let pos = forward(&skeleton, &posed);
-            let mk = |j: usize| m[j].unwrap_or(Vec3::ZERO);
+            let mk = |j: Joint| m[j].unwrap_or(Vec3::ZERO);
             for (from, to, a, b) in [
                 (
                     Role::LeftUpperArm,
                     Role::LeftLowerArm,
-                    joint::LEFT_SHOULDER,
-                    joint::LEFT_ELBOW,
+                    Joint::LeftShoulder,
+                    Joint::LeftElbow,
                 ),
                 (
                     Role::LeftLowerArm,
                     Role::LeftHand,
-                    joint::LEFT_ELBOW,
-                    joint::LEFT_HAND,
+                    Joint::LeftElbow,
+                    Joint::LeftHand,
                 ),
                 (
                     Role::RightUpperArm,
                     Role::RightLowerArm,
-                    joint::RIGHT_SHOULDER,
-                    joint::RIGHT_ELBOW,
+                    Joint::RightShoulder,
+                    Joint::RightElbow,
                 ),
                 (
                     Role::RightLowerArm,
                     Role::RightHand,
-                    joint::RIGHT_ELBOW,
-                    joint::RIGHT_HAND,
+                    Joint::RightElbow,
+                    Joint::RightHand,
                 ),
                 (
                     Role::LeftLowerLeg,
                     Role::LeftFoot,
-                    joint::LEFT_KNEE,
-                    joint::LEFT_FOOT,
+                    Joint::LeftKnee,
+                    Joint::LeftFoot,
                 ),
                 (
                     Role::RightLowerLeg,
                     Role::RightFoot,
-                    joint::RIGHT_KNEE,
-                    joint::RIGHT_FOOT,
+                    Joint::RightKnee,
+                    Joint::RightFoot,
                 ),
             ] {
                 let got = direction(&skeleton, &pos, from, to);
@@ -513,8 +509,8 @@ mod tests {
             }
             // Thighs aim from the model's hip joint at the knee marker.
             for (thigh, shin, knee) in [
-                (Role::LeftUpperLeg, Role::LeftLowerLeg, joint::LEFT_KNEE),
-                (Role::RightUpperLeg, Role::RightLowerLeg, joint::RIGHT_KNEE),
+                (Role::LeftUpperLeg, Role::LeftLowerLeg, Joint::LeftKnee),
+                (Role::RightUpperLeg, Role::RightLowerLeg, Joint::RightKnee),
             ] {
                 let hip_joint = pos[skeleton.bone(thigh).unwrap_or(0)];
                 let got = direction(&skeleton, &pos, thigh, shin);
@@ -523,12 +519,12 @@ mod tests {
             }
             let hips = pos[skeleton.bone(Role::Hips).unwrap_or(0)];
             assert!(
-                hips.distance(mk(joint::HIP)) < 1e-4,
+                hips.distance(mk(Joint::Hip)) < 1e-4,
                 "hips on the hip marker"
             );
             // The shoulders line turns with the marker shoulders.
             let got = direction(&skeleton, &pos, Role::LeftUpperArm, Role::RightUpperArm);
-            let want = (mk(joint::RIGHT_SHOULDER) - mk(joint::LEFT_SHOULDER)).normalize();
+            let want = (mk(Joint::RightShoulder) - mk(Joint::LeftShoulder)).normalize();
             assert!(got.angle_between(want) < 1e-3, "shoulders at yaw {yaw}");
         }
     }
@@ -537,10 +533,10 @@ mod tests {
     fn no_torso_no_pose_and_a_missing_limb_keeps_the_rest_pose() {
         let skeleton = mannequin::rest_skeleton().expect("mannequin is complete");
         let mut m = markers(0.0);
-        m[joint::LEFT_SHOULDER] = None;
+        m[Joint::LeftShoulder] = None;
         assert!(skeleton.solve(&m).is_none());
         let mut m = markers(0.0);
-        m[joint::LEFT_HAND] = None;
+        m[Joint::LeftHand] = None;
         let posed = skeleton.solve(&m).expect("torso is there");
         let i = skeleton.bone(Role::LeftLowerArm).unwrap_or(0);
         // Carried by the upper arm: no rotation of its own.

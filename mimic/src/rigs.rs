@@ -9,7 +9,7 @@ use bevy::gizmos::config::{GizmoConfigGroup, GizmoConfigStore};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::prelude::*;
 use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
-use mimikry_protocol::{JOINT_COUNT, joint};
+use mimikry_body::{Joint, JointMap, Side};
 
 use crate::config::{ModelConfig, RigChoice};
 use crate::mannequin;
@@ -34,7 +34,7 @@ impl ShownRigs {
 
 /// One sphere of the simple rig.
 #[derive(Debug, Clone, Copy, Component)]
-pub struct JointSphere(pub usize);
+pub struct JointSphere(pub Joint);
 
 /// How a joint sphere looks this frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Component)]
@@ -55,26 +55,26 @@ pub const SPINE_COLOUR: Color = Color::srgb(0.0, 0.85, 1.0);
 pub const LEG_COLOUR: Color = Color::srgb(1.0, 0.1, 0.75);
 
 /// The lines of the simple rig, as chains of joints.
-pub const CHAINS: [(&[usize], Color); 3] = [
+pub const CHAINS: [(&[Joint], Color); 3] = [
     (
         &[
-            joint::LEFT_HAND,
-            joint::LEFT_ELBOW,
-            joint::LEFT_SHOULDER,
-            joint::RIGHT_SHOULDER,
-            joint::RIGHT_ELBOW,
-            joint::RIGHT_HAND,
+            Joint::LeftHand,
+            Joint::LeftElbow,
+            Joint::LeftShoulder,
+            Joint::RightShoulder,
+            Joint::RightElbow,
+            Joint::RightHand,
         ],
         ARM_COLOUR,
     ),
-    (&[joint::HEAD, joint::CHEST, joint::HIP], SPINE_COLOUR),
+    (&[Joint::Head, Joint::Chest, Joint::Hip], SPINE_COLOUR),
     (
         &[
-            joint::LEFT_FOOT,
-            joint::LEFT_KNEE,
-            joint::HIP,
-            joint::RIGHT_KNEE,
-            joint::RIGHT_FOOT,
+            Joint::LeftFoot,
+            Joint::LeftKnee,
+            Joint::Hip,
+            Joint::RightKnee,
+            Joint::RightFoot,
         ],
         LEG_COLOUR,
     ),
@@ -135,19 +135,11 @@ fn widen_rig_lines(mut store: ResMut<GizmoConfigStore>) {
 }
 
 /// Which side a joint is on: 0 left, 1 middle, 2 right.
-fn side(j: usize) -> usize {
-    match j {
-        joint::LEFT_SHOULDER
-        | joint::LEFT_ELBOW
-        | joint::LEFT_HAND
-        | joint::LEFT_KNEE
-        | joint::LEFT_FOOT => 0,
-        joint::RIGHT_SHOULDER
-        | joint::RIGHT_ELBOW
-        | joint::RIGHT_HAND
-        | joint::RIGHT_KNEE
-        | joint::RIGHT_FOOT => 2,
-        _ => 1,
+fn side(j: Joint) -> usize {
+    match j.side() {
+        Side::Left => 0,
+        Side::Centre => 1,
+        Side::Right => 2,
     }
 }
 
@@ -175,7 +167,7 @@ pub fn spawn_simple_rig(
         }),
     };
     let sphere = meshes.add(Sphere::new(0.035).mesh().uv(16, 10));
-    for j in 0..JOINT_COUNT {
+    for j in Joint::ALL {
         commands.spawn((
             JointSphere(j),
             JointLook::Unknown,
@@ -206,7 +198,7 @@ pub fn update_simple_rig(
     if !view.is_changed() && !shown.is_changed() {
         return;
     }
-    let joints = view.joints.as_ref().map(|(_, j)| j.joints);
+    let joints = view.joints.as_ref().map(|(_, j)| JointMap::from(j.joints));
     for (JointSphere(i), mut t, mut vis, mut look, mut material) in &mut spheres {
         let sample = joints.map(|j| j[*i]);
         let new_look = match sample {
@@ -243,9 +235,10 @@ fn draw_simple_rig(view: Res<SystemView>, shown: Res<ShownRigs>, mut gizmos: Giz
         return;
     }
     let Some((_, j)) = &view.joints else { return };
+    let joints = JointMap::from(j.joints);
     for (chain, colour) in CHAINS {
         for pair in chain.windows(2) {
-            let (a, b) = (j.joints[pair[0]], j.joints[pair[1]]);
+            let (a, b) = (joints[pair[0]], joints[pair[1]]);
             if !(a.known && b.known) {
                 continue;
             }
@@ -429,17 +422,16 @@ pub fn pose_complex_rig(
         return;
     }
     let Some((_, j)) = &view.joints else { return };
-    let world: [Option<Vec3>; JOINT_COUNT] = std::array::from_fn(|i| {
-        let s = j.joints[i];
+    let world: JointMap<Option<Vec3>> = JointMap::from(j.joints).map(|s| {
         s.known
             .then(|| Vec3::from_array(s.position_m.map(|v| v as f32)))
     });
     for (mut rig, mut root) in &mut rigs {
         if rig.scale.is_none()
             && let (Some(hip), Some(l), Some(r)) = (
-                world[joint::HIP],
-                world[joint::LEFT_SHOULDER],
-                world[joint::RIGHT_SHOULDER],
+                world[Joint::Hip],
+                world[Joint::LeftShoulder],
+                world[Joint::RightShoulder],
             )
         {
             let actor = ((l + r) * 0.5 - hip).length();

@@ -130,14 +130,14 @@ fn a_joints_message_moves_the_spheres_and_a_last_known_joint_looks_different() {
     let mut seen = 0;
     for (JointSphere(i), tf, vis, look, material) in q.iter(world) {
         seen += 1;
-        let want = Vec3::new(*i as f32 * 0.1, 0.5, 1.0);
+        let want = Vec3::new(i.index() as f32 * 0.1, 0.5, 1.0);
         assert!(
             tf.translation.distance(want) < 1e-6,
             "joint {i} at {}",
             tf.translation
         );
         assert_eq!(*vis, Visibility::Visible);
-        if *i == 5 {
+        if i.index() == 5 {
             assert_eq!(*look, JointLook::LastKnown);
             assert_eq!(material.0, last_known);
             assert!(tf.scale.x < 1.0);

@@ -12,7 +12,8 @@ use crate::MessageKind;
 /// Number of joints of the humanoid model.
 pub const JOINT_COUNT: usize = 13;
 
-/// The joint names, in the fixed order every message and file uses.
+/// The joint names, in the fixed order every message and file uses
+/// (`mimikry_body::Joint` is the typed joint; its index is its place here).
 pub const JOINT_NAMES: [&str; JOINT_COUNT] = [
     "head",
     "chest",
@@ -28,36 +29,6 @@ pub const JOINT_NAMES: [&str; JOINT_COUNT] = [
     "right_knee",
     "right_foot",
 ];
-
-/// Joint indices by name, in the order of [`JOINT_NAMES`].
-pub mod joint {
-    /// `head`
-    pub const HEAD: usize = 0;
-    /// `chest` (the sternum marker)
-    pub const CHEST: usize = 1;
-    /// `hip`
-    pub const HIP: usize = 2;
-    /// `left_shoulder`
-    pub const LEFT_SHOULDER: usize = 3;
-    /// `left_elbow`
-    pub const LEFT_ELBOW: usize = 4;
-    /// `left_hand`
-    pub const LEFT_HAND: usize = 5;
-    /// `right_shoulder`
-    pub const RIGHT_SHOULDER: usize = 6;
-    /// `right_elbow`
-    pub const RIGHT_ELBOW: usize = 7;
-    /// `right_hand`
-    pub const RIGHT_HAND: usize = 8;
-    /// `left_knee`
-    pub const LEFT_KNEE: usize = 9;
-    /// `left_foot`
-    pub const LEFT_FOOT: usize = 10;
-    /// `right_knee`
-    pub const RIGHT_KNEE: usize = 11;
-    /// `right_foot`
-    pub const RIGHT_FOOT: usize = 12;
-}
 
 /// A spotter registers (sent at start and whenever the beholder's epoch changes).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

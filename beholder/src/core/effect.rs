@@ -1,7 +1,8 @@
 //! What the core asks the shell to do.
 
+use mimikry_body::SegmentLengths;
 use mimikry_protocol::Envelope;
-use mimikry_reconstruction::{FrameOutput, Skeleton};
+use mimikry_reconstruction::FrameOutput;
 
 use super::{WandJob, WandSolution};
 
@@ -44,7 +45,7 @@ pub enum Effect {
     },
     /// Save the skeleton learned at a match (`[skeleton] file`), so a
     /// restarted beholder resumes with it.
-    SaveSkeleton(Skeleton),
+    SaveSkeleton(SegmentLengths),
     /// Send this command to the spotters (on the commands socket).
     ToSpotters(Box<Envelope>),
     /// Solve a live wand calibration's frames (intrinsics from `[wand]

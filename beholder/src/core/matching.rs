@@ -3,8 +3,9 @@
 
 use std::time::Duration;
 
+use mimikry_body::SegmentLengths;
 use mimikry_protocol::TrackingState;
-use mimikry_reconstruction::{FrameOutput, Skeleton};
+use mimikry_reconstruction::FrameOutput;
 
 use super::{Core, Effect, Notice};
 
@@ -16,7 +17,7 @@ const RESAVE_EVERY: Duration = Duration::from_secs(10);
 impl Core {
     /// Resumes with a skeleton an earlier run saved: the actor is
     /// re-acquired from any pose ([`mimikry_reconstruction::Processor::resume_with_skeleton`]).
-    pub fn resume_with_skeleton(&mut self, skeleton: Skeleton, at: Duration) {
+    pub fn resume_with_skeleton(&mut self, skeleton: SegmentLengths, at: Duration) {
         self.processor.resume_with_skeleton(skeleton);
         self.skeleton_saved = Some((skeleton, at));
         self.notice = Some(Notice::Resuming);

@@ -23,6 +23,7 @@ mod watch;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
+use mimikry_body::SegmentLengths;
 use mimikry_calibration::continuous::Watch;
 use mimikry_protocol::{
     Command, CommandAction, Envelope, Joints, Message, RecordingKind, TrackingState,
@@ -30,7 +31,7 @@ use mimikry_protocol::{
 use mimikry_reconstruction::alignment::Alignment;
 use mimikry_reconstruction::assembly::{Added, AssembledFrame, Assembler};
 use mimikry_reconstruction::temporal::AlignConfig;
-use mimikry_reconstruction::{Method, Processor, Skeleton};
+use mimikry_reconstruction::{Method, Processor};
 
 use crate::config::BeholderConfig;
 pub use deadline::Deadline;
@@ -73,7 +74,7 @@ pub struct Core {
     acked: Option<u32>,
     notice: Option<Notice>,
     /// The skeleton last saved (or resumed with), and when.
-    skeleton_saved: Option<(Skeleton, Duration)>,
+    skeleton_saved: Option<(SegmentLengths, Duration)>,
     frames_done: u64,
     frames_since_status: u64,
     last_status: Duration,

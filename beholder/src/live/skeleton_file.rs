@@ -6,9 +6,7 @@
 
 use std::path::Path;
 
-use mimikry_protocol::JOINT_NAMES;
-use mimikry_reconstruction::Skeleton;
-use mimikry_reconstruction::tracking::SEGMENTS;
+use mimikry_body::{Joint, SEGMENTS, SegmentLengths};
 use serde::{Deserialize, Serialize};
 
 /// Shortest and longest plausible segment, metres.
@@ -33,14 +31,14 @@ struct Segment {
 
 /// Writes `skeleton` to `path` (a temporary file renamed over it, so a
 /// crash never leaves half a file); the error is the text for the Status.
-pub(super) fn save(path: &Path, skeleton: &Skeleton) -> Result<(), String> {
+pub(super) fn save(path: &Path, skeleton: &SegmentLengths) -> Result<(), String> {
     let file = File {
         segment: SEGMENTS
             .iter()
             .zip(skeleton.lengths)
-            .map(|(&(a, b, _), length_m)| Segment {
-                from: JOINT_NAMES[a].into(),
-                to: JOINT_NAMES[b].into(),
+            .map(|(s, length_m)| Segment {
+                from: s.a.name().into(),
+                to: s.b.name().into(),
                 length_m,
             })
             .collect(),
@@ -59,7 +57,7 @@ pub(super) fn save(path: &Path, skeleton: &Skeleton) -> Result<(), String> {
 
 /// Reads the skeleton saved at `path`: `Ok(None)` when there is no file;
 /// an error names the file and what is wrong in it.
-pub(super) fn load(path: &Path) -> Result<Option<Skeleton>, String> {
+pub(super) fn load(path: &Path) -> Result<Option<SegmentLengths>, String> {
     let text = match std::fs::read_to_string(path) {
         Ok(text) => text,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -70,16 +68,10 @@ pub(super) fn load(path: &Path) -> Result<Option<Skeleton>, String> {
     let mut lengths = [f64::NAN; SEGMENTS.len()];
     for s in &file.segment {
         let joint = |name: &str| {
-            JOINT_NAMES
-                .iter()
-                .position(|n| *n == name)
-                .ok_or_else(|| bad(format!("no joint is called {name:?}")))
+            Joint::from_name(name).ok_or_else(|| bad(format!("no joint is called {name:?}")))
         };
         let (a, b) = (joint(&s.from)?, joint(&s.to)?);
-        let Some(i) = SEGMENTS
-            .iter()
-            .position(|&(x, y, _)| (x, y) == (a, b) || (x, y) == (b, a))
-        else {
+        let Some(i) = SEGMENTS.iter().position(|seg| seg.joins(a, b)) else {
             return Err(bad(format!("{} to {} is not a segment", s.from, s.to)));
         };
         if !(LENGTH_RANGE_M.0..=LENGTH_RANGE_M.1).contains(&s.length_m) {
@@ -94,21 +86,18 @@ pub(super) fn load(path: &Path) -> Result<Option<Skeleton>, String> {
         lengths[i] = s.length_m;
     }
     if let Some(i) = lengths.iter().position(|l| l.is_nan()) {
-        let (a, b, _) = SEGMENTS[i];
-        return Err(bad(format!(
-            "no length for {} to {}",
-            JOINT_NAMES[a], JOINT_NAMES[b]
-        )));
+        let seg = SEGMENTS[i];
+        return Err(bad(format!("no length for {} to {}", seg.a, seg.b)));
     }
-    Ok(Some(Skeleton { lengths }))
+    Ok(Some(SegmentLengths { lengths }))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn skeleton() -> Skeleton {
-        Skeleton {
+    fn skeleton() -> SegmentLengths {
+        SegmentLengths {
             lengths: std::array::from_fn(|i| 0.1 + 0.03 * i as f64),
         }
     }

@@ -43,9 +43,10 @@ impl Vmc {
             self.stream = None;
             return;
         }
-        let measured = mimikry_export::skeleton::measured(&out.joints);
+        let measured: mimikry_body::Partial = mimikry_body::JointMap::from(out.joints)
+            .map(|j| j.measured.then(|| j.position_m.into()));
         if self.stream.is_none()
-            && let Some(rest) = mimikry_export::skeleton::complete(&measured)
+            && let Some(rest) = measured.complete()
         {
             match mimikry_export::vmc::VmcStream::new(&rest) {
                 Ok(stream) => self.stream = Some(stream),

@@ -1,4 +1,5 @@
-//! BVH (Biovision hierarchy) of a take: the skeleton of [`crate::skeleton`],
+//! BVH (Biovision hierarchy) of a take: the skeleton of
+//! [`mimikry_body::skeleton`],
 //! offsets from the rest pose, one rotation set per frame, the capture's
 //! frame rate, centimetres. Y up as BVH tools expect (Blender's importer
 //! turns it back to Z up): BVH (x, y, z) = world (x, z, -y). Rotation
@@ -8,8 +9,10 @@ use std::fmt::Write;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
+use mimikry_body::skeleton::NODES;
+use mimikry_body::{Partial, Skeleton, Solved};
+
 use crate::ExportError;
-use crate::skeleton::{NODES, Partial, Skeleton, Solved, complete};
 
 /// World axes (Z up) into BVH axes (Y up).
 fn to_bvh() -> Matrix3<f64> {
@@ -46,7 +49,7 @@ pub fn write_bvh(frames: &[Partial], fps: f64) -> Result<(String, usize), Export
     let (first, rest) = frames
         .iter()
         .enumerate()
-        .find_map(|(k, f)| complete(f).map(|p| (k, p)))
+        .find_map(|(k, f)| f.complete().map(|p| (k, p)))
         .ok_or(ExportError::NoCompleteFrame)?;
     let skeleton = Skeleton::fitted(&rest, &frames[first..])?;
     let mut out = String::from("HIERARCHY\n");

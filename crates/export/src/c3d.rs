@@ -11,8 +11,9 @@
 
 use nalgebra::Point3;
 
+use mimikry_body::{Joint, Partial};
+
 use crate::ExportError;
-use crate::skeleton::Partial;
 
 const BLOCK: usize = 512;
 /// Intel processor type in the parameter section.
@@ -199,7 +200,7 @@ pub fn write_c3d(labels: &[&str], frames: &[Partial], fps: f64) -> Result<Vec<u8
     let mut data = Vec::with_capacity(frames.len() * n_points * 16);
     for f in frames {
         for j in 0..n_points {
-            match f.get(j).copied().flatten() {
+            match Joint::from_index(j).and_then(|joint| f[joint]) {
                 Some(p) => {
                     let mm: Point3<f64> = p * 1000.0;
                     for v in [mm.x as f32, mm.y as f32, mm.z as f32, 0.0] {
@@ -229,9 +230,9 @@ mod tests {
     fn the_layout_has_its_blocks_in_place() {
         let names: Vec<&str> = mimikry_protocol::JOINT_NAMES.to_vec();
         let p = Some(Point3::new(1.0, 2.0, 3.0));
-        let mut f = [p; 13];
-        f[4] = None;
-        let bytes = write_c3d(&names, &[f, [None; 13]], 60.0).unwrap();
+        let mut f = Partial::from_fn(|_| p);
+        f[Joint::LeftElbow] = None;
+        let bytes = write_c3d(&names, &[f, Partial::from_fn(|_| None)], 60.0).unwrap();
         assert_eq!(bytes.len() % BLOCK, 0);
         assert_eq!((bytes[0], bytes[1]), (2, 0x50));
         let data_start = u16::from_le_bytes([bytes[16], bytes[17]]) as usize;

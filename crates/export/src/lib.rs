@@ -1,14 +1,15 @@
 //! Captures into the user's tools, as a pure library (text and bytes out,
 //! no files or sockets): [`c3d`] writes the labelled points as C3D; [`bvh`]
-//! writes a BVH motion of a skeleton solved
-//! from the 13 joints; [`vmc`] makes the VMC protocol's OSC packets.
+//! writes a BVH motion of the body's skeleton ([`mimikry_body::skeleton`])
+//! solved from the 13 joints; [`vmc`] makes the VMC protocol's OSC packets.
 
 #![forbid(unsafe_code)]
 
 pub mod bvh;
 pub mod c3d;
-pub mod skeleton;
 pub mod vmc;
+
+use mimikry_body::BodyError;
 
 /// Why a take cannot be exported.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -28,12 +29,8 @@ pub enum ExportError {
         /// What was given.
         fps: f64,
     },
-    /// The rest pose has a segment of no length.
-    #[error("segment {parent} -> {child} has no length in the rest pose")]
-    DegenerateRest {
-        /// The parent joint.
-        parent: &'static str,
-        /// The child joint.
-        child: &'static str,
-    },
+    /// The skeleton cannot be made (the rest pose has a segment of no
+    /// length).
+    #[error(transparent)]
+    Body(#[from] BodyError),
 }

@@ -14,8 +14,10 @@
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rosc::{OscBundle, OscMessage, OscPacket, OscTime, OscType};
 
+use mimikry_body::skeleton::NODES;
+use mimikry_body::{Joint, Partial, Pose, Skeleton, Solved};
+
 use crate::ExportError;
-use crate::skeleton::{NODES, Partial, Pose, Skeleton, Solved};
 
 /// Unity humanoid bone names of the skeleton's nodes, in [`NODES`] order.
 pub const BONE_NAMES: [&str; 19] = [
@@ -65,8 +67,7 @@ impl VmcStream {
     /// A stream whose avatar T-pose is `rest` (the matched T-pose).
     pub fn new(rest: &Pose) -> Result<VmcStream, ExportError> {
         let skeleton = Skeleton::new(rest)?;
-        let across = rest[mimikry_protocol::joint::LEFT_SHOULDER]
-            - rest[mimikry_protocol::joint::RIGHT_SHOULDER];
+        let across = rest[Joint::LeftShoulder] - rest[Joint::RightShoulder];
         let forward = across.cross(&Vector3::z());
         let yaw = forward.y.atan2(forward.x) - std::f64::consts::FRAC_PI_2;
         Ok(VmcStream {
@@ -141,8 +142,25 @@ fn message(addr: &str, name: &str, p: [f32; 3], q: [f32; 4]) -> OscPacket {
 mod tests {
     use super::*;
 
+    /// A 1.75 m T-pose facing +X (left along +Y), the body's skeleton
+    /// tests' one.
     fn rest() -> Pose {
-        crate::skeleton::test_tpose()
+        let p = |x: f64, y: f64, z: f64| nalgebra::Point3::new(x, y, z);
+        Pose::from_fn(|j| match j {
+            Joint::Head => p(0.0, 0.0, 1.70),
+            Joint::Chest => p(0.0, 0.0, 1.40),
+            Joint::Hip => p(0.0, 0.0, 1.00),
+            Joint::LeftShoulder => p(0.0, 0.20, 1.45),
+            Joint::LeftElbow => p(0.0, 0.50, 1.45),
+            Joint::LeftHand => p(0.0, 0.75, 1.45),
+            Joint::RightShoulder => p(0.0, -0.20, 1.45),
+            Joint::RightElbow => p(0.0, -0.50, 1.45),
+            Joint::RightHand => p(0.0, -0.75, 1.45),
+            Joint::LeftKnee => p(0.0, 0.10, 0.50),
+            Joint::LeftFoot => p(0.0, 0.10, 0.05),
+            Joint::RightKnee => p(0.0, -0.10, 0.50),
+            Joint::RightFoot => p(0.0, -0.10, 0.05),
+        })
     }
 
     fn decode(bytes: &[u8]) -> Vec<OscMessage> {

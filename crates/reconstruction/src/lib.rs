@@ -19,15 +19,13 @@ pub mod matching;
 pub mod temporal;
 pub mod tracking;
 
-use mimikry_protocol::{JointSample, TrackingState};
+use mimikry_body::{Joint, JointMap, SegmentLengths};
+use mimikry_protocol::{JOINT_COUNT, JointSample, TrackingState};
 use nalgebra::Point3;
 
 pub use intersect::{IntersectConfig, Intersections, Method, Point, PointEstimate, RayObs};
 pub use matching::{MatchConfig, MatchFailure, StartPose};
-pub use tracking::{Skeleton, TrackConfig, TrackMethod, Tracker};
-
-/// Joint indices by name (docs/design.md's order).
-pub use mimikry_protocol::joint;
+pub use tracking::{TrackConfig, TrackMethod, Tracker};
 
 /// A twoway point this far below the floor is no marker, metres.
 const BELOW_FLOOR_M: f64 = 0.03;
@@ -53,7 +51,7 @@ pub struct FrameOutput {
     /// State after this frame.
     pub state: TrackingState,
     /// The 13 joints.
-    pub joints: [JointSample; 13],
+    pub joints: [JointSample; JOINT_COUNT],
     /// The frame's intersections.
     pub intersections: Intersections,
     /// Why matching failed this frame, while matching.
@@ -61,12 +59,8 @@ pub struct FrameOutput {
 }
 
 /// Every joint of `pose`, if it has every one.
-fn whole(pose: [Option<Point3<f64>>; 13]) -> Option<[Point3<f64>; 13]> {
-    let mut out = [Point3::origin(); 13];
-    for (o, p) in out.iter_mut().zip(pose) {
-        *o = p?;
-    }
-    Some(out)
+fn whole(pose: JointMap<Option<Point3<f64>>>) -> Option<JointMap<Point3<f64>>> {
+    pose.complete()
 }
 
 /// The threeway points and the twoway points above the floor: two rays of
@@ -96,10 +90,10 @@ pub struct Processor {
     tracker: Option<Tracker>,
     /// A skeleton learned before (another run's), not yet tracking: the
     /// labels are re-acquired with it from any pose.
-    resumed: Option<Skeleton>,
+    resumed: Option<SegmentLengths>,
     /// Skeletons learned from a T-pose so far.
     learned: u64,
-    last: [Option<Point3<f64>>; 13],
+    last: JointMap<Option<Point3<f64>>>,
     frame_period_s: f64,
 }
 
@@ -113,7 +107,7 @@ impl Processor {
             tracker: None,
             resumed: None,
             learned: 0,
-            last: [None; 13],
+            last: JointMap::splat(None),
             frame_period_s: 1.0 / 60.0,
         }
     }
@@ -145,11 +139,11 @@ impl Processor {
     /// the skeleton has them ([`tracking::reacquire`]), then tracking
     /// without a T-pose. A T-pose meanwhile is matched and learned anew
     /// (another actor).
-    pub fn resume_with_skeleton(&mut self, skeleton: Skeleton) {
+    pub fn resume_with_skeleton(&mut self, skeleton: SegmentLengths) {
         self.state = TrackingState::Lost;
         self.tracker = None;
         self.resumed = Some(skeleton);
-        self.last = [None; 13];
+        self.last = JointMap::splat(None);
     }
 
     /// Back to Idle (e.g. a spotter lost its calibration).
@@ -159,7 +153,7 @@ impl Processor {
 
     /// The learned skeleton, once matched (the trackers follow its slow
     /// changes).
-    pub fn skeleton(&self) -> Option<&Skeleton> {
+    pub fn skeleton(&self) -> Option<&SegmentLengths> {
         self.tracker.as_ref().map(Tracker::skeleton)
     }
 
@@ -171,13 +165,13 @@ impl Processor {
 
     /// Re-acquires the labels from `three` with the learned skeleton;
     /// returns which joints it measured.
-    fn reacquire(&mut self, three: &[Point3<f64>]) -> Option<[bool; 13]> {
+    fn reacquire(&mut self, three: &[Point3<f64>]) -> Option<JointMap<bool>> {
         let tolerance = self.config.tracking.segment_tolerance_m;
         let t = self.tracker.as_mut()?;
         let pose = tracking::reacquire(three, t.skeleton(), tolerance)?;
         t.resume(pose);
-        let mut measured = [false; 13];
-        for j in 0..13 {
+        let mut measured = JointMap::splat(false);
+        for j in Joint::ALL {
             if let Some(p) = pose[j] {
                 self.last[j] = Some(p);
                 measured[j] = true;
@@ -197,7 +191,7 @@ impl Processor {
         &self,
         intersections: &Intersections,
         three: &[Point3<f64>],
-    ) -> Result<[Point3<f64>; 13], MatchFailure> {
+    ) -> Result<JointMap<Point3<f64>>, MatchFailure> {
         let cfg = &self.config.matching;
         let failure = match matching::match_tpose(three, cfg) {
             Ok(ids) => return Ok(ids.map(|i| three[i])),
@@ -217,16 +211,18 @@ impl Processor {
             return Err(failure);
         };
         let pose = ids.map(|i| all[i]);
-        let twoway: [bool; 13] = ids.map(|i| i >= three.len());
+        let twoway: JointMap<bool> = ids.map(|i| i >= three.len());
         match matching::first_unconfirmed(&pose, &twoway, self.config.tracking.segment_tolerance_m)
         {
             None => Ok(pose),
-            Some(j) => Err(MatchFailure::Unconfirmed { joint: j as u8 }),
+            Some(j) => Err(MatchFailure::Unconfirmed {
+                joint: j.index() as u8,
+            }),
         }
     }
 
     /// Tracking from `pose` with `skeleton`.
-    fn start_tracking(&mut self, skeleton: Skeleton, pose: [Point3<f64>; 13]) {
+    fn start_tracking(&mut self, skeleton: SegmentLengths, pose: JointMap<Point3<f64>>) {
         self.tracker = Some(Tracker::new(
             self.config.tracking,
             skeleton,
@@ -246,15 +242,15 @@ impl Processor {
             .iter()
             .map(|p| p.position_m)
             .collect();
-        let mut measured = [false; 13];
+        let mut measured = JointMap::splat(false);
         let mut match_failure = None;
         match self.state {
             TrackingState::Idle => {}
             TrackingState::Matching => match self.match_tpose(&intersections, &three) {
                 Ok(pose) => {
-                    self.start_tracking(Skeleton::from_pose(&pose), pose);
+                    self.start_tracking(SegmentLengths::from_pose(&pose), pose);
                     self.learned += 1;
-                    measured = [true; 13];
+                    measured = JointMap::splat(true);
                 }
                 Err(f) => match_failure = Some(f),
             },
@@ -275,11 +271,11 @@ impl Processor {
                         });
                     if let Some(pose) = reacquired {
                         self.start_tracking(skeleton, pose);
-                        measured = [true; 13];
+                        measured = JointMap::splat(true);
                     } else if let Ok(pose) = self.match_tpose(&intersections, &three) {
-                        self.start_tracking(Skeleton::from_pose(&pose), pose);
+                        self.start_tracking(SegmentLengths::from_pose(&pose), pose);
                         self.learned += 1;
-                        measured = [true; 13];
+                        measured = JointMap::splat(true);
                     }
                 }
             }
@@ -299,16 +295,16 @@ impl Processor {
                     {
                         let tolerance = self.config.tracking.segment_tolerance_m;
                         if let Some(pose) = tracking::reacquire(&three, t.skeleton(), tolerance)
-                            && pose.iter().all(|p| p.is_some())
+                            && pose.values().all(Option::is_some)
                             && !t.agrees_with_pose(&pose)
                         {
                             t.resume(pose);
                             step.positions = *t.positions();
-                            step.measured = [true; 13];
+                            step.measured = JointMap::splat(true);
                         }
                     }
                     measured = step.measured;
-                    for j in 0..13 {
+                    for j in Joint::ALL {
                         if step.measured[j] || self.last[j].is_some() {
                             self.last[j] = Some(step.positions[j]);
                         }
@@ -338,13 +334,13 @@ impl Processor {
                     if tracking::plausible(&pose.map(Some), t.skeleton(), tolerance) {
                         t.resume(pose.map(Some));
                         self.last = pose.map(Some);
-                        measured = [true; 13];
+                        measured = JointMap::splat(true);
                         self.state = TrackingState::Tracking;
                     }
                 }
             }
         }
-        let joints = std::array::from_fn(|j| match self.last[j] {
+        let joints = JointMap::from_fn(|j| match self.last[j] {
             Some(p) => JointSample {
                 position_m: [p.x, p.y, p.z],
                 measured: measured[j],
@@ -355,7 +351,8 @@ impl Processor {
                 measured: false,
                 known: false,
             },
-        });
+        })
+        .into_array();
         FrameOutput {
             frame,
             state: self.state,

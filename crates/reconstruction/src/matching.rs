@@ -2,7 +2,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use crate::joint::*;
+use mimikry_body::{Joint, JointMap};
 
 /// How far above the lowest marker a foot may be, metres.
 const FEET_NEAR_LOWEST_M: f64 = 0.15;
@@ -177,7 +177,10 @@ pub fn signed_area(c: &Point3<f64>, f: &Point3<f64>, s: &Point3<f64>) -> f64 {
 
 /// Matches threeway points to the 13 joints from a T-pose. Returns the
 /// index of the point for each joint, in the order of the joint names.
-pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 13], MatchFailure> {
+pub fn match_tpose(
+    points: &[Point3<f64>],
+    cfg: &MatchConfig,
+) -> Result<JointMap<usize>, MatchFailure> {
     let n = points.len();
     let z = |i: usize| points[i].z;
     let mut by_height: Vec<usize> = (0..n).collect();
@@ -357,20 +360,20 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
     order(lh, rh)?;
     let (lk, rk) = order(k1, k2)?;
     let (lf, rf) = order(f1, f2)?;
-    let mut out = [0usize; 13];
-    out[HEAD] = head;
-    out[CHEST] = chest;
-    out[HIP] = hip;
-    out[LEFT_SHOULDER] = ls;
-    out[LEFT_ELBOW] = le;
-    out[LEFT_HAND] = lh;
-    out[RIGHT_SHOULDER] = rs;
-    out[RIGHT_ELBOW] = re;
-    out[RIGHT_HAND] = rh;
-    out[LEFT_KNEE] = lk;
-    out[LEFT_FOOT] = lf;
-    out[RIGHT_KNEE] = rk;
-    out[RIGHT_FOOT] = rf;
+    let mut out = JointMap::splat(0usize);
+    out[Joint::Head] = head;
+    out[Joint::Chest] = chest;
+    out[Joint::Hip] = hip;
+    out[Joint::LeftShoulder] = ls;
+    out[Joint::LeftElbow] = le;
+    out[Joint::LeftHand] = lh;
+    out[Joint::RightShoulder] = rs;
+    out[Joint::RightElbow] = re;
+    out[Joint::RightHand] = rh;
+    out[Joint::LeftKnee] = lk;
+    out[Joint::LeftFoot] = lf;
+    out[Joint::RightKnee] = rk;
+    out[Joint::RightFoot] = rf;
     Ok(out)
 }
 
@@ -380,26 +383,41 @@ pub fn match_tpose(points: &[Point3<f64>], cfg: &MatchConfig) -> Result<[usize; 
 /// A joint without a twin (head, chest, hip) must sit on the body's
 /// midline: as far from the left shoulder as from the right.
 pub fn first_unconfirmed(
-    pose: &[Point3<f64>; 13],
-    check: &[bool; 13],
+    pose: &JointMap<Point3<f64>>,
+    check: &JointMap<bool>,
     tolerance_m: f64,
-) -> Option<usize> {
-    let d = |a: usize, b: usize| (pose[a] - pose[b]).norm();
+) -> Option<Joint> {
+    let d = |a: Joint, b: Joint| (pose[a] - pose[b]).norm();
     // Each side's segments, left then right.
     let pairs = [
-        ((LEFT_SHOULDER, CHEST), (RIGHT_SHOULDER, CHEST)),
-        ((LEFT_SHOULDER, LEFT_ELBOW), (RIGHT_SHOULDER, RIGHT_ELBOW)),
-        ((LEFT_ELBOW, LEFT_HAND), (RIGHT_ELBOW, RIGHT_HAND)),
-        ((LEFT_KNEE, HIP), (RIGHT_KNEE, HIP)),
-        ((LEFT_KNEE, LEFT_FOOT), (RIGHT_KNEE, RIGHT_FOOT)),
+        (
+            (Joint::LeftShoulder, Joint::Chest),
+            (Joint::RightShoulder, Joint::Chest),
+        ),
+        (
+            (Joint::LeftShoulder, Joint::LeftElbow),
+            (Joint::RightShoulder, Joint::RightElbow),
+        ),
+        (
+            (Joint::LeftElbow, Joint::LeftHand),
+            (Joint::RightElbow, Joint::RightHand),
+        ),
+        (
+            (Joint::LeftKnee, Joint::Hip),
+            (Joint::RightKnee, Joint::Hip),
+        ),
+        (
+            (Joint::LeftKnee, Joint::LeftFoot),
+            (Joint::RightKnee, Joint::RightFoot),
+        ),
     ];
-    (0..13).filter(|&j| check[j]).find(|&j| {
-        let on = |(a, b): (usize, usize)| a == j || b == j;
+    Joint::ALL.into_iter().filter(|&j| check[j]).find(|&j| {
+        let on = |(a, b): (Joint, Joint)| a == j || b == j;
         let pair_off = pairs
             .iter()
             .any(|&(l, r)| (on(l) || on(r)) && (d(l.0, l.1) - d(r.0, r.1)).abs() > tolerance_m);
-        let off_midline = matches!(j, HEAD | CHEST | HIP)
-            && (d(j, LEFT_SHOULDER) - d(j, RIGHT_SHOULDER)).abs() > tolerance_m;
+        let off_midline = matches!(j, Joint::Head | Joint::Chest | Joint::Hip)
+            && (d(j, Joint::LeftShoulder) - d(j, Joint::RightShoulder)).abs() > tolerance_m;
         pair_off || off_midline
     })
 }
@@ -411,30 +429,35 @@ mod tests {
 
     #[test]
     fn a_t_pose_is_confirmed_and_a_chance_point_is_not() {
-        let pose = BodyPose::tpose().markers(1.75);
-        let all = [true; 13];
+        let pose = JointMap::from(BodyPose::tpose().markers(1.75));
+        let all = JointMap::splat(true);
         assert_eq!(first_unconfirmed(&pose, &all, 0.05), None);
         // A left hand 10 cm beyond the real one: its forearm is longer
         // than the right one.
         let mut wrong = pose;
-        wrong[LEFT_HAND] += (pose[LEFT_HAND] - pose[LEFT_ELBOW]).normalize() * 0.1;
-        let mut only = [false; 13];
-        only[LEFT_HAND] = true;
-        assert_eq!(first_unconfirmed(&wrong, &only, 0.05), Some(LEFT_HAND));
+        wrong[Joint::LeftHand] +=
+            (pose[Joint::LeftHand] - pose[Joint::LeftElbow]).normalize() * 0.1;
+        let mut only = JointMap::splat(false);
+        only[Joint::LeftHand] = true;
+        assert_eq!(
+            first_unconfirmed(&wrong, &only, 0.05),
+            Some(Joint::LeftHand)
+        );
         // Checked only where it matters: the right knee's segments do not
         // involve the left hand.
-        only = [false; 13];
-        only[RIGHT_KNEE] = true;
+        only = JointMap::splat(false);
+        only[Joint::RightKnee] = true;
         assert_eq!(first_unconfirmed(&wrong, &only, 0.05), None);
         // A hip 10 cm to one side of the midline.
         let mut hip = pose;
-        hip[HIP] += (pose[LEFT_SHOULDER] - pose[RIGHT_SHOULDER]).normalize() * 0.1;
-        only = [false; 13];
-        only[HIP] = true;
-        assert_eq!(first_unconfirmed(&hip, &only, 0.05), Some(HIP));
+        hip[Joint::Hip] +=
+            (pose[Joint::LeftShoulder] - pose[Joint::RightShoulder]).normalize() * 0.1;
+        only = JointMap::splat(false);
+        only[Joint::Hip] = true;
+        assert_eq!(first_unconfirmed(&hip, &only, 0.05), Some(Joint::Hip));
         assert_eq!(
             MatchFailure::Unconfirmed {
-                joint: LEFT_HAND as u8
+                joint: Joint::LeftHand.index() as u8
             }
             .explain(),
             "left hand is seen by two cameras only and does not match the other side"

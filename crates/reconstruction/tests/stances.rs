@@ -5,7 +5,7 @@
 //! the 13 marker positions of the virtual actor (up to 1 mm of noise, in a
 //! shuffled order) and must label every one right.
 
-use mimikry_reconstruction::joint::*;
+use mimikry_body::Joint;
 use mimikry_reconstruction::matching::match_tpose;
 use mimikry_reconstruction::{MatchConfig, MatchFailure, StartPose};
 use mimikry_sim::body::BodyPose;
@@ -34,7 +34,7 @@ fn standing(
             leg.abduction = abduction;
         }
         let m = p.markers(height_m);
-        (m[LEFT_FOOT] - m[RIGHT_FOOT]).norm()
+        (m[Joint::LeftFoot.index()] - m[Joint::RightFoot.index()]).norm()
     };
     let (mut lo, mut hi) = (-0.3f64, 0.8f64);
     for _ in 0..60 {
@@ -50,7 +50,10 @@ fn standing(
     }
     let mut m = pose.markers(height_m);
     // Standing on the floor: the lower foot at 5 cm (the marker's height).
-    let floor = m[LEFT_FOOT].z.min(m[RIGHT_FOOT].z) - 0.05;
+    let floor = m[Joint::LeftFoot.index()]
+        .z
+        .min(m[Joint::RightFoot.index()].z)
+        - 0.05;
     for (j, p) in m.iter_mut().enumerate() {
         p.z -= floor;
         // Deterministic noise up to 1 mm per axis.
@@ -66,7 +69,7 @@ fn matched(markers: &[Point3<f64>; 13], cfg: &MatchConfig) -> Result<Vec<usize>,
     let order = [7, 2, 12, 0, 9, 4, 11, 1, 6, 3, 10, 5, 8];
     let points: Vec<Point3<f64>> = order.iter().map(|&j| markers[j]).collect();
     let ids = match_tpose(&points, cfg)?;
-    Ok(ids.iter().map(|&i| order[i]).collect())
+    Ok(ids.values().map(|&i| order[i]).collect())
 }
 
 fn check(name: &str, cfg: &MatchConfig, stances: &[f64], arms: &[(f64, f64)]) {

@@ -7,10 +7,11 @@
 
 #![expect(clippy::unwrap_used, reason = "test fixtures fail loudly")]
 
+use mimikry_body::{Joint, SegmentLengths as Skeleton};
 use mimikry_geometry::Rig;
 use mimikry_protocol::TrackingState;
 use mimikry_reconstruction::intersect::{self, IntersectConfig, Method, PointEstimate};
-use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, Skeleton, TrackMethod, joint};
+use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, TrackMethod};
 use mimikry_sim::occlusion::Body;
 use mimikry_sim::rays::{RayOptions, detect, rng_for};
 use mimikry_sim::{Motion, MotionOptions, Placement};
@@ -284,11 +285,11 @@ fn run(s: &Scenario) -> Stats {
             }
             // A left/right swap: a measured joint sits on its twin's truth.
             for (l, r) in [
-                (joint::LEFT_SHOULDER, joint::RIGHT_SHOULDER),
-                (joint::LEFT_ELBOW, joint::RIGHT_ELBOW),
-                (joint::LEFT_HAND, joint::RIGHT_HAND),
-                (joint::LEFT_KNEE, joint::RIGHT_KNEE),
-                (joint::LEFT_FOOT, joint::RIGHT_FOOT),
+                (Joint::LeftShoulder.index(), Joint::RightShoulder.index()),
+                (Joint::LeftElbow.index(), Joint::RightElbow.index()),
+                (Joint::LeftHand.index(), Joint::RightHand.index()),
+                (Joint::LeftKnee.index(), Joint::RightKnee.index()),
+                (Joint::LeftFoot.index(), Joint::RightFoot.index()),
             ] {
                 let pl = nalgebra::Point3::from(out.joints[l].position_m);
                 if out.joints[l].measured && (pl - truth[r]).norm() < 0.03 {
@@ -581,8 +582,8 @@ fn a_limb_hidden_for_two_seconds_is_labelled_again_within_three_frames() {
     // Elbow and hand, or knee and foot, hidden from every camera for 2 s
     // (120 frames) while the actor moves on. Measured: labelled again in
     // the first frame it is seen (0 frames late) in every case below.
-    let arm = vec![joint::RIGHT_ELBOW, joint::RIGHT_HAND];
-    let leg = vec![joint::LEFT_KNEE, joint::LEFT_FOOT];
+    let arm = vec![Joint::RightElbow.index(), Joint::RightHand.index()];
+    let leg = vec![Joint::LeftKnee.index(), Joint::LeftFoot.index()];
     for (motion, limb) in [
         ("builtin:wave", &arm),
         ("builtin:cross", &arm),
@@ -1009,7 +1010,7 @@ fn matching_says_which_markers_it_misses() {
     // The left hand hidden from every camera: the matcher cannot start and
     // says how many markers three cameras see.
     let mut s = Scenario::new("builtin:tpose");
-    s.hide = Some((vec![joint::LEFT_HAND], 0, 1000));
+    s.hide = Some((vec![Joint::LeftHand.index()], 0, 1000));
     s.frames = Some(20);
     let st = run(&s);
     assert_eq!(st.matched_at, None, "{}", st.summary());

@@ -13,6 +13,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use mimikry_body::JointMap;
 use mimikry_protocol::{
     CameraPose, DebugPoint, DebugRay, DecodeLimits, JOINT_NAMES, Message, TrackingState,
 };
@@ -319,7 +320,7 @@ pub fn replay(
     exports: Exports<'_>,
 ) -> Result<ReplaySummary, OfflineError> {
     let mut frames = RecordingFrames::open(recording, read)?.with_alignment(alignment);
-    let mut take: Vec<mimikry_export::skeleton::Partial> = Vec::new();
+    let mut take: Vec<mimikry_body::Partial> = Vec::new();
     let mut triggers: Vec<u64> = Vec::new();
     let mut processor = Processor::new(*processing, Method::Production);
     processor.start_matching();
@@ -350,7 +351,7 @@ pub fn replay(
         let time_s = rf.instant_unix_ns.saturating_sub(t0) as f64 * 1e-9;
         csv.write(&out, time_s)?;
         if exports.bvh.is_some() || exports.c3d.is_some() {
-            take.push(mimikry_export::skeleton::measured(&out.joints));
+            take.push(JointMap::from(out.joints).map(|j| j.measured.then(|| j.position_m.into())));
             triggers.push(rf.trigger_unix_ns);
         }
         summary.frames += 1;

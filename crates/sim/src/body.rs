@@ -443,7 +443,7 @@ fn jump(p: &mut BodyPose, tau: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::joint::*;
+    use crate::Joint;
 
     /// The markers `tau` seconds into `motion`, in the actor's own frame
     /// (x forward, y left) when it faces +X at the origin.
@@ -472,21 +472,34 @@ mod tests {
             assert!(lowest > 0.0, "{name}: a marker {lowest} m under the floor");
         }
         // The kicking foot at hip height.
-        let (_, foot) = over(Procedural::Kick, |_, p| p[LEFT_FOOT].z.max(p[RIGHT_FOOT].z));
+        let (_, foot) = over(Procedural::Kick, |_, p| {
+            p[Joint::LeftFoot.index()]
+                .z
+                .max(p[Joint::RightFoot.index()].z)
+        });
         assert!(foot > 0.75, "kick: foot up to {foot} m");
         // Both feet 30 cm off the floor in the flight.
-        let (_, feet) = over(Procedural::Jump, |_, p| p[LEFT_FOOT].z.min(p[RIGHT_FOOT].z));
+        let (_, feet) = over(Procedural::Jump, |_, p| {
+            p[Joint::LeftFoot.index()]
+                .z
+                .min(p[Joint::RightFoot.index()].z)
+        });
         assert!(feet > 0.08 + 0.3, "jump: feet up to {feet} m");
         // Hands at 5 m/s.
         let (_, speed) = over(Procedural::Spin, |tau, p| {
-            (at(Procedural::Spin, tau + 0.001)[LEFT_HAND] - p[LEFT_HAND]).norm() / 0.001
+            (at(Procedural::Spin, tau + 0.001)[Joint::LeftHand.index()]
+                - p[Joint::LeftHand.index()])
+            .norm()
+                / 0.001
         });
         assert!(speed > 4.5, "spin: hand at {speed} m/s");
         // The pelvis 50 cm down.
-        let (hip, _) = over(Procedural::Crouch, |_, p| p[HIP].z);
+        let (hip, _) = over(Procedural::Crouch, |_, p| p[Joint::Hip.index()].z);
         assert!(hip < 0.45, "crouch: hip down to {hip} m");
         // Each hand past the other's side.
-        let (crossed, _) = over(Procedural::Cross, |_, p| p[LEFT_HAND].y - p[RIGHT_HAND].y);
+        let (crossed, _) = over(Procedural::Cross, |_, p| {
+            p[Joint::LeftHand.index()].y - p[Joint::RightHand.index()].y
+        });
         assert!(
             crossed < -0.1,
             "cross: left hand {crossed} m left of the right"
@@ -494,16 +507,20 @@ mod tests {
         // The right hand behind the back, near the middle.
         let p = at(Procedural::Behind, 1.5);
         assert!(
-            p[RIGHT_HAND].x < p[HIP].x - 0.15,
+            p[Joint::RightHand.index()].x < p[Joint::Hip.index()].x - 0.15,
             "behind: {:?}",
-            p[RIGHT_HAND]
+            p[Joint::RightHand.index()]
         );
-        assert!(p[RIGHT_HAND].y.abs() < 0.15, "behind: {:?}", p[RIGHT_HAND]);
+        assert!(
+            p[Joint::RightHand.index()].y.abs() < 0.15,
+            "behind: {:?}",
+            p[Joint::RightHand.index()]
+        );
         let p = at(Procedural::Behind, 4.0);
         assert!(
-            p[RIGHT_HAND].x > p[HIP].x - 0.12,
+            p[Joint::RightHand.index()].x > p[Joint::Hip.index()].x - 0.12,
             "behind, out: {:?}",
-            p[RIGHT_HAND]
+            p[Joint::RightHand.index()]
         );
     }
 }

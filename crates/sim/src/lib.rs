@@ -27,12 +27,14 @@ use nalgebra::Point3;
 
 pub use motion::{Motion, MotionOptions, Placement};
 
-/// The 13 markers of one frame in the world frame, metres, in the order of
-/// [`mimikry_protocol::JOINT_NAMES`].
-pub type Markers = [Point3<f64>; 13];
+/// The 13 markers of one frame in the world frame, metres: marker `i` is
+/// joint `Joint::ALL[i]` (the wire's order); the studio numbers its markers
+/// (detections, ghosts, occlusion) by that index. [`JointMap::from`] turns
+/// them into a map by joint.
+pub type Markers = [Point3<f64>; JOINT_COUNT];
 
-/// Joint indices by name (docs/design.md's order).
-pub use mimikry_protocol::joint;
+pub use mimikry_body::{Joint, JointMap};
+use mimikry_protocol::JOINT_COUNT;
 
 /// Marker sphere radius (2 cm spheres), metres.
 pub const MARKER_RADIUS_M: f64 = 0.01;

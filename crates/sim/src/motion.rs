@@ -7,7 +7,7 @@ use nalgebra::{Point3, Rotation3, Vector3};
 use crate::body::{BodyPose, Procedural};
 use crate::bvh::{BvhClip, MarkerMap};
 use crate::joints_csv::read_joints_csv;
-use crate::{Markers, SimError, joint};
+use crate::{Joint, Markers, SimError};
 use mimikry_geometry::STUDIO_CENTRE_M;
 
 /// Where the actor stands at the first frame and which way it faces.
@@ -105,7 +105,7 @@ fn smoothstep(w: f64) -> f64 {
 
 /// The actor's facing (radians from +X) from its shoulder line.
 pub fn facing_yaw(m: &Markers) -> f64 {
-    let left = m[joint::LEFT_SHOULDER] - m[joint::RIGHT_SHOULDER];
+    let left = m[Joint::LeftShoulder.index()] - m[Joint::RightShoulder.index()];
     // forward = left x up = (left.y, -left.x, 0)
     (-left.x).atan2(left.y)
 }
@@ -221,7 +221,7 @@ impl Motion {
             reference_yaw: 0.0,
         };
         let first = motion.raw_at(0.0);
-        motion.reference_root = [first[joint::HIP].x, first[joint::HIP].y];
+        motion.reference_root = [first[Joint::Hip.index()].x, first[Joint::Hip.index()].y];
         motion.reference_yaw = facing_yaw(&first);
         Ok(motion)
     }

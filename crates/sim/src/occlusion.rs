@@ -7,7 +7,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use crate::{Markers, joint::*};
+use crate::{Joint, Markers};
 
 /// A capsule: all points within `radius_m` of the segment `a`..`b`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,7 +46,7 @@ fn inset(a: Point3<f64>, b: Point3<f64>, ta: f64, tb: f64) -> (Point3<f64>, Poin
 impl Body {
     /// Capsules for the torso, head, upper and lower arms and legs.
     pub fn from_markers(m: &Markers) -> Body {
-        let left = m[LEFT_SHOULDER] - m[RIGHT_SHOULDER];
+        let left = m[Joint::LeftShoulder.index()] - m[Joint::RightShoulder.index()];
         let left_h = Vector3::new(left.x, left.y, 0.0);
         let left_u = if left_h.norm() > 1e-6 {
             left_h.normalize()
@@ -54,9 +54,11 @@ impl Body {
             Vector3::y()
         };
         let forward = left_u.cross(&Vector3::z());
-        let mid_shoulder = Point3::from((m[LEFT_SHOULDER].coords + m[RIGHT_SHOULDER].coords) / 2.0);
+        let mid_shoulder = Point3::from(
+            (m[Joint::LeftShoulder.index()].coords + m[Joint::RightShoulder.index()].coords) / 2.0,
+        );
         // The hip and chest markers sit in front of the body's axis.
-        let pelvis = m[HIP] - forward * 0.11;
+        let pelvis = m[Joint::Hip.index()] - forward * 0.11;
         let neck = mid_shoulder - Vector3::z() * 0.10;
         let mut capsules = vec![
             // Torso, and a second, wider one across the shoulders.
@@ -72,8 +74,8 @@ impl Body {
             },
             // Head.
             Capsule {
-                a: m[HEAD] - Vector3::z() * 0.18,
-                b: m[HEAD] - Vector3::z() * 0.10,
+                a: m[Joint::Head.index()] - Vector3::z() * 0.18,
+                b: m[Joint::Head.index()] - Vector3::z() * 0.10,
                 radius_m: 0.08,
             },
         ];
@@ -81,10 +83,30 @@ impl Body {
         // capsules stop short of them; a sight line within about 20 degrees
         // of the arm's axis is hidden by the arm, as it is on a real arm.
         let limbs = [
-            (LEFT_SHOULDER, LEFT_ELBOW, 0.04, 0.10),
-            (LEFT_ELBOW, LEFT_HAND, 0.035, 0.09),
-            (RIGHT_SHOULDER, RIGHT_ELBOW, 0.04, 0.10),
-            (RIGHT_ELBOW, RIGHT_HAND, 0.035, 0.09),
+            (
+                Joint::LeftShoulder.index(),
+                Joint::LeftElbow.index(),
+                0.04,
+                0.10,
+            ),
+            (
+                Joint::LeftElbow.index(),
+                Joint::LeftHand.index(),
+                0.035,
+                0.09,
+            ),
+            (
+                Joint::RightShoulder.index(),
+                Joint::RightElbow.index(),
+                0.04,
+                0.10,
+            ),
+            (
+                Joint::RightElbow.index(),
+                Joint::RightHand.index(),
+                0.035,
+                0.09,
+            ),
         ];
         for (from, to, r, gap) in limbs {
             let (a, b) = inset(m[from], m[to], gap, gap);
@@ -93,7 +115,10 @@ impl Body {
         // Legs: thighs from the hip joints (beside the pelvis) to the knee
         // joints, shins from there to the ankles; knee and foot markers sit
         // about 5 cm in front of those joints.
-        for (knee, foot, side) in [(LEFT_KNEE, LEFT_FOOT, 1.0), (RIGHT_KNEE, RIGHT_FOOT, -1.0)] {
+        for (knee, foot, side) in [
+            (Joint::LeftKnee.index(), Joint::LeftFoot.index(), 1.0),
+            (Joint::RightKnee.index(), Joint::RightFoot.index(), -1.0),
+        ] {
             let hip_joint = pelvis + left_u * (0.09 * side) - Vector3::z() * 0.05;
             let knee_joint = m[knee] - forward * 0.05;
             let ankle = m[foot] - forward * 0.05;
@@ -197,7 +222,7 @@ mod tests {
     fn the_torso_hides_the_chest_from_behind_only() {
         let m = crate::body::BodyPose::tpose().markers(1.75);
         let body = Body::from_markers(&m);
-        let chest = m[CHEST];
+        let chest = m[Joint::Chest.index()];
         assert!(
             !body.hides(&chest, &Point3::new(3.0, 0.0, 2.2)),
             "seen from the front"
@@ -206,7 +231,7 @@ mod tests {
             body.hides(&chest, &Point3::new(-3.0, 0.0, 2.2)),
             "hidden from behind"
         );
-        let knee = m[LEFT_KNEE];
+        let knee = m[Joint::LeftKnee.index()];
         assert!(!body.hides(&knee, &Point3::new(3.0, 0.5, 2.2)));
         assert!(body.hides(&knee, &Point3::new(-3.0, -0.5, 0.5)));
     }

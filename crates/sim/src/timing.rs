@@ -292,7 +292,7 @@ pub fn detect_timed(
 mod tests {
     use super::*;
     use crate::rays::rng_for;
-    use crate::{MotionOptions, joint};
+    use crate::{Joint, MotionOptions};
     use mimikry_geometry::Rig;
 
     #[test]
@@ -410,7 +410,8 @@ mod tests {
                 .find(|d| d.detection.marker == Some(j))
                 .map(|d| d.seen_s)
         };
-        if let (Some(head), Some(foot)) = (seen(joint::HEAD), seen(joint::LEFT_FOOT)) {
+        if let (Some(head), Some(foot)) = (seen(Joint::Head.index()), seen(Joint::LeftFoot.index()))
+        {
             assert!(head < foot, "{head} {foot}");
         }
     }

@@ -13,7 +13,7 @@ use mimikry_sim::joints_csv::read_joints_csv;
 use mimikry_sim::occlusion::Body;
 use mimikry_sim::rays::visible_markers;
 use mimikry_sim::render::GreyImage;
-use mimikry_sim::{Motion, MotionOptions, joint};
+use mimikry_sim::{Joint, Motion, MotionOptions};
 use nalgebra::Point3;
 
 const CMU_CLIP: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
@@ -138,14 +138,18 @@ fn cmu_clip_plays_as_an_adult() {
     let dist = |r: usize, a: usize, b: usize| (m(r, a) - m(r, b)).norm();
     // Heights: standing in the lead-in, and over the whole clip the head
     // reaches an adult's height while the feet touch the floor.
-    let head0 = m(0, joint::HEAD).z;
+    let head0 = m(0, Joint::Head.index()).z;
     assert!((1.45..2.0).contains(&head0), "lead-in head at {head0:.3} m");
     let top = (0..rows.len())
-        .map(|r| m(r, joint::HEAD).z)
+        .map(|r| m(r, Joint::Head.index()).z)
         .fold(0.0, f64::max);
     assert!((1.45..2.1).contains(&top), "highest head {top:.3} m");
     let lowest_foot = (0..rows.len())
-        .map(|r| m(r, joint::LEFT_FOOT).z.min(m(r, joint::RIGHT_FOOT).z))
+        .map(|r| {
+            m(r, Joint::LeftFoot.index())
+                .z
+                .min(m(r, Joint::RightFoot.index()).z)
+        })
         .fold(f64::INFINITY, f64::min);
     assert!(
         (0.0..0.15).contains(&lowest_foot),
@@ -153,13 +157,43 @@ fn cmu_clip_plays_as_an_adult() {
     );
     for r in [0, rows.len() / 3, rows.len() / 2, rows.len() - 1] {
         for (a, b, lo, hi) in [
-            (joint::LEFT_SHOULDER, joint::LEFT_ELBOW, 0.22, 0.38),
-            (joint::LEFT_ELBOW, joint::LEFT_HAND, 0.18, 0.32),
-            (joint::RIGHT_SHOULDER, joint::RIGHT_ELBOW, 0.22, 0.38),
-            (joint::RIGHT_ELBOW, joint::RIGHT_HAND, 0.18, 0.32),
-            (joint::LEFT_KNEE, joint::LEFT_FOOT, 0.33, 0.55),
-            (joint::RIGHT_KNEE, joint::RIGHT_FOOT, 0.33, 0.55),
-            (joint::LEFT_SHOULDER, joint::RIGHT_SHOULDER, 0.28, 0.50),
+            (
+                Joint::LeftShoulder.index(),
+                Joint::LeftElbow.index(),
+                0.22,
+                0.38,
+            ),
+            (
+                Joint::LeftElbow.index(),
+                Joint::LeftHand.index(),
+                0.18,
+                0.32,
+            ),
+            (
+                Joint::RightShoulder.index(),
+                Joint::RightElbow.index(),
+                0.22,
+                0.38,
+            ),
+            (
+                Joint::RightElbow.index(),
+                Joint::RightHand.index(),
+                0.18,
+                0.32,
+            ),
+            (Joint::LeftKnee.index(), Joint::LeftFoot.index(), 0.33, 0.55),
+            (
+                Joint::RightKnee.index(),
+                Joint::RightFoot.index(),
+                0.33,
+                0.55,
+            ),
+            (
+                Joint::LeftShoulder.index(),
+                Joint::RightShoulder.index(),
+                0.28,
+                0.50,
+            ),
         ] {
             let d = dist(r, a, b);
             assert!((lo..hi).contains(&d), "frame {r}: bone {a}-{b} is {d:.3} m");
@@ -168,15 +202,16 @@ fn cmu_clip_plays_as_an_adult() {
     // The lead-in is a T-pose the thesis's matching accepts: feet 25..50 cm
     // apart at the same height, arms out at shoulder height, chest in front
     // of the shoulder line.
-    let feet = dist(0, joint::LEFT_FOOT, joint::RIGHT_FOOT);
+    let feet = dist(0, Joint::LeftFoot.index(), Joint::RightFoot.index());
     assert!(
         (0.25..0.50).contains(&feet),
         "lead-in feet {feet:.3} m apart"
     );
-    assert!((m(0, joint::LEFT_HAND).z - m(0, joint::LEFT_SHOULDER).z).abs() < 0.10);
-    let shoulders_x = (m(0, joint::LEFT_SHOULDER).x + m(0, joint::RIGHT_SHOULDER).x) / 2.0;
+    assert!((m(0, Joint::LeftHand.index()).z - m(0, Joint::LeftShoulder.index()).z).abs() < 0.10);
+    let shoulders_x =
+        (m(0, Joint::LeftShoulder.index()).x + m(0, Joint::RightShoulder.index()).x) / 2.0;
     assert!(
-        m(0, joint::CHEST).x > shoulders_x + 0.05,
+        m(0, Joint::Chest.index()).x > shoulders_x + 0.05,
         "chest in front of the shoulders"
     );
 }
@@ -209,7 +244,7 @@ fn every_builtin_motion_starts_in_a_t_pose_seen_by_three_cameras() {
             };
             let motion = Motion::load(&name, None, options).unwrap();
             let m = motion.markers_at_frame(0);
-            let feet = (m[joint::LEFT_FOOT] - m[joint::RIGHT_FOOT]).norm();
+            let feet = (m[Joint::LeftFoot.index()] - m[Joint::RightFoot.index()]).norm();
             assert!((0.25..0.50).contains(&feet), "{name}: feet {feet}");
             let facing = mimikry_sim::motion::facing_yaw(&m).to_degrees();
             let diff = (facing - yaw).rem_euclid(360.0);
@@ -217,7 +252,10 @@ fn every_builtin_motion_starts_in_a_t_pose_seen_by_three_cameras() {
                 !(1e-6..=360.0 - 1e-6).contains(&diff),
                 "{name}: faces {facing}, asked {yaw}"
             );
-            assert!((m[joint::HIP].x - x).abs() < 1e-9 && (m[joint::HIP].y - y).abs() < 1e-9);
+            assert!(
+                (m[Joint::Hip.index()].x - x).abs() < 1e-9
+                    && (m[Joint::Hip.index()].y - y).abs() < 1e-9
+            );
             let body = Body::from_markers(&m);
             let mut seen = [0; 13];
             for cam in rig.cameras() {
@@ -246,7 +284,7 @@ fn the_torso_hides_markers_from_some_cameras() {
         .filter(|c| {
             visible_markers(c, &m, &body)
                 .iter()
-                .any(|v| v.0 == joint::CHEST)
+                .any(|v| v.0 == Joint::Chest.index())
         })
         .count();
     assert!(
@@ -265,7 +303,7 @@ fn scale_changes_body_size() {
         let m = Motion::load("builtin:tpose", None, options)
             .unwrap()
             .markers_at_frame(0);
-        let top = m[joint::HEAD].z + 0.01;
+        let top = m[Joint::Head.index()].z + 0.01;
         assert!(
             (lo..hi).contains(&top),
             "scale {scale}: top of head at {top}"

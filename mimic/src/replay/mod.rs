@@ -516,9 +516,11 @@ pub fn export(
         written.push(csv.clone());
     }
     progress.store(500, Ordering::Relaxed);
-    let take: Vec<_> = frames
+    let take: Vec<mimikry_body::Partial> = frames
         .iter()
-        .map(|(o, _, _)| mimikry_export::skeleton::measured(&o.joints))
+        .map(|(o, _, _)| {
+            mimikry_body::JointMap::from(o.joints).map(|j| j.measured.then(|| j.position_m.into()))
+        })
         .collect();
     let triggers: Vec<u64> = frames.iter().map(|(_, t, _)| *t).collect();
     let fps = frame_rate_hz(&triggers);

@@ -65,7 +65,7 @@ fn calibrated_core(match_now: bool) -> Core {
     c
 }
 
-fn saved(effects: &[Effect]) -> Vec<mimikry_reconstruction::Skeleton> {
+fn saved(effects: &[Effect]) -> Vec<mimikry_body::SegmentLengths> {
     effects
         .iter()
         .filter_map(|e| match e {

@@ -13,41 +13,7 @@
 //! the second; the unconstrained optimum of a branch bounds everything
 //! below it, so a branch that cannot beat the best labels found is cut.
 
-use crate::joint::*;
-
-/// Each joint's parent in the body's tree (the chest is the root).
-pub const TREE_PARENT: [Option<usize>; 13] = [
-    Some(CHEST),          // head
-    None,                 // chest
-    Some(CHEST),          // hip
-    Some(CHEST),          // left shoulder
-    Some(LEFT_SHOULDER),  // left elbow
-    Some(LEFT_ELBOW),     // left hand
-    Some(CHEST),          // right shoulder
-    Some(RIGHT_SHOULDER), // right elbow
-    Some(RIGHT_ELBOW),    // right hand
-    Some(HIP),            // left knee
-    Some(LEFT_KNEE),      // left foot
-    Some(HIP),            // right knee
-    Some(RIGHT_KNEE),     // right foot
-];
-
-/// Children before their parents, the root last.
-pub const POST_ORDER: [usize; 13] = [
-    LEFT_HAND,
-    LEFT_ELBOW,
-    LEFT_SHOULDER,
-    RIGHT_HAND,
-    RIGHT_ELBOW,
-    RIGHT_SHOULDER,
-    LEFT_FOOT,
-    LEFT_KNEE,
-    RIGHT_FOOT,
-    RIGHT_KNEE,
-    HIP,
-    HEAD,
-    CHEST,
-];
+use mimikry_body::{Joint, JointMap, POST_ORDER};
 
 /// Branches explored at most before the best labels found are taken.
 const MAX_BRANCHES: usize = 64;
@@ -82,11 +48,11 @@ impl JointOptions {
 /// segment's cost, `None` where the two cannot be joint and parent (it must
 /// allow a child that is not seen).
 pub fn solve(
-    options: &[JointOptions; 13],
-    segment_cost: impl Fn(usize, Option<usize>, Option<usize>) -> Option<f64>,
-) -> ([Option<usize>; 13], f64) {
+    options: &JointMap<JointOptions>,
+    segment_cost: impl Fn(Joint, Option<usize>, Option<usize>) -> Option<f64>,
+) -> (JointMap<Option<usize>>, f64) {
     // The segments' costs once per frame: pair[child][parent option][child option].
-    let pair: [Vec<Vec<Option<f64>>>; 13] = std::array::from_fn(|c| match TREE_PARENT[c] {
+    let pair: JointMap<Vec<Vec<Option<f64>>>> = JointMap::from_fn(|c| match c.parent() {
         None => Vec::new(),
         Some(p) => (0..options[p].len())
             .map(|po| {
@@ -96,18 +62,18 @@ pub fn solve(
             })
             .collect(),
     });
-    let mut banned: Vec<(usize, usize)> = Vec::new();
-    let mut best: Option<([Option<usize>; 13], f64)> = None;
+    let mut banned: Vec<(Joint, usize)> = Vec::new();
+    let mut best: Option<(JointMap<Option<usize>>, f64)> = None;
     let mut branches = 0;
     branch(options, &pair, &mut banned, &mut best, &mut branches);
-    best.unwrap_or(([None; 13], f64::INFINITY))
+    best.unwrap_or((JointMap::splat(None), f64::INFINITY))
 }
 
 fn branch(
-    options: &[JointOptions; 13],
-    pair: &[Vec<Vec<Option<f64>>>; 13],
-    banned: &mut Vec<(usize, usize)>,
-    best: &mut Option<([Option<usize>; 13], f64)>,
+    options: &JointMap<JointOptions>,
+    pair: &JointMap<Vec<Vec<Option<f64>>>>,
+    banned: &mut Vec<(Joint, usize)>,
+    best: &mut Option<(JointMap<Option<usize>>, f64)>,
     branches: &mut usize,
 ) {
     *branches += 1;
@@ -115,9 +81,11 @@ fn branch(
     if best.as_ref().is_some_and(|(_, b)| cost >= *b) {
         return;
     }
-    let conflict = (0..13).find_map(|a| {
+    let conflict = Joint::ALL.into_iter().find_map(|a| {
         let pa = labels[a]?;
-        (a + 1..13)
+        Joint::ALL[a.index() + 1..]
+            .iter()
+            .copied()
             .find(|&b| labels[b] == Some(pa))
             .map(|b| (a, b, pa))
     });
@@ -130,9 +98,9 @@ fn branch(
         // of the joints that share it, rather than to several.
         if best.is_none() {
             let mut fixed = labels;
-            for j in 0..13 {
+            for j in Joint::ALL {
                 if let Some(p) = labels[j]
-                    && labels.iter().filter(|&&l| l == Some(p)).count() > 1
+                    && labels.values().filter(|&&l| l == Some(p)).count() > 1
                 {
                     fixed[j] = None;
                 }
@@ -152,18 +120,18 @@ fn branch(
 /// bound of every labelling that keeps it), with the `banned` (joint,
 /// point) pairs left out.
 fn relaxed(
-    options: &[JointOptions; 13],
-    pair: &[Vec<Vec<Option<f64>>>; 13],
-    banned: &[(usize, usize)],
-) -> ([Option<usize>; 13], f64) {
+    options: &JointMap<JointOptions>,
+    pair: &JointMap<Vec<Vec<Option<f64>>>>,
+    banned: &[(Joint, usize)],
+) -> (JointMap<Option<usize>>, f64) {
     // total[j][o]: the least cost of j's subtree with j at option o.
     // below[c][po] and pick[c][po]: the least cost of child c's subtree and
     // segment under its parent's option po, and the child's option for it.
-    let mut total: [Vec<f64>; 13] = std::array::from_fn(|_| Vec::new());
-    let mut below: [Vec<f64>; 13] = std::array::from_fn(|_| Vec::new());
-    let mut pick: [Vec<usize>; 13] = std::array::from_fn(|_| Vec::new());
+    let mut total: JointMap<Vec<f64>> = JointMap::from_fn(|_| Vec::new());
+    let mut below: JointMap<Vec<f64>> = JointMap::from_fn(|_| Vec::new());
+    let mut pick: JointMap<Vec<usize>> = JointMap::from_fn(|_| Vec::new());
     for &j in &POST_ORDER {
-        let children = (0..13).filter(|&c| TREE_PARENT[c] == Some(j));
+        let children = j.children();
         let mut t: Vec<f64> = (0..options[j].len())
             .map(|o| match options[j].point(o) {
                 Some(p) if banned.contains(&(j, p)) => f64::INFINITY,
@@ -175,7 +143,7 @@ fn relaxed(
                 *to += below[c][o];
             }
         }
-        if TREE_PARENT[j].is_some() {
+        if j.parent().is_some() {
             let miss = options[j].len() - 1;
             let (costs, picks): (Vec<f64>, Vec<usize>) = pair[j]
                 .iter()
@@ -192,18 +160,18 @@ fn relaxed(
         }
         total[j] = t;
     }
-    let root_o = (0..options[CHEST].len())
-        .min_by(|&x, &y| total[CHEST][x].total_cmp(&total[CHEST][y]))
-        .unwrap_or(options[CHEST].len() - 1);
-    let cost = total[CHEST][root_o];
-    let mut chosen = [0usize; 13];
-    chosen[CHEST] = root_o;
+    let root_o = (0..options[Joint::Chest].len())
+        .min_by(|&x, &y| total[Joint::Chest][x].total_cmp(&total[Joint::Chest][y]))
+        .unwrap_or(options[Joint::Chest].len() - 1);
+    let cost = total[Joint::Chest][root_o];
+    let mut chosen = JointMap::splat(0usize);
+    chosen[Joint::Chest] = root_o;
     for &j in POST_ORDER.iter().rev() {
-        if let Some(p) = TREE_PARENT[j] {
+        if let Some(p) = j.parent() {
             chosen[j] = pick[j][chosen[p]];
         }
     }
-    (std::array::from_fn(|j| options[j].point(chosen[j])), cost)
+    (JointMap::from_fn(|j| options[j].point(chosen[j])), cost)
 }
 
 #[cfg(test)]
@@ -212,9 +180,9 @@ mod tests {
 
     /// Options where every joint sees only "its" point `j` at cost 0 and
     /// point 99 (a shared one) at `shared_cost`.
-    fn options(shared_cost: f64) -> [JointOptions; 13] {
-        std::array::from_fn(|j| JointOptions {
-            candidates: vec![(j, 0.0), (99, shared_cost)],
+    fn options(shared_cost: f64) -> JointMap<JointOptions> {
+        JointMap::from_fn(|j| JointOptions {
+            candidates: vec![(j.index(), 0.0), (99, shared_cost)],
             miss_cost: 10.0,
         })
     }
@@ -222,7 +190,7 @@ mod tests {
     #[test]
     fn each_joint_takes_its_cheapest_point_when_nothing_conflicts() {
         let (labels, cost) = solve(&options(5.0), |_, _, _| Some(0.0));
-        assert_eq!(labels, std::array::from_fn(Some));
+        assert_eq!(labels, JointMap::from_fn(|j| Some(j.index())));
         assert_eq!(cost, 0.0);
     }
 
@@ -231,17 +199,17 @@ mod tests {
         // Both hands want point 99 most; the cheaper labelling gives it to
         // one and the other takes "not seen" or its own point.
         let mut o = options(5.0);
-        o[LEFT_HAND].candidates = vec![(99, 0.0)];
-        o[RIGHT_HAND].candidates = vec![(99, 1.0), (8, 3.0)];
+        o[Joint::LeftHand].candidates = vec![(99, 0.0)];
+        o[Joint::RightHand].candidates = vec![(99, 1.0), (8, 3.0)];
         let (labels, cost) = solve(&o, |_, _, _| Some(0.0));
-        assert_eq!(labels[LEFT_HAND], Some(99));
-        assert_eq!(labels[RIGHT_HAND], Some(8));
+        assert_eq!(labels[Joint::LeftHand], Some(99));
+        assert_eq!(labels[Joint::RightHand], Some(8));
         assert_eq!(cost, 3.0);
         // Each point once.
-        let mut used: Vec<usize> = labels.iter().flatten().copied().collect();
+        let mut used: Vec<usize> = labels.values().flatten().copied().collect();
         used.sort_unstable();
         used.dedup();
-        assert_eq!(used.len(), labels.iter().flatten().count());
+        assert_eq!(used.len(), labels.values().flatten().count());
     }
 
     #[test]
@@ -249,22 +217,22 @@ mod tests {
         // The left hand's prediction is nearer point 99, but only point 5
         // fits the segment to the left elbow (point 4).
         let mut o = options(5.0);
-        o[LEFT_HAND].candidates = vec![(99, 0.5), (5, 2.0)];
-        let seg = |c: usize, cp: Option<usize>, pp: Option<usize>| match (c, cp, pp) {
-            (LEFT_HAND, Some(99), Some(4)) => None,
+        o[Joint::LeftHand].candidates = vec![(99, 0.5), (5, 2.0)];
+        let seg = |c: Joint, cp: Option<usize>, pp: Option<usize>| match (c, cp, pp) {
+            (Joint::LeftHand, Some(99), Some(4)) => None,
             _ => Some(0.0),
         };
         let (labels, _) = solve(&o, seg);
-        assert_eq!(labels[LEFT_HAND], Some(5));
-        assert_eq!(labels[LEFT_ELBOW], Some(4));
+        assert_eq!(labels[Joint::LeftHand], Some(5));
+        assert_eq!(labels[Joint::LeftElbow], Some(4));
     }
 
     #[test]
     fn not_seen_wins_where_every_point_costs_more() {
         let mut o = options(5.0);
-        o[HEAD].candidates = vec![(0, 50.0)];
+        o[Joint::Head].candidates = vec![(0, 50.0)];
         let (labels, cost) = solve(&o, |_, _, _| Some(0.0));
-        assert_eq!(labels[HEAD], None);
+        assert_eq!(labels[Joint::Head], None);
         assert_eq!(cost, 10.0);
     }
 
@@ -275,7 +243,7 @@ mod tests {
         for _ in 0..200 {
             // Joints 0..13, points 0..5, two options each at most: small
             // enough to enumerate.
-            let o: [JointOptions; 13] = std::array::from_fn(|_| JointOptions {
+            let o: JointMap<JointOptions> = JointMap::from_fn(|_| JointOptions {
                 candidates: (0..rng.random_range(0..2))
                     .map(|_| (rng.random_range(0..5), rng.random_range(0.0..4.0)))
                     .collect(),
@@ -284,25 +252,25 @@ mod tests {
             let seg_table: Vec<f64> = (0..13 * 6 * 6)
                 .map(|_| rng.random_range(0.0..2.0))
                 .collect();
-            let seg = |c: usize, cp: Option<usize>, pp: Option<usize>| {
-                let k = c * 36 + cp.map_or(5, |x| x) * 6 + pp.map_or(5, |x| x);
+            let seg = |c: Joint, cp: Option<usize>, pp: Option<usize>| {
+                let k = c.index() * 36 + cp.map_or(5, |x| x) * 6 + pp.map_or(5, |x| x);
                 (seg_table[k] < 1.8 || cp.is_none()).then_some(seg_table[k])
             };
             let (labels, cost) = solve(&o, seg);
             // Exhaustive.
             let mut best = f64::INFINITY;
-            let sizes: Vec<usize> = o.iter().map(JointOptions::len).collect();
-            let mut idx = [0usize; 13];
+            let sizes: Vec<usize> = o.values().map(JointOptions::len).collect();
+            let mut idx = JointMap::splat(0usize);
             loop {
-                let pts: [Option<usize>; 13] = std::array::from_fn(|j| o[j].point(idx[j]));
-                let mut used: Vec<usize> = pts.iter().flatten().copied().collect();
+                let pts: JointMap<Option<usize>> = JointMap::from_fn(|j| o[j].point(idx[j]));
+                let mut used: Vec<usize> = pts.values().flatten().copied().collect();
                 let n = used.len();
                 used.sort_unstable();
                 used.dedup();
                 if used.len() == n {
-                    let mut c: f64 = (0..13).map(|j| o[j].cost(idx[j])).sum();
-                    for j in 0..13 {
-                        if let Some(p) = TREE_PARENT[j] {
+                    let mut c: f64 = Joint::ALL.into_iter().map(|j| o[j].cost(idx[j])).sum();
+                    for j in Joint::ALL {
+                        if let Some(p) = j.parent() {
                             c += seg(j, pts[j], pts[p]).unwrap_or(f64::INFINITY);
                         }
                     }
@@ -310,11 +278,12 @@ mod tests {
                 }
                 let mut k = 0;
                 while k < 13 {
-                    idx[k] += 1;
-                    if idx[k] < sizes[k] {
+                    let jk = Joint::ALL[k];
+                    idx[jk] += 1;
+                    if idx[jk] < sizes[k] {
                         break;
                     }
-                    idx[k] = 0;
+                    idx[jk] = 0;
                     k += 1;
                 }
                 if k == 13 {

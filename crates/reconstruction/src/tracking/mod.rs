@@ -25,7 +25,7 @@ pub mod torso;
 use nalgebra::Point3;
 
 use crate::intersect::{Intersections, Point};
-use crate::joint::*;
+use mimikry_body::{Joint, JointMap, SegmentLengths};
 pub use nearest::NearestTracker;
 pub use pose::{implausibility, plausible, reacquire};
 pub use predictive::PredictiveTracker;
@@ -99,86 +99,22 @@ impl Default for TrackConfig {
     }
 }
 
-/// The segments whose lengths are learned; `rigid` ones are the thesis's
-/// fixed distances (marker to marker on one bone), the others only guide
-/// re-acquisition with a wider tolerance.
-pub const SEGMENTS: [(usize, usize, bool); 13] = [
-    (LEFT_SHOULDER, LEFT_ELBOW, true),
-    (LEFT_ELBOW, LEFT_HAND, true),
-    (RIGHT_SHOULDER, RIGHT_ELBOW, true),
-    (RIGHT_ELBOW, RIGHT_HAND, true),
-    (LEFT_KNEE, LEFT_FOOT, true),
-    (RIGHT_KNEE, RIGHT_FOOT, true),
-    (LEFT_SHOULDER, RIGHT_SHOULDER, false),
-    (CHEST, LEFT_SHOULDER, true),
-    (CHEST, RIGHT_SHOULDER, true),
-    (HEAD, CHEST, false),
-    (CHEST, HIP, false),
-    (HIP, LEFT_KNEE, false),
-    (HIP, RIGHT_KNEE, false),
-];
-
-/// The actor's learned segment lengths, metres, in the order of [`SEGMENTS`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Skeleton {
-    /// Lengths.
-    pub lengths: [f64; 13],
-}
-
-impl Skeleton {
-    /// Measures the segments of a matched pose.
-    pub fn from_pose(p: &[Point3<f64>; 13]) -> Skeleton {
-        Skeleton {
-            lengths: SEGMENTS.map(|(a, b, _)| (p[a] - p[b]).norm()),
-        }
-    }
-
-    /// The learned length between joints `a` and `b`, if it is a segment.
-    pub fn length(&self, a: usize, b: usize) -> Option<(f64, bool)> {
-        SEGMENTS
-            .iter()
-            .zip(self.lengths)
-            .find(|((x, y, _), _)| (*x == a && *y == b) || (*x == b && *y == a))
-            .map(|((_, _, rigid), l)| (l, *rigid))
-    }
-}
-
-/// The parent a limb joint is held to (its segment length), if any.
-pub(crate) fn limb_parent(j: usize) -> Option<usize> {
-    match j {
-        LEFT_ELBOW => Some(LEFT_SHOULDER),
-        LEFT_HAND => Some(LEFT_ELBOW),
-        RIGHT_ELBOW => Some(RIGHT_SHOULDER),
-        RIGHT_HAND => Some(RIGHT_ELBOW),
-        LEFT_FOOT => Some(LEFT_KNEE),
-        RIGHT_FOOT => Some(RIGHT_KNEE),
-        _ => None,
-    }
-}
-
-pub(crate) fn is_torso(j: usize) -> bool {
-    matches!(j, HEAD | CHEST | HIP | LEFT_SHOULDER | RIGHT_SHOULDER)
-}
-
 /// One frame's tracking result.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackStep {
     /// Positions (measured this frame or last known), metres.
-    pub positions: [Point3<f64>; 13],
+    pub positions: JointMap<Point3<f64>>,
     /// Measured this frame.
-    pub measured: [bool; 13],
+    pub measured: JointMap<bool>,
     /// The torso has been missing too long: tracking failed.
     pub lost: bool,
 }
 
 /// Enough of the actor seen to hold the labels on: at least two torso
 /// joints and at least 7 of the 13.
-pub(crate) fn enough_seen(measured: &[bool; 13]) -> bool {
-    let torso_seen = [HEAD, CHEST, HIP, LEFT_SHOULDER, RIGHT_SHOULDER]
-        .iter()
-        .filter(|&&j| measured[j])
-        .count();
-    torso_seen >= 2 && measured.iter().filter(|m| **m).count() >= 7
+pub(crate) fn enough_seen(measured: &JointMap<bool>) -> bool {
+    let torso_seen = Joint::TORSO.iter().filter(|&&j| measured[j]).count();
+    torso_seen >= 2 && measured.count() >= 7
 }
 
 /// A tracker of either method.
@@ -199,8 +135,8 @@ impl Tracker {
     /// `frame_period_s` apart.
     pub fn new(
         config: TrackConfig,
-        skeleton: Skeleton,
-        pose: [Point3<f64>; 13],
+        skeleton: SegmentLengths,
+        pose: JointMap<Point3<f64>>,
         frame_period_s: f64,
     ) -> Tracker {
         match config.method {
@@ -215,7 +151,7 @@ impl Tracker {
     }
 
     /// The learned skeleton.
-    pub fn skeleton(&self) -> &Skeleton {
+    pub fn skeleton(&self) -> &SegmentLengths {
         match self {
             Tracker::Predictive(t) => &t.skeleton,
             Tracker::Nearest(t) => &t.skeleton,
@@ -223,7 +159,7 @@ impl Tracker {
     }
 
     /// Continues after re-acquisition, keeping the learned skeleton.
-    pub fn resume(&mut self, pose: [Option<Point3<f64>>; 13]) {
+    pub fn resume(&mut self, pose: JointMap<Option<Point3<f64>>>) {
         match self {
             Tracker::Predictive(t) => t.resume(pose),
             Tracker::Nearest(t) => t.resume(pose),
@@ -231,7 +167,7 @@ impl Tracker {
     }
 
     /// Last known positions.
-    pub fn positions(&self) -> &[Point3<f64>; 13] {
+    pub fn positions(&self) -> &JointMap<Point3<f64>> {
         match self {
             Tracker::Predictive(t) => t.positions(),
             Tracker::Nearest(t) => t.positions(),
@@ -240,9 +176,11 @@ impl Tracker {
 
     /// Whether the last step's labels agree with `pose` (every joint within
     /// 3 cm of it).
-    pub fn agrees_with_pose(&self, pose: &[Option<Point3<f64>>; 13]) -> bool {
+    pub fn agrees_with_pose(&self, pose: &JointMap<Option<Point3<f64>>>) -> bool {
         let positions = self.positions();
-        (0..13).all(|j| pose[j].is_none_or(|p| (p - positions[j]).norm() < 0.03))
+        Joint::ALL
+            .into_iter()
+            .all(|j| pose[j].is_none_or(|p| (p - positions[j]).norm() < 0.03))
     }
 
     /// Tracks one frame of intersections.

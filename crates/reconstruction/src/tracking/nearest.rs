@@ -15,41 +15,43 @@
 use nalgebra::{Point3, Vector3};
 
 use super::pose::{anatomical, plausible, uncross_shoulders};
-use super::{
-    SEGMENTS, Skeleton, TrackConfig, TrackStep, enough_seen, is_torso, limb_parent as parent,
-};
-use crate::joint::*;
+use super::{TrackConfig, TrackStep, enough_seen};
+use mimikry_body::{Joint, JointMap, SEGMENTS, SegmentLengths};
 
 /// Tracking state of the 13 joints.
 #[derive(Debug, Clone)]
 pub struct NearestTracker {
     config: TrackConfig,
     /// Learned lengths.
-    pub skeleton: Skeleton,
-    positions: [Point3<f64>; 13],
-    velocity: [Vector3<f64>; 13],
-    missing: [u32; 13],
+    pub skeleton: SegmentLengths,
+    positions: JointMap<Point3<f64>>,
+    velocity: JointMap<Vector3<f64>>,
+    missing: JointMap<u32>,
     torso_missing: u32,
     implausible: u32,
 }
 
 impl NearestTracker {
     /// Starts tracking from a matched (or re-acquired) pose.
-    pub fn new(config: TrackConfig, skeleton: Skeleton, pose: [Point3<f64>; 13]) -> NearestTracker {
+    pub fn new(
+        config: TrackConfig,
+        skeleton: SegmentLengths,
+        pose: JointMap<Point3<f64>>,
+    ) -> NearestTracker {
         NearestTracker {
             config,
             skeleton,
             positions: pose,
-            velocity: [Vector3::zeros(); 13],
-            missing: [0; 13],
+            velocity: JointMap::splat(Vector3::zeros()),
+            missing: JointMap::splat(0),
             torso_missing: 0,
             implausible: 0,
         }
     }
 
     /// Continues after re-acquisition, keeping the learned skeleton.
-    pub fn resume(&mut self, pose: [Option<Point3<f64>>; 13]) {
-        for (j, known) in pose.iter().enumerate() {
+    pub fn resume(&mut self, pose: JointMap<Option<Point3<f64>>>) {
+        for (j, known) in pose.iter() {
             if let Some(p) = *known {
                 self.positions[j] = p;
                 self.missing[j] = 0;
@@ -63,22 +65,22 @@ impl NearestTracker {
     }
 
     /// Last known positions.
-    pub fn positions(&self) -> &[Point3<f64>; 13] {
+    pub fn positions(&self) -> &JointMap<Point3<f64>> {
         &self.positions
     }
 
-    fn predicted(&self, j: usize) -> Point3<f64> {
+    fn predicted(&self, j: Joint) -> Point3<f64> {
         // Constant velocity, damped while the joint is unseen.
         let damp = 0.7f64.powi(self.missing[j].min(20) as i32);
         self.positions[j] + self.velocity[j] * damp
     }
 
-    fn gate(&self, j: usize) -> f64 {
+    fn gate(&self, j: Joint) -> f64 {
         // A joint unseen for a while may be far from where it was. Limbs
         // move a lot and their segment length keeps a wide search honest;
         // the torso moves less and has no such anchor, so its gate grows less.
         let missing = f64::from(self.missing[j].min(10));
-        if is_torso(j) {
+        if j.is_torso() {
             self.config.max_step_torso_m * (1.0 + 0.25 * missing.min(4.0))
         } else {
             self.config.max_step_limb_m * (1.0 + missing)
@@ -92,42 +94,39 @@ impl NearestTracker {
     /// tolerance, the spine and hips within three times that).
     fn fits_segments(
         &self,
-        j: usize,
+        j: Joint,
         c: &Point3<f64>,
-        assigned: &[Option<Point3<f64>>; 13],
+        assigned: &JointMap<Option<Point3<f64>>>,
     ) -> bool {
         let tol = self.config.segment_tolerance_m;
         // The parent's wide gate loosens this, but never so far that the
         // parent's own marker (where it is predicted) would fit: a foot
         // does not take its unseen knee's point.
-        if let Some(p) = parent(j)
+        if let Some(p) = j.limb_parent()
             && let (None, Some((len, _))) = (assigned[p], self.skeleton.length(j, p))
             && ((c - self.predicted(p)).norm() - len).abs() > tol + self.gate(p).min(0.5 * len)
         {
             return false;
         }
-        SEGMENTS
-            .iter()
-            .zip(self.skeleton.lengths)
-            .all(|(&(a, b, rigid), len)| {
-                let other = if a == j {
-                    b
-                } else if b == j {
-                    a
-                } else {
-                    return true;
-                };
-                let Some(o) = assigned[other] else {
-                    return true;
-                };
-                let t = if rigid { tol } else { 3.0 * tol };
-                ((c - o).norm() - len).abs() <= t
-            })
+        SEGMENTS.iter().zip(self.skeleton.lengths).all(|(s, len)| {
+            let other = if s.a == j {
+                s.b
+            } else if s.b == j {
+                s.a
+            } else {
+                return true;
+            };
+            let Some(o) = assigned[other] else {
+                return true;
+            };
+            let t = if s.rigid { tol } else { 3.0 * tol };
+            ((c - o).norm() - len).abs() <= t
+        })
     }
 
     /// Tracks one frame.
     pub fn step(&mut self, threeway: &[Point3<f64>], twoway: &[Point3<f64>]) -> TrackStep {
-        let mut assigned: [Option<Point3<f64>>; 13] = [None; 13];
+        let mut assigned: JointMap<Option<Point3<f64>>> = JointMap::splat(None);
         let mut taken3 = vec![false; threeway.len()];
         let mut taken2 = vec![false; twoway.len()];
         // Threeway candidates for every joint at once, nearest first, so a
@@ -145,8 +144,8 @@ impl NearestTracker {
         self.drop_broken_segments(&mut assigned, twoway, &mut taken2);
         uncross_shoulders(&mut assigned);
         self.check_twins(&mut assigned);
-        let mut measured = [false; 13];
-        for j in 0..13 {
+        let mut measured = JointMap::splat(false);
+        for j in Joint::ALL {
             match assigned[j] {
                 Some(p) => {
                     let v = p - self.positions[j];
@@ -184,9 +183,9 @@ impl NearestTracker {
         }
     }
 
-    fn plausible_pose(&self, measured: &[bool; 13]) -> bool {
-        let pose: [Option<Point3<f64>>; 13] =
-            std::array::from_fn(|j| measured[j].then_some(self.positions[j]));
+    fn plausible_pose(&self, measured: &JointMap<bool>) -> bool {
+        let pose: JointMap<Option<Point3<f64>>> =
+            JointMap::from_fn(|j| measured[j].then_some(self.positions[j]));
         plausible(&pose, &self.skeleton, 2.0 * self.config.segment_tolerance_m)
     }
 
@@ -195,11 +194,11 @@ impl NearestTracker {
         &self,
         cands: &[Point3<f64>],
         taken: &mut [bool],
-        assigned: &mut [Option<Point3<f64>>; 13],
+        assigned: &mut JointMap<Option<Point3<f64>>>,
         gate_override: Option<f64>,
     ) {
-        let mut options: Vec<(f64, usize, usize)> = Vec::new();
-        for (j, done) in assigned.iter().enumerate() {
+        let mut options: Vec<(f64, Joint, usize)> = Vec::new();
+        for (j, done) in assigned.iter() {
             if done.is_some() {
                 continue;
             }
@@ -231,19 +230,19 @@ impl NearestTracker {
     /// by more than the tolerance, from the hands and feet inwards.
     fn drop_broken_segments(
         &self,
-        assigned: &mut [Option<Point3<f64>>; 13],
+        assigned: &mut JointMap<Option<Point3<f64>>>,
         cands: &[Point3<f64>],
         taken: &mut [bool],
     ) {
         for j in [
-            LEFT_HAND,
-            RIGHT_HAND,
-            LEFT_FOOT,
-            RIGHT_FOOT,
-            LEFT_ELBOW,
-            RIGHT_ELBOW,
+            Joint::LeftHand,
+            Joint::RightHand,
+            Joint::LeftFoot,
+            Joint::RightFoot,
+            Joint::LeftElbow,
+            Joint::RightElbow,
         ] {
-            let (Some(c), Some(p)) = (assigned[j], parent(j)) else {
+            let (Some(c), Some(p)) = (assigned[j], j.limb_parent()) else {
                 continue;
             };
             let Some(anchor) = assigned[p] else { continue };
@@ -262,13 +261,13 @@ impl NearestTracker {
     /// A point taken by one joint of a left/right pair while its twin went
     /// without, but lying nearer the twin's prediction, is the twin's:
     /// leave both unmeasured rather than swap them.
-    fn check_twins(&self, assigned: &mut [Option<Point3<f64>>; 13]) {
+    fn check_twins(&self, assigned: &mut JointMap<Option<Point3<f64>>>) {
         let pairs = [
-            (LEFT_SHOULDER, RIGHT_SHOULDER),
-            (LEFT_ELBOW, RIGHT_ELBOW),
-            (LEFT_HAND, RIGHT_HAND),
-            (LEFT_KNEE, RIGHT_KNEE),
-            (LEFT_FOOT, RIGHT_FOOT),
+            (Joint::LeftShoulder, Joint::RightShoulder),
+            (Joint::LeftElbow, Joint::RightElbow),
+            (Joint::LeftHand, Joint::RightHand),
+            (Joint::LeftKnee, Joint::RightKnee),
+            (Joint::LeftFoot, Joint::RightFoot),
         ];
         for (l, r) in pairs {
             for (a, b) in [(l, r), (r, l)] {
@@ -284,10 +283,10 @@ impl NearestTracker {
     /// Follows slow changes of the rigid segments (markers sit on skin and
     /// move a little against the bones): while both ends are measured in a
     /// plausible pose, each length moves 2 % towards the measured one.
-    fn adapt_lengths(&mut self, measured: &[bool; 13]) {
-        for (k, &(a, b, _)) in SEGMENTS.iter().enumerate() {
-            if measured[a] && measured[b] {
-                let d = (self.positions[a] - self.positions[b]).norm();
+    fn adapt_lengths(&mut self, measured: &JointMap<bool>) {
+        for (k, s) in SEGMENTS.iter().enumerate() {
+            if measured[s.a] && measured[s.b] {
+                let d = (self.positions[s.a] - self.positions[s.b]).norm();
                 self.skeleton.lengths[k] += 0.02 * (d - self.skeleton.lengths[k]);
             }
         }
@@ -299,31 +298,36 @@ mod tests {
     use super::*;
 
     /// Standing, facing +y, metres.
-    fn standing() -> [Point3<f64>; 13] {
-        let mut p = [Point3::origin(); 13];
-        p[HEAD] = Point3::new(0.0, 0.0, 1.75);
-        p[CHEST] = Point3::new(0.0, 0.08, 1.40);
-        p[HIP] = Point3::new(0.0, 0.0, 0.95);
-        p[LEFT_SHOULDER] = Point3::new(-0.20, 0.0, 1.45);
-        p[LEFT_ELBOW] = Point3::new(-0.25, 0.0, 1.15);
-        p[LEFT_HAND] = Point3::new(-0.28, 0.0, 0.90);
-        p[RIGHT_SHOULDER] = Point3::new(0.20, 0.0, 1.45);
-        p[RIGHT_ELBOW] = Point3::new(0.25, 0.0, 1.15);
-        p[RIGHT_HAND] = Point3::new(0.28, 0.0, 0.90);
-        p[LEFT_KNEE] = Point3::new(-0.10, 0.02, 0.50);
-        p[LEFT_FOOT] = Point3::new(-0.10, 0.0, 0.08);
-        p[RIGHT_KNEE] = Point3::new(0.10, 0.02, 0.50);
-        p[RIGHT_FOOT] = Point3::new(0.10, 0.0, 0.08);
+    fn standing() -> JointMap<Point3<f64>> {
+        let mut p = JointMap::splat(Point3::origin());
+        p[Joint::Head] = Point3::new(0.0, 0.0, 1.75);
+        p[Joint::Chest] = Point3::new(0.0, 0.08, 1.40);
+        p[Joint::Hip] = Point3::new(0.0, 0.0, 0.95);
+        p[Joint::LeftShoulder] = Point3::new(-0.20, 0.0, 1.45);
+        p[Joint::LeftElbow] = Point3::new(-0.25, 0.0, 1.15);
+        p[Joint::LeftHand] = Point3::new(-0.28, 0.0, 0.90);
+        p[Joint::RightShoulder] = Point3::new(0.20, 0.0, 1.45);
+        p[Joint::RightElbow] = Point3::new(0.25, 0.0, 1.15);
+        p[Joint::RightHand] = Point3::new(0.28, 0.0, 0.90);
+        p[Joint::LeftKnee] = Point3::new(-0.10, 0.02, 0.50);
+        p[Joint::LeftFoot] = Point3::new(-0.10, 0.0, 0.08);
+        p[Joint::RightKnee] = Point3::new(0.10, 0.02, 0.50);
+        p[Joint::RightFoot] = Point3::new(0.10, 0.0, 0.08);
         p
     }
 
     fn tracker() -> NearestTracker {
         let pose = standing();
-        NearestTracker::new(TrackConfig::default(), Skeleton::from_pose(&pose), pose)
+        NearestTracker::new(
+            TrackConfig::default(),
+            SegmentLengths::from_pose(&pose),
+            pose,
+        )
     }
 
-    fn without(pose: &[Point3<f64>; 13], gone: &[usize]) -> Vec<Point3<f64>> {
-        (0..13)
+    fn without(pose: &JointMap<Point3<f64>>, gone: &[Joint]) -> Vec<Point3<f64>> {
+        Joint::ALL
+            .into_iter()
             .filter(|j| !gone.contains(j))
             .map(|j| pose[j])
             .collect()
@@ -334,22 +338,22 @@ mod tests {
         let mut t = tracker();
         let pose = standing();
         for _ in 0..8 {
-            let step = t.step(&without(&pose, &[RIGHT_KNEE]), &[]);
-            assert!(!step.measured[RIGHT_KNEE]);
+            let step = t.step(&without(&pose, &[Joint::RightKnee]), &[]);
+            assert!(!step.measured[Joint::RightKnee]);
         }
         // Hip and foot unseen this frame, a ghost beside the hip at the
         // thigh's length from the knee's last place.
-        let mut points = without(&pose, &[RIGHT_KNEE, HIP, RIGHT_FOOT]);
+        let mut points = without(&pose, &[Joint::RightKnee, Joint::Hip, Joint::RightFoot]);
         points.push(Point3::new(0.30, 0.25, 1.0));
         let step = t.step(&points, &[]);
         assert!(
-            !step.measured[RIGHT_KNEE],
+            !step.measured[Joint::RightKnee],
             "{:?}",
-            step.positions[RIGHT_KNEE]
+            step.positions[Joint::RightKnee]
         );
         // Its own marker back: taken.
-        let step = t.step(&standing(), &[]);
-        assert!(step.measured[RIGHT_KNEE]);
-        assert!((step.positions[RIGHT_KNEE] - pose[RIGHT_KNEE]).norm() < 1e-9);
+        let step = t.step(standing().as_array(), &[]);
+        assert!(step.measured[Joint::RightKnee]);
+        assert!((step.positions[Joint::RightKnee] - pose[Joint::RightKnee]).norm() < 1e-9);
     }
 }

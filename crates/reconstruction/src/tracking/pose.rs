@@ -3,24 +3,24 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::{SEGMENTS, Skeleton};
-use crate::joint::*;
+use mimikry_body::{Joint, JointMap, SEGMENTS, SegmentLengths};
+
 use crate::matching::signed_area;
 
 /// Whether every segment between known joints of `pose` has its learned
 /// length, rigid ones within `tolerance_m`, the others within three times
 /// that.
 pub fn segments_fit(
-    pose: &[Option<Point3<f64>>; 13],
-    skeleton: &Skeleton,
+    pose: &JointMap<Option<Point3<f64>>>,
+    skeleton: &SegmentLengths,
     tolerance_m: f64,
 ) -> bool {
     SEGMENTS
         .iter()
         .zip(skeleton.lengths)
-        .all(|(&(a, b, rigid), len)| match (pose[a], pose[b]) {
+        .all(|(s, len)| match (pose[s.a], pose[s.b]) {
             (Some(pa), Some(pb)) => {
-                let t = if rigid {
+                let t = if s.rigid {
                     tolerance_m
                 } else {
                     3.0 * tolerance_m
@@ -37,47 +37,58 @@ pub fn segments_fit(
 /// above the hip, hip above the knees, knees above the feet, the left
 /// shoulder left of the chest's forward direction, knees and feet on the
 /// side of their shoulder.
-pub fn plausible(pose: &[Option<Point3<f64>>; 13], skeleton: &Skeleton, tolerance_m: f64) -> bool {
+pub fn plausible(
+    pose: &JointMap<Option<Point3<f64>>>,
+    skeleton: &SegmentLengths,
+    tolerance_m: f64,
+) -> bool {
     implausibility(pose, skeleton, tolerance_m).is_none()
 }
 
 /// Which check of [`plausible`] `pose` fails first, if any, in words.
 pub fn implausibility(
-    pose: &[Option<Point3<f64>>; 13],
-    skeleton: &Skeleton,
+    pose: &JointMap<Option<Point3<f64>>>,
+    skeleton: &SegmentLengths,
     tolerance_m: f64,
 ) -> Option<&'static str> {
     let segments_ok = segments_fit(pose, skeleton, tolerance_m);
-    let above = |hi: usize, lo: usize, slack: f64| match (pose[hi], pose[lo]) {
+    let above = |hi: Joint, lo: Joint, slack: f64| match (pose[hi], pose[lo]) {
         (Some(h), Some(l)) => h.z + slack > l.z,
         _ => true,
     };
-    let upright = above(HEAD, CHEST, 0.0)
-        && above(HEAD, LEFT_SHOULDER, 0.0)
-        && above(HEAD, RIGHT_SHOULDER, 0.0)
-        && above(LEFT_SHOULDER, HIP, 0.0)
-        && above(RIGHT_SHOULDER, HIP, 0.0)
-        && above(CHEST, HIP, 0.0)
-        && above(HIP, LEFT_KNEE, 0.0)
-        && above(HIP, RIGHT_KNEE, 0.0)
-        && above(LEFT_KNEE, LEFT_FOOT, 0.05)
-        && above(RIGHT_KNEE, RIGHT_FOOT, 0.05);
+    let upright = above(Joint::Head, Joint::Chest, 0.0)
+        && above(Joint::Head, Joint::LeftShoulder, 0.0)
+        && above(Joint::Head, Joint::RightShoulder, 0.0)
+        && above(Joint::LeftShoulder, Joint::Hip, 0.0)
+        && above(Joint::RightShoulder, Joint::Hip, 0.0)
+        && above(Joint::Chest, Joint::Hip, 0.0)
+        && above(Joint::Hip, Joint::LeftKnee, 0.0)
+        && above(Joint::Hip, Joint::RightKnee, 0.0)
+        && above(Joint::LeftKnee, Joint::LeftFoot, 0.05)
+        && above(Joint::RightKnee, Joint::RightFoot, 0.05);
     // Knees and feet on the side of their shoulder (compared pairwise, so a
     // leg crossing the midline briefly is fine).
-    let legs = match (pose[LEFT_SHOULDER], pose[RIGHT_SHOULDER]) {
+    let legs = match (pose[Joint::LeftShoulder], pose[Joint::RightShoulder]) {
         (Some(ls), Some(rs)) => {
             let left = ls - rs;
             let left = Vector3::new(left.x, left.y, 0.0);
-            [(LEFT_KNEE, RIGHT_KNEE), (LEFT_FOOT, RIGHT_FOOT)]
-                .iter()
-                .all(|&(l, r)| match (pose[l], pose[r]) {
-                    (Some(pl), Some(pr)) => (pl - pr).dot(&left) > -0.05,
-                    _ => true,
-                })
+            [
+                (Joint::LeftKnee, Joint::RightKnee),
+                (Joint::LeftFoot, Joint::RightFoot),
+            ]
+            .iter()
+            .all(|&(l, r)| match (pose[l], pose[r]) {
+                (Some(pl), Some(pr)) => (pl - pr).dot(&left) > -0.05,
+                _ => true,
+            })
         }
         _ => true,
     };
-    let sides = match (pose[CHEST], pose[LEFT_SHOULDER], pose[RIGHT_SHOULDER]) {
+    let sides = match (
+        pose[Joint::Chest],
+        pose[Joint::LeftShoulder],
+        pose[Joint::RightShoulder],
+    ) {
         (Some(c), Some(ls), Some(rs)) => {
             let fwd = (c - ls) + (c - rs);
             fwd.norm() < 1e-6 || {
@@ -104,11 +115,11 @@ pub fn implausibility(
 /// on the left of the forward direction. Swaps a crossed pair (only with
 /// the chest seen this frame: a stale chest can lie behind shoulders that
 /// moved on).
-pub fn uncross_shoulders(assigned: &mut [Option<Point3<f64>>; 13]) {
+pub fn uncross_shoulders(assigned: &mut JointMap<Option<Point3<f64>>>) {
     let (Some(chest), Some(l), Some(r)) = (
-        assigned[CHEST],
-        assigned[LEFT_SHOULDER],
-        assigned[RIGHT_SHOULDER],
+        assigned[Joint::Chest],
+        assigned[Joint::LeftShoulder],
+        assigned[Joint::RightShoulder],
     ) else {
         return;
     };
@@ -118,8 +129,8 @@ pub fn uncross_shoulders(assigned: &mut [Option<Point3<f64>>; 13]) {
     }
     let f = chest + fwd.normalize();
     if signed_area(&chest, &f, &l) < 0.0 && signed_area(&chest, &f, &r) > 0.0 {
-        assigned[LEFT_SHOULDER] = Some(r);
-        assigned[RIGHT_SHOULDER] = Some(l);
+        assigned[Joint::LeftShoulder] = Some(r);
+        assigned[Joint::RightShoulder] = Some(l);
     }
 }
 
@@ -129,13 +140,13 @@ pub fn uncross_shoulders(assigned: &mut [Option<Point3<f64>>; 13]) {
 /// shoulders) and at least 11 joints, every segment as learned.
 pub fn reacquire(
     points: &[Point3<f64>],
-    skeleton: &Skeleton,
+    skeleton: &SegmentLengths,
     tolerance_m: f64,
-) -> Option<[Option<Point3<f64>>; 13]> {
+) -> Option<JointMap<Option<Point3<f64>>>> {
     let n = points.len();
-    let len = |a: usize, b: usize| skeleton.length(a, b).map_or(0.0, |(l, _)| l);
+    let len = |a: Joint, b: Joint| skeleton.length(a, b).map_or(0.0, |(l, _)| l);
     // Rigid segments within the tolerance, the others within three times it.
-    let fits = |i: usize, j: usize, a: usize, b: usize, extra: f64| {
+    let fits = |i: usize, j: usize, a: Joint, b: Joint, extra: f64| {
         let rigid = skeleton.length(a, b).is_none_or(|(_, r)| r);
         let tol = if rigid {
             tolerance_m
@@ -144,16 +155,16 @@ pub fn reacquire(
         };
         ((points[i] - points[j]).norm() - len(a, b)).abs() <= tol + extra
     };
-    let mut best: Option<(f64, [Option<usize>; 13])> = None;
+    let mut best: Option<(f64, JointMap<Option<usize>>)> = None;
     for c in 0..n {
         for s1 in 0..n {
-            if s1 == c || !fits(c, s1, CHEST, LEFT_SHOULDER, 0.0) {
+            if s1 == c || !fits(c, s1, Joint::Chest, Joint::LeftShoulder, 0.0) {
                 continue;
             }
             for s2 in s1 + 1..n {
                 if s2 == c
-                    || !fits(c, s2, CHEST, RIGHT_SHOULDER, 0.0)
-                    || !fits(s1, s2, LEFT_SHOULDER, RIGHT_SHOULDER, 0.0)
+                    || !fits(c, s2, Joint::Chest, Joint::RightShoulder, 0.0)
+                    || !fits(s1, s2, Joint::LeftShoulder, Joint::RightShoulder, 0.0)
                 {
                     continue;
                 }
@@ -175,44 +186,46 @@ pub fn reacquire(
                 } else {
                     continue;
                 };
-                let mut a: [Option<usize>; 13] = [None; 13];
-                a[CHEST] = Some(c);
-                a[LEFT_SHOULDER] = Some(ls);
-                a[RIGHT_SHOULDER] = Some(rs);
+                let mut a: JointMap<Option<usize>> = JointMap::splat(None);
+                a[Joint::Chest] = Some(c);
+                a[Joint::LeftShoulder] = Some(ls);
+                a[Joint::RightShoulder] = Some(rs);
                 let mut err = 0.0;
-                let used = |a: &[Option<usize>; 13], i: usize| a.contains(&Some(i));
+                let used =
+                    |a: &JointMap<Option<usize>>, i: usize| a.values().any(|&x| x == Some(i));
                 // Each further joint: the free point that best fits its
                 // segment to an assigned joint.
-                let steps: [(usize, usize, f64); 10] = [
-                    (HEAD, CHEST, 0.0),
-                    (HIP, CHEST, 0.0),
-                    (LEFT_ELBOW, LEFT_SHOULDER, 0.0),
-                    (RIGHT_ELBOW, RIGHT_SHOULDER, 0.0),
-                    (LEFT_HAND, LEFT_ELBOW, 0.0),
-                    (RIGHT_HAND, RIGHT_ELBOW, 0.0),
-                    (LEFT_KNEE, HIP, 0.0),
-                    (RIGHT_KNEE, HIP, 0.0),
-                    (LEFT_FOOT, LEFT_KNEE, 0.0),
-                    (RIGHT_FOOT, RIGHT_KNEE, 0.0),
+                let steps: [(Joint, Joint, f64); 10] = [
+                    (Joint::Head, Joint::Chest, 0.0),
+                    (Joint::Hip, Joint::Chest, 0.0),
+                    (Joint::LeftElbow, Joint::LeftShoulder, 0.0),
+                    (Joint::RightElbow, Joint::RightShoulder, 0.0),
+                    (Joint::LeftHand, Joint::LeftElbow, 0.0),
+                    (Joint::RightHand, Joint::RightElbow, 0.0),
+                    (Joint::LeftKnee, Joint::Hip, 0.0),
+                    (Joint::RightKnee, Joint::Hip, 0.0),
+                    (Joint::LeftFoot, Joint::LeftKnee, 0.0),
+                    (Joint::RightFoot, Joint::RightKnee, 0.0),
                 ];
                 for (j, from, extra) in steps {
                     let Some(fi) = a[from] else { continue };
                     let cand = (0..n)
                         .filter(|&i| !used(&a, i) && fits(i, fi, j, from, extra))
                         .filter(|&i| match j {
-                            HEAD => points[i].z > pc.z,
-                            HIP => points[i].z < pc.z,
-                            LEFT_KNEE | RIGHT_KNEE | LEFT_FOOT | RIGHT_FOOT => {
-                                points[i].z < pc.z - 0.3
-                            }
+                            Joint::Head => points[i].z > pc.z,
+                            Joint::Hip => points[i].z < pc.z,
+                            Joint::LeftKnee
+                            | Joint::RightKnee
+                            | Joint::LeftFoot
+                            | Joint::RightFoot => points[i].z < pc.z - 0.3,
                             _ => true,
                         })
                         .filter(|&i| {
                             // Elbows, hands, knees and feet on their own side.
                             let s = signed_area(&pc, &f, &points[i]);
                             match j {
-                                LEFT_KNEE | LEFT_FOOT => s > -0.02,
-                                RIGHT_KNEE | RIGHT_FOOT => s < 0.02,
+                                Joint::LeftKnee | Joint::LeftFoot => s > -0.02,
+                                Joint::RightKnee | Joint::RightFoot => s < 0.02,
                                 _ => true,
                             }
                         })
@@ -226,10 +239,10 @@ pub fn reacquire(
                         a[j] = Some(i);
                     }
                 }
-                let found = a.iter().filter(|x| x.is_some()).count();
+                let found = a.count_some();
                 // The whole torso and at least 11 joints, and every segment
                 // between found joints as learned.
-                if a[HIP].is_none() || a[HEAD].is_none() || found < 11 {
+                if a[Joint::Hip].is_none() || a[Joint::Head].is_none() || found < 11 {
                     continue;
                 }
                 let pose = a.map(|i| i.map(|i| points[i]));
@@ -250,12 +263,12 @@ pub fn reacquire(
 /// Rough anatomy for joint `j` searched with a wide gate (unseen for a
 /// while) at `c`, the others last at `positions`: feet below their knee,
 /// knees below the hip (a chance meeting of rays at hip height is no knee).
-pub(crate) fn anatomical(j: usize, c: &Point3<f64>, positions: &[Point3<f64>; 13]) -> bool {
-    let z = |other: usize| positions[other].z;
+pub(crate) fn anatomical(j: Joint, c: &Point3<f64>, positions: &JointMap<Point3<f64>>) -> bool {
+    let z = |other: Joint| positions[other].z;
     match j {
-        LEFT_FOOT => c.z < z(LEFT_KNEE) + 0.10,
-        RIGHT_FOOT => c.z < z(RIGHT_KNEE) + 0.10,
-        LEFT_KNEE | RIGHT_KNEE => c.z < z(HIP),
+        Joint::LeftFoot => c.z < z(Joint::LeftKnee) + 0.10,
+        Joint::RightFoot => c.z < z(Joint::RightKnee) + 0.10,
+        Joint::LeftKnee | Joint::RightKnee => c.z < z(Joint::Hip),
         _ => true,
     }
 }

@@ -21,14 +21,14 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::assign::{self, JointOptions, TREE_PARENT};
+use super::assign::{self, JointOptions};
 use super::consistency::{self, SegmentTo};
 use super::kalman::JointFilter;
 use super::pose::{anatomical, segments_fit};
 use super::torso::TorsoModel;
-use super::{SEGMENTS, Skeleton, TrackConfig, TrackStep, enough_seen, is_torso};
+use super::{TrackConfig, TrackStep, enough_seen};
 use crate::intersect::Point;
-use crate::joint::*;
+use mimikry_body::{Joint, JointMap, SEGMENTS, SegmentLengths};
 
 /// Variance of a threeway point's position per axis, m^2 (about 1 mm).
 const THREEWAY_VAR_M2: f64 = 1.0e-6;
@@ -64,8 +64,8 @@ const MAX_SUSPECTS: usize = 2;
 /// once the other assigned points have theirs is either rays of other
 /// markers meeting by chance or the real point a ghost took a ray from.
 /// Those with the fewest rays of their own (at most `MAX_SUSPECTS`).
-fn ghost_suspects(labels: &[Option<usize>; 13], points: &[&Point]) -> Vec<usize> {
-    let assigned: Vec<usize> = labels.iter().flatten().copied().collect();
+fn ghost_suspects(labels: &JointMap<Option<usize>>, points: &[&Point]) -> Vec<usize> {
+    let assigned: Vec<usize> = labels.values().flatten().copied().collect();
     let own: Vec<(usize, usize)> = assigned
         .iter()
         .map(|&i| {
@@ -90,8 +90,11 @@ fn ghost_suspects(labels: &[Option<usize>; 13], points: &[&Point]) -> Vec<usize>
         .collect()
 }
 
-fn is_end(j: usize) -> bool {
-    matches!(j, LEFT_HAND | RIGHT_HAND | LEFT_FOOT | RIGHT_FOOT)
+fn is_end(j: Joint) -> bool {
+    matches!(
+        j,
+        Joint::LeftHand | Joint::RightHand | Joint::LeftFoot | Joint::RightFoot
+    )
 }
 
 /// Tracking state of the 13 joints.
@@ -99,16 +102,16 @@ fn is_end(j: usize) -> bool {
 pub struct PredictiveTracker {
     config: TrackConfig,
     /// Learned lengths.
-    pub skeleton: Skeleton,
+    pub skeleton: SegmentLengths,
     frame_period_s: f64,
-    filters: [JointFilter; 13],
+    filters: JointMap<JointFilter>,
     torso: TorsoModel,
     /// Each joint's offset from its tree parent when both were last seen,
     /// metres.
-    offset_from_parent_m: [Vector3<f64>; 13],
+    offset_from_parent_m: JointMap<Vector3<f64>>,
     /// Last measured positions.
-    positions: [Point3<f64>; 13],
-    missing: [u32; 13],
+    positions: JointMap<Point3<f64>>,
+    missing: JointMap<u32>,
     torso_missing: u32,
     implausible: u32,
 }
@@ -118,8 +121,8 @@ impl PredictiveTracker {
     /// `frame_period_s` apart.
     pub fn new(
         config: TrackConfig,
-        skeleton: Skeleton,
-        pose: [Point3<f64>; 13],
+        skeleton: SegmentLengths,
+        pose: JointMap<Point3<f64>>,
         frame_period_s: f64,
     ) -> PredictiveTracker {
         PredictiveTracker {
@@ -128,19 +131,20 @@ impl PredictiveTracker {
             frame_period_s,
             filters: pose.map(JointFilter::new),
             torso: TorsoModel::new(&pose),
-            offset_from_parent_m: std::array::from_fn(|j| {
-                TREE_PARENT[j].map_or(Vector3::zeros(), |parent| pose[j] - pose[parent])
+            offset_from_parent_m: JointMap::from_fn(|j| {
+                j.parent()
+                    .map_or(Vector3::zeros(), |parent| pose[j] - pose[parent])
             }),
             positions: pose,
-            missing: [0; 13],
+            missing: JointMap::splat(0),
             torso_missing: 0,
             implausible: 0,
         }
     }
 
     /// Continues after re-acquisition, keeping the learned skeleton.
-    pub fn resume(&mut self, pose: [Option<Point3<f64>>; 13]) {
-        for (j, known) in pose.iter().enumerate() {
+    pub fn resume(&mut self, pose: JointMap<Option<Point3<f64>>>) {
+        for (j, known) in pose.iter() {
             if let Some(p) = *known {
                 self.positions[j] = p;
                 self.filters[j].reset(p);
@@ -151,8 +155,8 @@ impl PredictiveTracker {
                 self.filters[j].reset(at);
             }
         }
-        for j in 0..13 {
-            if let (Some(p), Some(parent)) = (pose[j], TREE_PARENT[j])
+        for j in Joint::ALL {
+            if let (Some(p), Some(parent)) = (pose[j], j.parent())
                 && let Some(at) = pose[parent]
             {
                 self.offset_from_parent_m[j] = p - at;
@@ -163,12 +167,12 @@ impl PredictiveTracker {
     }
 
     /// Last measured positions.
-    pub fn positions(&self) -> &[Point3<f64>; 13] {
+    pub fn positions(&self) -> &JointMap<Point3<f64>> {
         &self.positions
     }
 
-    fn accel_sigma(&self, j: usize) -> f64 {
-        if is_torso(j) {
+    fn accel_sigma(&self, j: Joint) -> f64 {
+        if j.is_torso() {
             self.config.torso_accel_sigma_m_per_s2
         } else if is_end(j) {
             self.config.end_accel_sigma_m_per_s2
@@ -181,7 +185,7 @@ impl PredictiveTracker {
     /// from index `first_twoway`).
     fn options(
         &self,
-        j: usize,
+        j: Joint,
         points: &[Point3<f64>],
         first_twoway: usize,
         excluded: &[bool],
@@ -236,15 +240,15 @@ impl PredictiveTracker {
     /// sternum, a crouch the knee 13 cm from the pelvis marker) and get
     /// three times it; the spine (chest to hip) bends most (a boxer's crouch
     /// brings the sternum 18 cm nearer the pelvis) and gets half its length.
-    fn segment_spread(&self, child: usize, len_m: f64, rigid: bool) -> (f64, f64) {
-        let bone = rigid && !matches!(child, LEFT_SHOULDER | RIGHT_SHOULDER);
+    fn segment_spread(&self, child: Joint, len_m: f64, rigid: bool) -> (f64, f64) {
+        let bone = rigid && !matches!(child, Joint::LeftShoulder | Joint::RightShoulder);
         if bone {
             (RIGID_SEGMENT_SIGMA_M, self.config.segment_tolerance_m)
         } else {
             let limit = 3.0 * self.config.segment_tolerance_m;
             (
                 NON_RIGID_SIGMA_FRACTION * len_m,
-                if child == HIP {
+                if child == Joint::Hip {
                     limit.max(SPINE_LIMIT_FRACTION * len_m)
                 } else {
                     limit
@@ -258,14 +262,14 @@ impl PredictiveTracker {
     fn segment_cost(
         &self,
         points: &[Point3<f64>],
-        child: usize,
+        child: Joint,
         child_point: Option<usize>,
         parent_point: Option<usize>,
     ) -> Option<f64> {
         let Some(c) = child_point else {
             return Some(0.0);
         };
-        let parent = TREE_PARENT[child]?;
+        let parent = child.parent()?;
         let (len, rigid) = self.skeleton.length(child, parent)?;
         let (sigma, tol) = self.segment_spread(child, len, rigid);
         match parent_point {
@@ -301,14 +305,14 @@ impl PredictiveTracker {
         first_twoway: usize,
         excluded: &mut Vec<bool>,
         rounds: usize,
-    ) -> ([Option<usize>; 13], f64) {
-        let options: [JointOptions; 13] =
-            std::array::from_fn(|j| self.options(j, points, first_twoway, excluded));
+    ) -> (JointMap<Option<usize>>, f64) {
+        let options: JointMap<JointOptions> =
+            JointMap::from_fn(|j| self.options(j, points, first_twoway, excluded));
         let solved = assign::solve(&options, |c, cp, pp| self.segment_cost(points, c, cp, pp));
         if rounds == 0 {
             return solved;
         }
-        let mut best: Option<([Option<usize>; 13], f64)> = None;
+        let mut best: Option<(JointMap<Option<usize>>, f64)> = None;
         for i in ghost_suspects(&solved.0, all) {
             excluded[i] = true;
             let answer =
@@ -324,7 +328,7 @@ impl PredictiveTracker {
     /// Tracks one frame of intersections.
     pub fn step(&mut self, threeway: &[Point], twoway: &[Point]) -> TrackStep {
         let dt = self.frame_period_s;
-        for j in 0..13 {
+        for j in Joint::ALL {
             let keep = if self.missing[j] == 0 {
                 1.0
             } else {
@@ -335,11 +339,11 @@ impl PredictiveTracker {
         }
         // A hidden limb joint moves with its parent (a knee with the hip, a
         // hand with its elbow), where it was last seen from it.
-        for j in assign::POST_ORDER.iter().rev().copied() {
-            if is_torso(j) || self.missing[j] == 0 {
+        for j in mimikry_body::POST_ORDER.iter().rev().copied() {
+            if j.is_torso() || self.missing[j] == 0 {
                 continue;
             }
-            if let Some(parent) = TREE_PARENT[j] {
+            if let Some(parent) = j.parent() {
                 let (at, v) = (
                     self.filters[parent].position_m,
                     self.filters[parent].velocity_m_per_s,
@@ -348,9 +352,9 @@ impl PredictiveTracker {
             }
         }
         // A hidden torso joint goes where the rest of the torso puts it.
-        let known: [Option<Point3<f64>>; 13] =
-            std::array::from_fn(|j| (self.missing[j] == 0).then_some(self.filters[j].position_m));
-        for j in 0..13 {
+        let known: JointMap<Option<Point3<f64>>> =
+            JointMap::from_fn(|j| (self.missing[j] == 0).then_some(self.filters[j].position_m));
+        for j in Joint::ALL {
             if self.missing[j] > 0
                 && let Some(at) = self.torso.place(j, &known)
             {
@@ -369,9 +373,9 @@ impl PredictiveTracker {
             &mut excluded,
             MAX_GHOSTS_REMOVED,
         );
-        let assigned: [Option<Point3<f64>>; 13] = labels.map(|l| l.map(|i| points[i]));
-        let mut measured = [false; 13];
-        for j in 0..13 {
+        let assigned: JointMap<Option<Point3<f64>>> = labels.map(|l| l.map(|i| points[i]));
+        let mut measured = JointMap::splat(false);
+        for j in Joint::ALL {
             match assigned[j] {
                 Some(p) => {
                     let var = if labels[j].is_some_and(|i| i >= first_twoway) {
@@ -383,7 +387,7 @@ impl PredictiveTracker {
                     self.positions[j] = p;
                     self.missing[j] = 0;
                     measured[j] = true;
-                    if let Some(parent) = TREE_PARENT[j]
+                    if let Some(parent) = j.parent()
                         && assigned[parent].is_some()
                     {
                         self.offset_from_parent_m[j] = p - self.filters[parent].position_m;
@@ -397,8 +401,8 @@ impl PredictiveTracker {
         } else {
             self.torso_missing += 1;
         }
-        let pose: [Option<Point3<f64>>; 13] =
-            std::array::from_fn(|j| measured[j].then_some(self.positions[j]));
+        let pose: JointMap<Option<Point3<f64>>> =
+            JointMap::from_fn(|j| measured[j].then_some(self.positions[j]));
         if segments_fit(&pose, &self.skeleton, 2.0 * self.config.segment_tolerance_m) {
             self.implausible = 0;
             self.torso.observe(&pose);
@@ -420,14 +424,15 @@ impl PredictiveTracker {
     /// the seen joints' predictions; a joint with fewer than two seen
     /// neighbours keeps its prediction.
     fn hold_hidden_to_segments(&mut self) {
-        for j in 0..13 {
+        for j in Joint::ALL {
             if self.missing[j] == 0 {
                 continue;
             }
             let segments: Vec<SegmentTo> = SEGMENTS
                 .iter()
                 .zip(self.skeleton.lengths)
-                .filter_map(|(&(a, b, rigid), len)| {
+                .filter_map(|(s, len)| {
+                    let (a, b, rigid) = (s.a, s.b, s.rigid);
                     let other = if a == j {
                         b
                     } else if b == j {
@@ -438,7 +443,7 @@ impl PredictiveTracker {
                     if self.missing[other] > 0 {
                         return None;
                     }
-                    let child = if TREE_PARENT[a] == Some(b) { a } else { b };
+                    let child = if a.parent() == Some(b) { a } else { b };
                     let (sigma, _) = self.segment_spread(child, len, rigid);
                     Some(SegmentTo {
                         at_m: self.filters[other].position_m,
@@ -458,17 +463,18 @@ impl PredictiveTracker {
             // 95.1 to 98.8 % at 60 Hz, no steadier than this.)
             let prior_sigma = self.filters[j].innovation_var(0.0).sqrt();
             let at = consistency::refine(self.filters[j].position_m, prior_sigma, &segments);
-            self.filters[j].follow(at, self.filters[j].velocity_m_per_s);
+            let v = self.filters[j].velocity_m_per_s;
+            self.filters[j].follow(at, v);
         }
     }
 
     /// Follows slow changes of the segments (markers sit on skin): while
     /// both ends are measured in a plausible pose, each length moves 2 %
     /// towards the measured one.
-    fn adapt_lengths(&mut self, measured: &[bool; 13]) {
-        for (k, &(a, b, _)) in SEGMENTS.iter().enumerate() {
-            if measured[a] && measured[b] {
-                let d = (self.positions[a] - self.positions[b]).norm();
+    fn adapt_lengths(&mut self, measured: &JointMap<bool>) {
+        for (k, s) in SEGMENTS.iter().enumerate() {
+            if measured[s.a] && measured[s.b] {
+                let d = (self.positions[s.a] - self.positions[s.b]).norm();
                 self.skeleton.lengths[k] += 0.02 * (d - self.skeleton.lengths[k]);
             }
         }

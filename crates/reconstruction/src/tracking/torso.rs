@@ -5,39 +5,45 @@
 
 use nalgebra::{Point3, Vector3};
 
-use crate::joint::*;
+use mimikry_body::{Joint, JointMap};
 
 /// For each torso joint, the triples of other torso joints whose frame
 /// places it, the first whose three are known being used.
-const REFERENCES: [(usize, [[usize; 3]; 2]); 5] = [
+const REFERENCES: [(Joint, [[Joint; 3]; 2]); 5] = [
     (
-        HEAD,
+        Joint::Head,
         [
-            [LEFT_SHOULDER, RIGHT_SHOULDER, CHEST],
-            [LEFT_SHOULDER, RIGHT_SHOULDER, HIP],
+            [Joint::LeftShoulder, Joint::RightShoulder, Joint::Chest],
+            [Joint::LeftShoulder, Joint::RightShoulder, Joint::Hip],
         ],
     ),
     (
-        CHEST,
+        Joint::Chest,
         [
-            [LEFT_SHOULDER, RIGHT_SHOULDER, HEAD],
-            [LEFT_SHOULDER, RIGHT_SHOULDER, HIP],
+            [Joint::LeftShoulder, Joint::RightShoulder, Joint::Head],
+            [Joint::LeftShoulder, Joint::RightShoulder, Joint::Hip],
         ],
     ),
     (
-        HIP,
+        Joint::Hip,
         [
-            [LEFT_SHOULDER, RIGHT_SHOULDER, CHEST],
-            [LEFT_SHOULDER, RIGHT_SHOULDER, HEAD],
+            [Joint::LeftShoulder, Joint::RightShoulder, Joint::Chest],
+            [Joint::LeftShoulder, Joint::RightShoulder, Joint::Head],
         ],
     ),
     (
-        LEFT_SHOULDER,
-        [[RIGHT_SHOULDER, CHEST, HEAD], [RIGHT_SHOULDER, CHEST, HIP]],
+        Joint::LeftShoulder,
+        [
+            [Joint::RightShoulder, Joint::Chest, Joint::Head],
+            [Joint::RightShoulder, Joint::Chest, Joint::Hip],
+        ],
     ),
     (
-        RIGHT_SHOULDER,
-        [[LEFT_SHOULDER, CHEST, HEAD], [LEFT_SHOULDER, CHEST, HIP]],
+        Joint::RightShoulder,
+        [
+            [Joint::LeftShoulder, Joint::Chest, Joint::Head],
+            [Joint::LeftShoulder, Joint::Chest, Joint::Hip],
+        ],
     ),
 ];
 
@@ -73,7 +79,7 @@ pub struct TorsoModel {
 
 impl TorsoModel {
     /// Learns the places from a whole pose (the matched T-pose).
-    pub fn new(pose: &[Point3<f64>; 13]) -> TorsoModel {
+    pub fn new(pose: &JointMap<Point3<f64>>) -> TorsoModel {
         let mut model = TorsoModel {
             local_m: [[None; 2]; 5],
         };
@@ -83,11 +89,11 @@ impl TorsoModel {
 
     /// Moves the places of every joint known in `pose` whose references
     /// are known towards the measured ones.
-    pub fn observe(&mut self, pose: &[Option<Point3<f64>>; 13]) {
+    pub fn observe(&mut self, pose: &JointMap<Option<Point3<f64>>>) {
         self.learn(pose, LEARN_RATE);
     }
 
-    fn learn(&mut self, pose: &[Option<Point3<f64>>; 13], rate: f64) {
+    fn learn(&mut self, pose: &JointMap<Option<Point3<f64>>>, rate: f64) {
         for (k, (j, triples)) in REFERENCES.iter().enumerate() {
             let Some(p) = pose[*j] else { continue };
             for (t, [a, b, c]) in triples.iter().enumerate() {
@@ -111,7 +117,7 @@ impl TorsoModel {
     /// Where torso joint `j` is, from the other joints' positions in
     /// `known` (None where unknown), if it is a torso joint and one of its
     /// reference triples is known.
-    pub fn place(&self, j: usize, known: &[Option<Point3<f64>>; 13]) -> Option<Point3<f64>> {
+    pub fn place(&self, j: Joint, known: &JointMap<Option<Point3<f64>>>) -> Option<Point3<f64>> {
         let k = REFERENCES.iter().position(|(joint, _)| *joint == j)?;
         REFERENCES[k]
             .1
@@ -131,13 +137,13 @@ mod tests {
     use super::*;
     use nalgebra::{Rotation3, Translation3};
 
-    fn torso() -> [Point3<f64>; 13] {
-        let mut p = [Point3::origin(); 13];
-        p[HEAD] = Point3::new(0.0, 0.0, 1.7);
-        p[CHEST] = Point3::new(0.12, 0.0, 1.35);
-        p[HIP] = Point3::new(0.12, 0.0, 0.95);
-        p[LEFT_SHOULDER] = Point3::new(0.0, 0.2, 1.5);
-        p[RIGHT_SHOULDER] = Point3::new(0.0, -0.2, 1.5);
+    fn torso() -> JointMap<Point3<f64>> {
+        let mut p = JointMap::splat(Point3::origin());
+        p[Joint::Head] = Point3::new(0.0, 0.0, 1.7);
+        p[Joint::Chest] = Point3::new(0.12, 0.0, 1.35);
+        p[Joint::Hip] = Point3::new(0.12, 0.0, 0.95);
+        p[Joint::LeftShoulder] = Point3::new(0.0, 0.2, 1.5);
+        p[Joint::RightShoulder] = Point3::new(0.0, -0.2, 1.5);
         p
     }
 
@@ -149,7 +155,13 @@ mod tests {
         let motion =
             Translation3::new(0.4, -0.3, 0.1) * Rotation3::from_euler_angles(0.3, 0.8, 1.9);
         let moved = pose.map(|p| motion * p);
-        for j in [HEAD, CHEST, HIP, LEFT_SHOULDER, RIGHT_SHOULDER] {
+        for j in [
+            Joint::Head,
+            Joint::Chest,
+            Joint::Hip,
+            Joint::LeftShoulder,
+            Joint::RightShoulder,
+        ] {
             let mut known = moved.map(Some);
             known[j] = None;
             let at = model.place(j, &known).unwrap();
@@ -157,9 +169,9 @@ mod tests {
         }
         // Without its references a joint has no place.
         let mut known = moved.map(Some);
-        known[CHEST] = None;
-        known[LEFT_SHOULDER] = None;
-        assert_eq!(model.place(CHEST, &known), None);
-        assert_eq!(model.place(LEFT_HAND, &known), None);
+        known[Joint::Chest] = None;
+        known[Joint::LeftShoulder] = None;
+        assert_eq!(model.place(Joint::Chest, &known), None);
+        assert_eq!(model.place(Joint::LeftHand, &known), None);
     }
 }

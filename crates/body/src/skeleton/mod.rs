@@ -1,5 +1,8 @@
-//! A skeleton solved from the 13 joints: root at the hip; hip -> chest ->
-//! head; chest -> shoulders -> elbows -> hands; hip -> knees -> feet.
+//! The skeleton solved from the 13 joints, for the exports (BVH, VMC) and
+//! whoever wants a body that moves as bones do: root at the hip; hip ->
+//! chest -> head; chest -> shoulders -> elbows -> hands; hip -> knees ->
+//! feet. Its hierarchy of 19 nodes is in [`NODES`] (the BVH joints), the
+//! joint centres in [`CENTRES`].
 //!
 //! The 13 markers sit on the skin, not at the joint centres: the shoulder
 //! marker on top of the shoulder, the one hip marker in front of the
@@ -21,299 +24,20 @@
 //! below inherit, so the body's twist reads naturally in an animation tool.
 //! The spine bends about a pivot fitted like the joint centres.
 
-use mimikry_protocol::{JOINT_NAMES, joint};
-use nalgebra::{Matrix3, Matrix4, Point3, Rotation3, UnitQuaternion, Vector3, Vector4};
+mod centres;
+mod hierarchy;
 
-use crate::ExportError;
+use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 
-/// How a node's orientation is found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Rule {
-    /// The hip: upright, turned across the shoulders (one hip marker shows
-    /// no tilt of the pelvis).
-    Pelvis,
-    /// The chest: up to the head, across the shoulders.
-    Thorax,
-    /// Aimed at joint `.0` (the smallest turn from where the parent points it).
-    Aim(usize),
-    /// Keeps its parent's orientation (hands, feet, head, shoulder markers).
-    Leaf,
-}
+use self::centres::{fit_centre, pelvis_frame, segment_frame, thorax_frame};
+pub use self::hierarchy::{Anchor, CENTRES, Centre, NODES, Node, Rule};
+use crate::{BodyError, Joint, JointMap};
 
-/// Where a node sits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Anchor {
-    /// At one of the 13 joints (markers).
-    Joint(usize),
-    /// At joint centre `.0` of [`CENTRES`].
-    Centre(usize),
-}
-
-/// One node of the hierarchy.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Node {
-    /// BVH joint name.
-    pub name: &'static str,
-    /// Parent node (None for the root).
-    pub parent: Option<usize>,
-    /// Where it sits.
-    pub at: Anchor,
-    /// How its orientation is found.
-    pub rule: Rule,
-}
-
-const fn node(name: &'static str, parent: Option<usize>, at: Anchor, rule: Rule) -> Node {
-    Node {
-        name,
-        parent,
-        at,
-        rule,
-    }
-}
-
-const fn j(joint: usize) -> Anchor {
-    Anchor::Joint(joint)
-}
-
-/// A joint centre: which node's frame holds it, which joint swings about it,
-/// and the marker it sits at without a fit.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Centre {
-    /// The node whose orientation carries it (chest or hip).
-    pub frame_node: usize,
-    /// The joint that keeps a constant distance from it.
-    pub swinging: usize,
-    /// Where it is without a fit.
-    pub marker: usize,
-}
-
-/// Shoulders (in the chest's frame), hips and the spine's pivot (in the
-/// pelvis's frame).
-pub const CENTRES: [Centre; 5] = [
-    Centre {
-        frame_node: 2,
-        swinging: joint::LEFT_ELBOW,
-        marker: joint::LEFT_SHOULDER,
-    },
-    Centre {
-        frame_node: 2,
-        swinging: joint::RIGHT_ELBOW,
-        marker: joint::RIGHT_SHOULDER,
-    },
-    Centre {
-        frame_node: 0,
-        swinging: joint::LEFT_KNEE,
-        marker: joint::HIP,
-    },
-    Centre {
-        frame_node: 0,
-        swinging: joint::RIGHT_KNEE,
-        marker: joint::HIP,
-    },
-    Centre {
-        frame_node: 0,
-        swinging: joint::CHEST,
-        marker: joint::HIP,
-    },
-];
-
-/// The hierarchy, parents before children (depth first, BVH order).
-pub const NODES: [Node; 19] = [
-    node("hip", None, j(joint::HIP), Rule::Pelvis),
-    node("spine", Some(0), Anchor::Centre(4), Rule::Aim(joint::CHEST)),
-    node("chest", Some(1), j(joint::CHEST), Rule::Thorax),
-    node("neck", Some(2), j(joint::CHEST), Rule::Aim(joint::HEAD)),
-    node("head", Some(3), j(joint::HEAD), Rule::Leaf),
-    node(
-        "left_shoulder",
-        Some(2),
-        j(joint::LEFT_SHOULDER),
-        Rule::Leaf,
-    ),
-    node(
-        "left_shoulder_centre",
-        Some(2),
-        Anchor::Centre(0),
-        Rule::Aim(joint::LEFT_ELBOW),
-    ),
-    node(
-        "left_elbow",
-        Some(6),
-        j(joint::LEFT_ELBOW),
-        Rule::Aim(joint::LEFT_HAND),
-    ),
-    node("left_hand", Some(7), j(joint::LEFT_HAND), Rule::Leaf),
-    node(
-        "right_shoulder",
-        Some(2),
-        j(joint::RIGHT_SHOULDER),
-        Rule::Leaf,
-    ),
-    node(
-        "right_shoulder_centre",
-        Some(2),
-        Anchor::Centre(1),
-        Rule::Aim(joint::RIGHT_ELBOW),
-    ),
-    node(
-        "right_elbow",
-        Some(10),
-        j(joint::RIGHT_ELBOW),
-        Rule::Aim(joint::RIGHT_HAND),
-    ),
-    node("right_hand", Some(11), j(joint::RIGHT_HAND), Rule::Leaf),
-    node(
-        "left_hip",
-        Some(0),
-        Anchor::Centre(2),
-        Rule::Aim(joint::LEFT_KNEE),
-    ),
-    node(
-        "left_knee",
-        Some(13),
-        j(joint::LEFT_KNEE),
-        Rule::Aim(joint::LEFT_FOOT),
-    ),
-    node("left_foot", Some(14), j(joint::LEFT_FOOT), Rule::Leaf),
-    node(
-        "right_hip",
-        Some(0),
-        Anchor::Centre(3),
-        Rule::Aim(joint::RIGHT_KNEE),
-    ),
-    node(
-        "right_knee",
-        Some(16),
-        j(joint::RIGHT_KNEE),
-        Rule::Aim(joint::RIGHT_FOOT),
-    ),
-    node("right_foot", Some(17), j(joint::RIGHT_FOOT), Rule::Leaf),
-];
-
-/// 13 joint positions, metres, world frame (Z up), docs/design.md's order.
-pub type Pose = [Point3<f64>; 13];
+/// The 13 joint positions, metres, world frame (Z up).
+pub type Pose = JointMap<Point3<f64>>;
 
 /// A frame's joints: None where the joint was not measured.
-pub type Partial = [Option<Point3<f64>>; 13];
-
-/// The joints of a frame that were measured in it.
-pub fn measured(joints: &[mimikry_protocol::JointSample; 13]) -> Partial {
-    joints.map(|j| j.measured.then(|| Point3::from(j.position_m)))
-}
-
-/// All 13 joints, if every one was measured.
-pub fn complete(frame: &Partial) -> Option<Pose> {
-    frame
-        .iter()
-        .all(Option::is_some)
-        .then(|| frame.map(|p| p.unwrap_or_else(Point3::origin)))
-}
-
-/// An orthonormal frame with Z along `up` and X along `across` made
-/// perpendicular to it; None when they are parallel or zero.
-fn frame(up: Vector3<f64>, across: Vector3<f64>) -> Option<Matrix3<f64>> {
-    let z = up.try_normalize(1e-9)?;
-    let x = (across - z * across.dot(&z)).try_normalize(1e-9)?;
-    let y = z.cross(&x);
-    Some(Matrix3::from_columns(&[x, y, z]))
-}
-
-fn pelvis_frame(p: &Partial) -> Option<Matrix3<f64>> {
-    frame(
-        Vector3::z(),
-        p[joint::LEFT_SHOULDER]? - p[joint::RIGHT_SHOULDER]?,
-    )
-}
-
-/// The frame of node `frame_node` (0 pelvis, 2 thorax) and its origin.
-fn segment_frame(frame_node: usize, p: &Partial) -> Option<(Matrix3<f64>, Point3<f64>)> {
-    if frame_node == 0 {
-        Some((pelvis_frame(p)?, p[joint::HIP]?))
-    } else {
-        Some((thorax_frame(p)?, p[joint::CHEST]?))
-    }
-}
-
-/// How far a joint must swing for its centre to be fitted (10 degrees from
-/// its mean direction).
-const MIN_SWING_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
-
-/// The centre a joint swings about, from its places `points` in the
-/// parent's frame; `near` (the marker the centre replaces) decides where
-/// along the axis a swing in one plane leaves it (any point of that axis
-/// keeps the same distance from the whole arc). None when the points do not
-/// pin a centre down: too few, too little swing, not a sphere.
-fn fit_centre(points: &[Vector3<f64>], near: &Vector3<f64>) -> Option<Vector3<f64>> {
-    if points.len() < 30 {
-        return None;
-    }
-    let n = points.len() as f64;
-    let mean = points.iter().fold(Vector3::zeros(), |a, q| a + q) / n;
-    let cov = points.iter().fold(Matrix3::zeros(), |a, q| {
-        a + (q - mean) * (q - mean).transpose()
-    }) / n;
-    let eig = cov.symmetric_eigen();
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let (low, high) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[2]]);
-    if high.max(0.0).sqrt() < 0.02 {
-        return None; // it hardly moved
-    }
-    let centre = if low.max(0.0).sqrt() < 0.005 {
-        // A swing in one plane: a circle in that plane, then along its axis
-        // to the point nearest `near`.
-        let normal: Vector3<f64> = eig.eigenvectors.column(order[0]).into();
-        let e1: Vector3<f64> = eig.eigenvectors.column(order[2]).into();
-        let e2 = normal.cross(&e1);
-        let mut ata = Matrix3::zeros();
-        let mut atb = Vector3::zeros();
-        for q in points {
-            let (x, y) = ((q - mean).dot(&e1), (q - mean).dot(&e2));
-            let row = Vector3::new(2.0 * x, 2.0 * y, 1.0);
-            ata += row * row.transpose();
-            atb += row * (x * x + y * y);
-        }
-        let sol = ata.try_inverse()? * atb;
-        let in_plane = mean + e1 * sol[0] + e2 * sol[1];
-        in_plane + normal * (near - in_plane).dot(&normal)
-    } else {
-        // |q - c|^2 = r^2  <=>  2 q.c + (r^2 - |c|^2) = |q|^2, linear in (c, k).
-        let mut ata = Matrix4::zeros();
-        let mut atb = Vector4::zeros();
-        for q in points {
-            let row = Vector4::new(2.0 * q.x, 2.0 * q.y, 2.0 * q.z, 1.0);
-            ata += row * row.transpose();
-            atb += row * q.norm_squared();
-        }
-        let x = ata.try_inverse()? * atb;
-        Vector3::new(x[0], x[1], x[2])
-    };
-    let radii: Vec<f64> = points.iter().map(|q| (q - centre).norm()).collect();
-    let r = radii.iter().sum::<f64>() / n;
-    let rms = (radii.iter().map(|d| (d - r).powi(2)).sum::<f64>() / n).sqrt();
-    let dir_mean = points
-        .iter()
-        .filter_map(|q| (q - centre).try_normalize(1e-9))
-        .fold(Vector3::zeros(), |a, d| a + d)
-        .try_normalize(1e-9)?;
-    let spread = points
-        .iter()
-        .filter_map(|q| (q - centre).try_normalize(1e-9))
-        .map(|d| d.dot(&dir_mean).clamp(-1.0, 1.0).acos())
-        .fold(0.0, f64::max);
-    let ok = centre.iter().all(|v| v.is_finite())
-        && (0.1..1.0).contains(&r)
-        && rms < 0.01
-        && spread > MIN_SWING_RAD;
-    ok.then_some(centre)
-}
-
-fn thorax_frame(p: &Partial) -> Option<Matrix3<f64>> {
-    frame(
-        p[joint::HEAD]? - p[joint::CHEST]?,
-        p[joint::LEFT_SHOULDER]? - p[joint::RIGHT_SHOULDER]?,
-    )
-}
+pub type Partial = JointMap<Option<Point3<f64>>>;
 
 /// The smallest rotation turning direction `a` into direction `b`.
 fn swing(a: &Vector3<f64>, b: &Vector3<f64>) -> UnitQuaternion<f64> {
@@ -354,7 +78,7 @@ pub struct Solved {
 impl Skeleton {
     /// The skeleton of `rest` (the matched T-pose), joint centres at the
     /// markers.
-    pub fn new(rest: &Pose) -> Result<Skeleton, ExportError> {
+    pub fn new(rest: &Pose) -> Result<Skeleton, BodyError> {
         Skeleton::with_centres(rest, [None; 5])
     }
 
@@ -363,7 +87,7 @@ impl Skeleton {
     /// that its elbow, knee or chest keeps a constant distance from. A centre the
     /// take cannot pin down (too few frames, too little motion) stays at
     /// its marker.
-    pub fn fitted(rest: &Pose, frames: &[Partial]) -> Result<Skeleton, ExportError> {
+    pub fn fitted(rest: &Pose, frames: &[Partial]) -> Result<Skeleton, BodyError> {
         let centres = CENTRES.map(|c| {
             let mut local = Vec::new();
             let mut near = Vector3::zeros();
@@ -386,8 +110,8 @@ impl Skeleton {
     fn with_centres(
         rest: &Pose,
         centres_local: [Option<Vector3<f64>>; 5],
-    ) -> Result<Skeleton, ExportError> {
-        let bad = |parent, child| ExportError::DegenerateRest { parent, child };
+    ) -> Result<Skeleton, BodyError> {
+        let bad = |parent, child| BodyError::DegenerateRest { parent, child };
         let all = rest.map(Some);
         let rest_pelvis = pelvis_frame(&all).ok_or(bad("hip", "left_shoulder"))?;
         let rest_thorax = thorax_frame(&all).ok_or(bad("chest", "head"))?;
@@ -396,9 +120,9 @@ impl Skeleton {
             match centres_local[k] {
                 Some(local) => {
                     let (m, o) = if c.frame_node == 0 {
-                        (rest_pelvis, rest[joint::HIP])
+                        (rest_pelvis, rest[Joint::Hip])
                     } else {
-                        (rest_thorax, rest[joint::CHEST])
+                        (rest_thorax, rest[Joint::Chest])
                     };
                     o + m * local
                 }
@@ -413,7 +137,7 @@ impl Skeleton {
             if let Rule::Aim(child) = n.rule
                 && (rest[child] - rest_at[i]).norm() < 1e-6
             {
-                return Err(bad(n.name, JOINT_NAMES[child]));
+                return Err(bad(n.name, child.name()));
             }
         }
         let offsets = std::array::from_fn(|i| match NODES[i].parent {
@@ -441,9 +165,9 @@ impl Skeleton {
         let pose = &filled;
         let mut global = [UnitQuaternion::identity(); 19];
         let mut local = [UnitQuaternion::identity(); 19];
-        let root_m = pose[joint::HIP]
+        let root_m = pose[Joint::Hip]
             .or(previous.map(|s| s.root_m))
-            .unwrap_or(self.rest[joint::HIP]);
+            .unwrap_or(self.rest[Joint::Hip]);
         // Where each node is this frame (forward kinematics so far): bones
         // aim from there, so a fixed length never bends a direction.
         let mut at = [root_m; 19];
@@ -492,14 +216,14 @@ impl Skeleton {
     /// them hidden while the other three are seen is put where the rest
     /// pose's torso, fitted to those three (Kabsch), has it.
     fn fill_torso(&self, pose: &Partial) -> Partial {
-        const TORSO: [usize; 4] = [
-            joint::CHEST,
-            joint::HEAD,
-            joint::LEFT_SHOULDER,
-            joint::RIGHT_SHOULDER,
+        const TORSO: [Joint; 4] = [
+            Joint::Chest,
+            Joint::Head,
+            Joint::LeftShoulder,
+            Joint::RightShoulder,
         ];
         let mut out = *pose;
-        let missing: Vec<usize> = TORSO
+        let missing: Vec<Joint> = TORSO
             .iter()
             .copied()
             .filter(|&t| pose[t].is_none())
@@ -507,7 +231,7 @@ impl Skeleton {
         let [hidden] = missing[..] else {
             return out;
         };
-        let seen: Vec<usize> = TORSO.iter().copied().filter(|&t| t != hidden).collect();
+        let seen: Vec<Joint> = TORSO.iter().copied().filter(|&t| t != hidden).collect();
         let centroid = |pts: &[Point3<f64>]| {
             pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len() as f64
         };
@@ -537,7 +261,7 @@ impl Skeleton {
     fn two_bone(
         &self,
         i: usize,
-        child: usize,
+        child: Joint,
         pose: &Partial,
         start: &Point3<f64>,
         before: Option<&Pose>,
@@ -579,7 +303,7 @@ impl Skeleton {
                 }
             }
         }
-        let mut pose = [Point3::origin(); 13];
+        let mut pose = JointMap::from_fn(|_| Point3::origin());
         for (i, n) in NODES.iter().enumerate() {
             // The spine, neck and chest nodes share their joint's place.
             if let Anchor::Joint(jt) = n.at {
@@ -590,33 +314,28 @@ impl Skeleton {
     }
 }
 
-/// A 1.75 m T-pose facing +X (left along +Y), for the crate's tests.
-#[cfg(test)]
-pub(crate) fn test_tpose() -> Pose {
-    let p = |x: f64, y: f64, z: f64| Point3::new(x, y, z);
-    [
-        p(0.0, 0.0, 1.70),
-        p(0.0, 0.0, 1.40),
-        p(0.0, 0.0, 1.00),
-        p(0.0, 0.20, 1.45),
-        p(0.0, 0.50, 1.45),
-        p(0.0, 0.75, 1.45),
-        p(0.0, -0.20, 1.45),
-        p(0.0, -0.50, 1.45),
-        p(0.0, -0.75, 1.45),
-        p(0.0, 0.10, 0.50),
-        p(0.0, 0.10, 0.05),
-        p(0.0, -0.10, 0.50),
-        p(0.0, -0.10, 0.05),
-    ]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// A 1.75 m T-pose facing +X (left along +Y).
     fn tpose() -> Pose {
-        test_tpose()
+        let p = |x: f64, y: f64, z: f64| Point3::new(x, y, z);
+        JointMap::from_fn(|j| match j {
+            Joint::Head => p(0.0, 0.0, 1.70),
+            Joint::Chest => p(0.0, 0.0, 1.40),
+            Joint::Hip => p(0.0, 0.0, 1.00),
+            Joint::LeftShoulder => p(0.0, 0.20, 1.45),
+            Joint::LeftElbow => p(0.0, 0.50, 1.45),
+            Joint::LeftHand => p(0.0, 0.75, 1.45),
+            Joint::RightShoulder => p(0.0, -0.20, 1.45),
+            Joint::RightElbow => p(0.0, -0.50, 1.45),
+            Joint::RightHand => p(0.0, -0.75, 1.45),
+            Joint::LeftKnee => p(0.0, 0.10, 0.50),
+            Joint::LeftFoot => p(0.0, 0.10, 0.05),
+            Joint::RightKnee => p(0.0, -0.10, 0.50),
+            Joint::RightFoot => p(0.0, -0.10, 0.05),
+        })
     }
 
     #[test]
@@ -626,14 +345,14 @@ mod tests {
         // Turn the whole body, raise the left arm, bend the right knee.
         let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), 1.1);
         let mut pose = rest.map(|q| Point3::from(turn * q.coords) + Vector3::new(0.3, -0.2, 0.0));
-        pose[joint::LEFT_ELBOW] = pose[joint::LEFT_SHOULDER] + Vector3::new(0.0, 0.0, 0.30);
-        pose[joint::LEFT_HAND] = pose[joint::LEFT_ELBOW] + Vector3::new(0.25, 0.0, 0.0);
-        pose[joint::RIGHT_FOOT] = pose[joint::RIGHT_KNEE] + Vector3::new(-0.45, 0.0, 0.0);
+        pose[Joint::LeftElbow] = pose[Joint::LeftShoulder] + Vector3::new(0.0, 0.0, 0.30);
+        pose[Joint::LeftHand] = pose[Joint::LeftElbow] + Vector3::new(0.25, 0.0, 0.0);
+        pose[Joint::RightFoot] = pose[Joint::RightKnee] + Vector3::new(-0.45, 0.0, 0.0);
         let s = sk.solve(&pose.map(Some), None);
         let back = sk.forward(&s);
-        for j in 0..13 {
+        for j in Joint::ALL {
             let e = (back[j] - pose[j]).norm();
-            assert!(e < 1e-9, "{}: {e}", JOINT_NAMES[j]);
+            assert!(e < 1e-9, "{j}: {e}");
         }
         // The rest pose solves to no rotation at all.
         let s0 = sk.solve(&rest.map(Some), None);
@@ -647,22 +366,22 @@ mod tests {
         let rest = tpose();
         let sk = Skeleton::new(&rest).unwrap();
         let mut pose = rest;
-        pose[joint::RIGHT_HAND] = pose[joint::RIGHT_ELBOW] + Vector3::new(0.0, 0.0, 0.25);
+        pose[Joint::RightHand] = pose[Joint::RightElbow] + Vector3::new(0.0, 0.0, 0.25);
         let first = sk.solve(&pose.map(Some), None);
         let mut partial = pose.map(Some);
-        partial[joint::RIGHT_HAND] = None;
+        partial[Joint::RightHand] = None;
         let second = sk.solve(&partial, Some(&first));
         let back = sk.forward(&second);
-        assert!((back[joint::RIGHT_HAND] - pose[joint::RIGHT_HAND]).norm() < 1e-9);
+        assert!((back[Joint::RightHand] - pose[Joint::RightHand]).norm() < 1e-9);
     }
 
     #[test]
     fn a_collapsed_rest_pose_is_an_error() {
         let mut rest = tpose();
-        rest[joint::LEFT_HAND] = rest[joint::LEFT_ELBOW];
+        rest[Joint::LeftHand] = rest[Joint::LeftElbow];
         assert!(matches!(
             Skeleton::new(&rest),
-            Err(ExportError::DegenerateRest {
+            Err(BodyError::DegenerateRest {
                 parent: "left_elbow",
                 child: "left_hand"
             })
@@ -675,17 +394,17 @@ mod tests {
         // swings about the joint: the fit finds the joint, and forward
         // kinematics then keeps every arm joint.
         let rest = tpose();
-        let joint_centre = rest[joint::LEFT_SHOULDER] - Vector3::new(0.0, 0.0, 0.06);
-        let upper = (rest[joint::LEFT_ELBOW] - joint_centre).norm();
-        let fore = (rest[joint::LEFT_HAND] - rest[joint::LEFT_ELBOW]).norm();
+        let joint_centre = rest[Joint::LeftShoulder] - Vector3::new(0.0, 0.0, 0.06);
+        let upper = (rest[Joint::LeftElbow] - joint_centre).norm();
+        let fore = (rest[Joint::LeftHand] - rest[Joint::LeftElbow]).norm();
         let mut frames: Vec<Partial> = Vec::new();
         for k in 0..120 {
             let a = f64::from(k) / 120.0 * 2.0;
             let b = f64::from(k % 17) / 17.0 - 0.5;
             let dir = Vector3::new(b.sin() * a.cos(), a.cos() * b.cos(), -a.sin()).normalize();
             let mut p = rest;
-            p[joint::LEFT_ELBOW] = joint_centre + dir * upper;
-            p[joint::LEFT_HAND] = p[joint::LEFT_ELBOW] + dir * fore;
+            p[Joint::LeftElbow] = joint_centre + dir * upper;
+            p[Joint::LeftHand] = p[Joint::LeftElbow] + dir * fore;
             frames.push(p.map(Some));
         }
         let sk = Skeleton::fitted(&rest, &frames).unwrap();
@@ -694,9 +413,9 @@ mod tests {
         for f in &frames {
             let s = sk.solve(f, previous.as_ref());
             let back = sk.forward(&s);
-            for jt in [joint::LEFT_SHOULDER, joint::LEFT_ELBOW, joint::LEFT_HAND] {
+            for jt in [Joint::LeftShoulder, Joint::LeftElbow, Joint::LeftHand] {
                 let e = (back[jt] - f[jt].unwrap()).norm();
-                assert!(e < 1e-6, "{}: {e}", JOINT_NAMES[jt]);
+                assert!(e < 1e-6, "{jt}: {e}");
             }
             previous = Some(s);
         }
