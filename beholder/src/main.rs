@@ -61,6 +61,10 @@ enum Command {
         /// Configuration file for the processing thresholds.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// The labeller, over the config's `[processing.tracking] labeller`:
+        /// predictive (the default) or nearest (the thesis's nearest neighbour).
+        #[arg(long)]
+        labeller: Option<mimikry_reconstruction::LabellerKind>,
         /// Skip corrupt records instead of stopping at the first.
         #[arg(long)]
         skip_corrupt: bool,
@@ -342,9 +346,13 @@ fn real_main(cli: Cli) -> Result<()> {
             bvh,
             c3d,
             config,
+            labeller,
             skip_corrupt,
         } => {
-            let cfg = load_config(config.as_ref())?;
+            let mut cfg = load_config(config.as_ref())?;
+            if let Some(l) = labeller {
+                cfg.processing.tracking.labeller = l;
+            }
             let s = replay(
                 &recording,
                 &joints,

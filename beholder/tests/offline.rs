@@ -238,3 +238,80 @@ fn print_default_config_is_a_valid_config() {
         "{stderr}"
     );
 }
+
+#[test]
+fn the_labeller_is_chosen_by_flag_or_config_and_a_wrong_name_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    // A kick on four cameras, 5 % of the markers missed: the thesis's
+    // nearest neighbour and the predictive tracker label it differently.
+    let rig = Rig::load("builtin:ring4").unwrap();
+    let motion = Motion::load("builtin:kick", None, MotionOptions::default()).unwrap();
+    let rec = dir.path().join("take.mrec");
+    let options = RayOptions {
+        noise_px: 0.2,
+        dropout: 0.05,
+        ..RayOptions::default()
+    };
+    let truth = dir.path().join("truth.csv");
+    write_ray_recording(&rig, &motion, Some(400), &options, &rec, &truth).unwrap();
+    let run = |name: &str, extra: &[&str]| {
+        let joints = dir.path().join(format!("{name}.csv"));
+        let mut args = vec!["replay", s(&rec), "--joints", s(&joints)];
+        args.extend_from_slice(extra);
+        let out = beholder(&args);
+        assert!(
+            out.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::read(&joints).unwrap()
+    };
+    let config = |name: &str, text: &str| {
+        let path = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let predictive = run("default", &[]);
+    let by_flag = run("flag", &["--labeller", "nearest"]);
+    let key = config("key", "[processing.tracking]\nlabeller = \"nearest\"\n");
+    let by_key = run("key", &["--config", s(&key)]);
+    // Configs written before the labeller had its name keep working.
+    let old = config("old", "[processing.tracking]\nmethod = \"nearest\"\n");
+    let by_old_key = run("old", &["--config", s(&old)]);
+    // The flag wins over the config.
+    let over = run("over", &["--config", s(&key), "--labeller", "predictive"]);
+    assert_ne!(predictive, by_flag, "--labeller nearest changed nothing");
+    assert_eq!(by_flag, by_key);
+    assert_eq!(by_flag, by_old_key);
+    assert_eq!(predictive, over);
+    let joints = dir.path().join("bad.csv");
+    let out = beholder(&[
+        "replay",
+        s(&rec),
+        "--joints",
+        s(&joints),
+        "--labeller",
+        "skeletal",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("skeletal") && stderr.contains("predictive, nearest"),
+        "{stderr}"
+    );
+    let bad = config("bad", "[processing.tracking]\nlabeller = \"skeletal\"\n");
+    let out = beholder(&[
+        "replay",
+        s(&rec),
+        "--joints",
+        s(&joints),
+        "--config",
+        s(&bad),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("bad.toml") && stderr.contains("skeletal"),
+        "{stderr}"
+    );
+}

@@ -5,7 +5,7 @@
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use mimikry_geometry::Rig;
 use mimikry_reconstruction::intersect::{IntersectConfig, Method, intersect};
-use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, TrackMethod};
+use mimikry_reconstruction::{LabellerKind, Processor, ProcessorConfig, RayObs};
 use mimikry_sim::occlusion::Body;
 use mimikry_sim::rays::{RayOptions, detect, rng_for};
 use mimikry_sim::{Motion, MotionOptions};
@@ -66,11 +66,11 @@ fn labelling(c: &mut Criterion) {
     // The predictive tracker (the default) and the thesis's nearest
     // neighbour beside it.
     for (name, method) in [
-        ("match_and_track_13x6_300_frames", TrackMethod::Predictive),
-        ("nearest_neighbour_13x6_300_frames", TrackMethod::Nearest),
+        ("match_and_track_13x6_300_frames", LabellerKind::Predictive),
+        ("nearest_neighbour_13x6_300_frames", LabellerKind::Nearest),
     ] {
         let mut config = ProcessorConfig::default();
-        config.tracking.method = method;
+        config.tracking.labeller = method;
         group.bench_function(name, |b| {
             b.iter(|| {
                 let mut p = Processor::new(config, Method::Production);

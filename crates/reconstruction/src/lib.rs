@@ -6,8 +6,9 @@
 //! - [`intersect`]: threeway and twoway points (reference and production).
 //! - [`matching`]: model matching from the T-pose.
 //! - [`temporal`]: free-running cameras' rays brought to one instant.
-//! - [`tracking`]: tracking, learned skeleton, re-acquisition from any pose.
-//! - [`Processor`]: the state machine Idle -> Matching -> Tracking -> Lost.
+//! - [`tracking`]: the point trackers, re-acquisition from any pose.
+//! - [`labelling`]: the [`Labeller`]s, which say which point is which joint.
+//! - [`Processor`]: a frame's rays intersected and handed to the labeller.
 
 #![forbid(unsafe_code)]
 
@@ -15,20 +16,18 @@ pub mod alignment;
 pub mod assembly;
 pub mod clock;
 pub mod intersect;
+pub mod labelling;
 pub mod matching;
 pub mod temporal;
 pub mod tracking;
 
-use mimikry_body::{Joint, JointMap, SegmentLengths};
+use mimikry_body::SegmentLengths;
 use mimikry_protocol::{JOINT_COUNT, JointSample, TrackingState};
-use nalgebra::Point3;
 
 pub use intersect::{IntersectConfig, Intersections, Method, Point, PointEstimate, RayObs};
+pub use labelling::{LabelFrame, Labeller, LabellerKind, Labels};
 pub use matching::{MatchConfig, MatchFailure, StartPose};
-pub use tracking::{TrackConfig, TrackMethod, Tracker};
-
-/// A twoway point this far below the floor is no marker, metres.
-const BELOW_FLOOR_M: f64 = 0.03;
+pub use tracking::{TrackConfig, Tracker};
 
 /// Everything the processor can be told (the `[processing]` part of the
 /// beholder's config).
@@ -58,307 +57,120 @@ pub struct FrameOutput {
     pub match_failure: Option<MatchFailure>,
 }
 
-/// Every joint of `pose`, if it has every one.
-fn whole(pose: JointMap<Option<Point3<f64>>>) -> Option<JointMap<Point3<f64>>> {
-    pose.complete()
-}
-
-/// The threeway points and the twoway points above the floor: two rays of
-/// mirrored markers (left and right foot, seen by two cameras) also meet in
-/// the body's middle plane, some below the floor, where the lowest point
-/// would pass for a foot.
-fn with_twoway(three: &[Point3<f64>], intersections: &Intersections) -> Vec<Point3<f64>> {
-    three
-        .iter()
-        .copied()
-        .chain(
-            intersections
-                .twoway
-                .iter()
-                .map(|p| p.position_m)
-                .filter(|p| p.z >= -BELOW_FLOOR_M),
-        )
-        .collect()
-}
-
-/// The processing state machine (thesis figure 5.13, plus Lost).
-#[derive(Debug, Clone)]
+/// A frame's rays intersected into points and labelled by the configured
+/// [`Labeller`].
+#[derive(Debug)]
 pub struct Processor {
     config: ProcessorConfig,
     method: Method,
-    state: TrackingState,
-    tracker: Option<Tracker>,
-    /// A skeleton learned before (another run's), not yet tracking: the
-    /// labels are re-acquired with it from any pose.
-    resumed: Option<SegmentLengths>,
-    /// Skeletons learned from a T-pose so far.
-    learned: u64,
-    last: JointMap<Option<Point3<f64>>>,
+    labeller: Box<dyn Labeller>,
     frame_period_s: f64,
 }
 
 impl Processor {
-    /// A processor in the Idle state.
+    /// A processor in the Idle state, with the labeller `config` names.
     pub fn new(config: ProcessorConfig, method: Method) -> Processor {
-        Processor {
-            config,
-            method,
-            state: TrackingState::Idle,
-            tracker: None,
-            resumed: None,
-            learned: 0,
-            last: JointMap::splat(None),
-            frame_period_s: 1.0 / 60.0,
-        }
+        Processor::with_frame_period(config, method, 1.0 / 60.0)
     }
 
     /// Frames come at `rate_hz` (default 60 Hz): the trackers' motion
-    /// models work in seconds.
-    pub fn with_frame_rate_hz(mut self, rate_hz: f64) -> Processor {
+    /// models work in seconds. The labeller is made anew, in the Idle state.
+    pub fn with_frame_rate_hz(self, rate_hz: f64) -> Processor {
         if rate_hz.is_finite() && rate_hz > 0.0 {
-            self.frame_period_s = 1.0 / rate_hz;
+            Processor::with_frame_period(self.config, self.method, 1.0 / rate_hz)
+        } else {
+            self
         }
-        self
+    }
+
+    fn with_frame_period(
+        config: ProcessorConfig,
+        method: Method,
+        frame_period_s: f64,
+    ) -> Processor {
+        let label = labelling::LabelConfig {
+            matching: config.matching,
+            tracking: config.tracking,
+        };
+        Processor {
+            config,
+            method,
+            labeller: labelling::labeller(label, frame_period_s),
+            frame_period_s,
+        }
     }
 
     /// The current state.
     pub fn state(&self) -> TrackingState {
-        self.state
+        self.labeller.state()
     }
 
     /// The mimic's "match model": look for the T-pose (forgets the skeleton).
     pub fn start_matching(&mut self) {
-        self.state = TrackingState::Matching;
-        self.tracker = None;
-        self.resumed = None;
+        self.labeller.start_matching();
     }
 
     /// Resumes with a skeleton learned before (saved by an earlier run, the
-    /// actor anywhere in any pose): Lost until one frame's threeway points,
-    /// or its threeway and twoway points together, give all 13 joints as
-    /// the skeleton has them ([`tracking::reacquire`]), then tracking
-    /// without a T-pose. A T-pose meanwhile is matched and learned anew
-    /// (another actor).
+    /// actor anywhere in any pose): re-acquired without a T-pose
+    /// ([`Labeller::resume_with_skeleton`]).
     pub fn resume_with_skeleton(&mut self, skeleton: SegmentLengths) {
-        self.state = TrackingState::Lost;
-        self.tracker = None;
-        self.resumed = Some(skeleton);
-        self.last = JointMap::splat(None);
+        self.labeller.resume_with_skeleton(skeleton);
     }
 
     /// Back to Idle (e.g. a spotter lost its calibration).
     pub fn set_idle(&mut self) {
-        self.state = TrackingState::Idle;
+        self.labeller.set_idle();
     }
 
     /// The learned skeleton, once matched (the trackers follow its slow
     /// changes).
     pub fn skeleton(&self) -> Option<&SegmentLengths> {
-        self.tracker.as_ref().map(Tracker::skeleton)
+        self.labeller.skeleton()
     }
 
     /// How many skeletons were learned from a T-pose so far: a new one is
     /// another actor's, or the same actor matched again.
     pub fn skeletons_learned(&self) -> u64 {
-        self.learned
+        self.labeller.skeletons_learned()
     }
 
-    /// Re-acquires the labels from `three` with the learned skeleton;
-    /// returns which joints it measured.
-    fn reacquire(&mut self, three: &[Point3<f64>]) -> Option<JointMap<bool>> {
-        let tolerance = self.config.tracking.segment_tolerance_m;
-        let t = self.tracker.as_mut()?;
-        let pose = tracking::reacquire(three, t.skeleton(), tolerance)?;
-        t.resume(pose);
-        let mut measured = JointMap::splat(false);
-        for j in Joint::ALL {
-            if let Some(p) = pose[j] {
-                self.last[j] = Some(p);
-                measured[j] = true;
-            }
-        }
-        Some(measured)
-    }
-
-    /// The T-pose in this frame's points: from threeway points, or, where
-    /// those do not make a T-pose (a room of four cameras, where a marker
-    /// is often seen by two), from threeway and twoway points together when
-    /// the skeleton confirms the twoway ones: every twoway point used must
-    /// sit on a segment as long as its twin's on the other side
-    /// ([`matching::first_unconfirmed`]), which a chance meeting of two rays
-    /// does not.
-    fn match_tpose(
-        &self,
-        intersections: &Intersections,
-        three: &[Point3<f64>],
-    ) -> Result<JointMap<Point3<f64>>, MatchFailure> {
-        let cfg = &self.config.matching;
-        let failure = match matching::match_tpose(three, cfg) {
-            Ok(ids) => return Ok(ids.map(|i| three[i])),
-            // Say how many markers three cameras see, unless the stance
-            // (what the actor can change at once) is the trouble.
-            Err(f @ MatchFailure::Stance { .. }) => f,
-            Err(_) if three.len() < 13 => MatchFailure::TooFewSeen {
-                threeway: three.len() as u8,
-            },
-            Err(f) => f,
-        };
-        if intersections.twoway.is_empty() {
-            return Err(failure);
-        }
-        let all = with_twoway(three, intersections);
-        let Ok(ids) = matching::match_tpose(&all, cfg) else {
-            return Err(failure);
-        };
-        let pose = ids.map(|i| all[i]);
-        let twoway: JointMap<bool> = ids.map(|i| i >= three.len());
-        match matching::first_unconfirmed(&pose, &twoway, self.config.tracking.segment_tolerance_m)
-        {
-            None => Ok(pose),
-            Some(j) => Err(MatchFailure::Unconfirmed {
-                joint: j.index() as u8,
-            }),
-        }
-    }
-
-    /// Tracking from `pose` with `skeleton`.
-    fn start_tracking(&mut self, skeleton: SegmentLengths, pose: JointMap<Point3<f64>>) {
-        self.tracker = Some(Tracker::new(
-            self.config.tracking,
-            skeleton,
-            pose,
-            self.frame_period_s,
-        ));
-        self.resumed = None;
-        self.last = pose.map(Some);
-        self.state = TrackingState::Tracking;
-    }
-
-    /// Processes one assembled frame.
+    /// Processes one assembled frame; its instant is taken as the frame
+    /// number times the frame period.
     pub fn process(&mut self, frame: u64, rays: &[RayObs]) -> FrameOutput {
+        let time_s = frame as f64 * self.frame_period_s;
+        self.process_at(frame, time_s, rays)
+    }
+
+    /// Processes one assembled frame that describes the instant `time_s`
+    /// (seconds, any origin, increasing).
+    pub fn process_at(&mut self, frame: u64, time_s: f64, rays: &[RayObs]) -> FrameOutput {
         let intersections = intersect::intersect(rays, &self.config.intersect, self.method);
-        let three: Vec<Point3<f64>> = intersections
-            .threeway
-            .iter()
-            .map(|p| p.position_m)
-            .collect();
-        let mut measured = JointMap::splat(false);
-        let mut match_failure = None;
-        match self.state {
-            TrackingState::Idle => {}
-            TrackingState::Matching => match self.match_tpose(&intersections, &three) {
-                Ok(pose) => {
-                    self.start_tracking(SegmentLengths::from_pose(&pose), pose);
-                    self.learned += 1;
-                    measured = JointMap::splat(true);
-                }
-                Err(f) => match_failure = Some(f),
-            },
-            TrackingState::Lost if self.tracker.is_none() => {
-                if let Some(skeleton) = self.resumed {
-                    let tolerance = self.config.tracking.segment_tolerance_m;
-                    // Every joint as the saved skeleton has them (the
-                    // tracker starts from a whole pose, as from a T-pose):
-                    // from the threeway points, else with the twoway ones
-                    // too (a walking actor's foot is often seen by two
-                    // cameras only); else a T-pose that does not fit it
-                    // (another actor), matched and learned.
-                    let reacquired = tracking::reacquire(&three, &skeleton, tolerance)
-                        .and_then(whole)
-                        .or_else(|| {
-                            let all = with_twoway(&three, &intersections);
-                            tracking::reacquire(&all, &skeleton, tolerance).and_then(whole)
-                        });
-                    if let Some(pose) = reacquired {
-                        self.start_tracking(skeleton, pose);
-                        measured = JointMap::splat(true);
-                    } else if let Ok(pose) = self.match_tpose(&intersections, &three) {
-                        self.start_tracking(SegmentLengths::from_pose(&pose), pose);
-                        self.learned += 1;
-                        measured = JointMap::splat(true);
-                    }
-                }
-            }
-            TrackingState::Tracking => {
-                if let Some(t) = &mut self.tracker {
-                    let mut step = t.step(&intersections);
-                    // The nearest neighbour's second opinion twice a second
-                    // (at 60 Hz): where every joint is seen and the skeleton
-                    // fits another assignment, it wins (labels gone wrong
-                    // while the actor was half out of view are put right).
-                    // The predictive tracker corrects itself frame by frame
-                    // and needs none (the studio's tests pass the same
-                    // with and without it).
-                    if matches!(t, Tracker::Nearest(_))
-                        && frame.is_multiple_of(30)
-                        && three.len() >= 13
-                    {
-                        let tolerance = self.config.tracking.segment_tolerance_m;
-                        if let Some(pose) = tracking::reacquire(&three, t.skeleton(), tolerance)
-                            && pose.values().all(Option::is_some)
-                            && !t.agrees_with_pose(&pose)
-                        {
-                            t.resume(pose);
-                            step.positions = *t.positions();
-                            step.measured = JointMap::splat(true);
-                        }
-                    }
-                    measured = step.measured;
-                    for j in Joint::ALL {
-                        if step.measured[j] || self.last[j].is_some() {
-                            self.last[j] = Some(step.positions[j]);
-                        }
-                    }
-                    if step.lost {
-                        // Labels that went wrong are put right from this
-                        // frame's points with the learned skeleton where it
-                        // can be done at once, so tracking has no gap.
-                        match self.reacquire(&three) {
-                            Some(m) => measured = m,
-                            None => self.state = TrackingState::Lost,
-                        }
-                    }
-                }
-            }
-            TrackingState::Lost => {
-                let tolerance = self.config.tracking.segment_tolerance_m;
-                if let Some(m) = self.reacquire(&three) {
-                    measured = m;
-                    self.state = TrackingState::Tracking;
-                } else if let (Ok(ids), Some(t)) = (
-                    matching::match_tpose(&three, &self.config.matching),
-                    &mut self.tracker,
-                ) {
-                    // A T-pose works as well, if it is the same actor.
-                    let pose = ids.map(|i| three[i]);
-                    if tracking::plausible(&pose.map(Some), t.skeleton(), tolerance) {
-                        t.resume(pose.map(Some));
-                        self.last = pose.map(Some);
-                        measured = JointMap::splat(true);
-                        self.state = TrackingState::Tracking;
-                    }
-                }
-            }
-        }
-        let joints = JointMap::from_fn(|j| match self.last[j] {
-            Some(p) => JointSample {
-                position_m: [p.x, p.y, p.z],
-                measured: measured[j],
-                known: true,
-            },
-            None => JointSample {
-                position_m: [0.0; 3],
-                measured: false,
-                known: false,
-            },
-        })
-        .into_array();
+        let labels = self.labeller.label(&LabelFrame {
+            frame,
+            time_s,
+            intersections: &intersections,
+        });
+        let joints = labels
+            .joints
+            .map(|j| match j.position_m {
+                Some(p) => JointSample {
+                    position_m: [p.x, p.y, p.z],
+                    measured: j.measured,
+                    known: true,
+                },
+                None => JointSample {
+                    position_m: [0.0; 3],
+                    measured: false,
+                    known: false,
+                },
+            })
+            .into_array();
         FrameOutput {
             frame,
-            state: self.state,
+            state: labels.state,
             joints,
             intersections,
-            match_failure,
+            match_failure: labels.match_failure,
         }
     }
 }

@@ -11,7 +11,7 @@ use mimikry_body::{Joint, SegmentLengths as Skeleton};
 use mimikry_geometry::Rig;
 use mimikry_protocol::TrackingState;
 use mimikry_reconstruction::intersect::{self, IntersectConfig, Method, PointEstimate};
-use mimikry_reconstruction::{Processor, ProcessorConfig, RayObs, TrackMethod};
+use mimikry_reconstruction::{LabellerKind, Processor, ProcessorConfig, RayObs};
 use mimikry_sim::occlusion::Body;
 use mimikry_sim::rays::{RayOptions, detect, rng_for};
 use mimikry_sim::{Motion, MotionOptions, Placement};
@@ -404,7 +404,7 @@ fn boxing_clip_at_100_and_60_hz() {
         s.fps = fps;
         let name = format!("boxing at {fps} Hz");
         let mut nearest = s.clone();
-        nearest.config.tracking.method = TrackMethod::Nearest;
+        nearest.config.tracking.labeller = LabellerKind::Nearest;
         let reference = run(&nearest);
         println!(
             "{name} (nearest neighbour, reference): {}",
@@ -963,7 +963,7 @@ fn hard_motions_at_100_and_60_hz() {
             let mut s = Scenario::new(motion);
             s.fps = fps;
             let mut nearest = s.clone();
-            nearest.config.tracking.method = TrackMethod::Nearest;
+            nearest.config.tracking.labeller = LabellerKind::Nearest;
             let reference = run(&nearest);
             println!(
                 "{motion} at {fps} Hz (nearest neighbour, reference): {}",

@@ -25,27 +25,19 @@ pub mod torso;
 use nalgebra::Point3;
 
 use crate::intersect::{Intersections, Point};
+use crate::labelling::LabellerKind;
 use mimikry_body::{Joint, JointMap, SegmentLengths};
 pub use nearest::NearestTracker;
 pub use pose::{implausibility, plausible, reacquire};
 pub use predictive::PredictiveTracker;
 
-/// Which tracker follows the labels from frame to frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TrackMethod {
-    /// Kalman prediction and one assignment of all joints per frame.
-    Predictive,
-    /// The thesis's nearest neighbour with fixed limits (the reference).
-    Nearest,
-}
-
 /// Tracking thresholds.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrackConfig {
-    /// The tracker.
-    pub method: TrackMethod,
+    /// The labeller (`method` in older configs).
+    #[serde(alias = "method")]
+    pub labeller: LabellerKind,
     /// Nearest neighbour: largest move of a torso joint (head, chest, hip,
     /// shoulders) per frame beyond the prediction, metres (thesis: about 10 cm).
     pub max_step_torso_m: f64,
@@ -84,7 +76,7 @@ impl Default for TrackConfig {
     /// for twoway points.
     fn default() -> Self {
         TrackConfig {
-            method: TrackMethod::Predictive,
+            labeller: LabellerKind::Predictive,
             max_step_torso_m: 0.10,
             max_step_limb_m: 0.20,
             segment_tolerance_m: 0.05,
@@ -139,14 +131,14 @@ impl Tracker {
         pose: JointMap<Point3<f64>>,
         frame_period_s: f64,
     ) -> Tracker {
-        match config.method {
-            TrackMethod::Predictive => Tracker::Predictive(PredictiveTracker::new(
+        match config.labeller {
+            LabellerKind::Predictive => Tracker::Predictive(PredictiveTracker::new(
                 config,
                 skeleton,
                 pose,
                 frame_period_s,
             )),
-            TrackMethod::Nearest => Tracker::Nearest(NearestTracker::new(config, skeleton, pose)),
+            LabellerKind::Nearest => Tracker::Nearest(NearestTracker::new(config, skeleton, pose)),
         }
     }
 
