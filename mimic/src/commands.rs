@@ -2,7 +2,8 @@
 
 use std::collections::VecDeque;
 
-use bevy::prelude::{Message, Resource};
+use bevy::ecs::system::SystemParam;
+use bevy::prelude::{Message, MessageReader, Real, Res, ResMut, Resource, Time};
 use mimikry_protocol::{CommandAction, DaemonKind, ImageMode, RecordingKind, WandStep};
 
 use crate::view::Ack;
@@ -14,6 +15,36 @@ pub struct SendCommand {
     pub spotter_id: u16,
     /// What to do.
     pub action: CommandAction,
+}
+
+/// The commands the panel asked for, each recorded in the [`CommandLog`]
+/// as it is taken (what live and replay mode's senders share).
+#[derive(SystemParam)]
+pub struct CommandRequests<'w, 's> {
+    time: Res<'w, Time<Real>>,
+    requests: MessageReader<'w, 's, SendCommand>,
+    log: ResMut<'w, CommandLog>,
+}
+
+impl std::fmt::Debug for CommandRequests<'_, '_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CommandRequests")
+            .field("log", &*self.log)
+            .finish_non_exhaustive()
+    }
+}
+
+impl CommandRequests<'_, '_> {
+    /// Each new request, recorded in the log as sent now and handed to
+    /// `route` with its id and the log (where `route` says at once what
+    /// became of it, when it knows).
+    pub fn issue_each(&mut self, mut route: impl FnMut(&mut CommandLog, u32, &SendCommand)) {
+        let now = self.time.elapsed_secs_f64();
+        for r in self.requests.read() {
+            let id = self.log.issue(r.spotter_id, &r.action, now);
+            route(&mut self.log, id, r);
+        }
+    }
 }
 
 /// What became of a command.

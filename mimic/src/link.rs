@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use bevy::prelude::*;
 use mimikry_protocol::{BadMessageLog, Command, DecodeLimits, Envelope, Message, decode, encode};
 
-use crate::commands::{CommandLog, SendCommand};
+use crate::commands::{CommandLog, CommandRequests, SendCommand};
 use crate::layers::DebugLayers;
 use crate::view::{Inbound, Preview, SystemView};
 use crate::{AppMode, Connection};
@@ -309,18 +309,11 @@ pub fn receive(
 }
 
 /// Hands the panel's commands to the network thread.
-pub fn send_commands(
-    link: Option<Res<Link>>,
-    time: Res<Time<Real>>,
-    mut requests: MessageReader<SendCommand>,
-    mut log: ResMut<CommandLog>,
-) {
-    let now = time.elapsed_secs_f64();
-    for r in requests.read() {
-        let id = log.issue(r.spotter_id, &r.action, now);
+pub fn send_commands(link: Option<Res<Link>>, mut requests: CommandRequests) {
+    requests.issue_each(|log, id, r| {
         let Some(link) = &link else {
             log.fail(id, "no network thread".into());
-            continue;
+            return;
         };
         let sent = link.channels.lock().map(|ch| {
             // The command is dropped with the error: the log says it failed.
@@ -337,7 +330,7 @@ pub fn send_commands(
         if !matches!(sent, Ok(Ok(()))) {
             log.fail(id, "too many commands at once".into());
         }
-    }
+    });
 }
 
 /// What the mimic knew when the beholder went silent.

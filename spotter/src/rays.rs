@@ -75,15 +75,7 @@ pub fn lens(pose: &mimikry_protocol::SpotterPose) -> Result<Option<Intrinsics>, 
     let Some(l) = &pose.lens else {
         return Ok(None);
     };
-    let intrinsics = Intrinsics {
-        width_px: l.width_px,
-        height_px: l.height_px,
-        fx: l.focal_px[0],
-        fy: l.focal_px[1],
-        cx: l.principal_point_px[0],
-        cy: l.principal_point_px[1],
-        distortion: l.distortion,
-    };
+    let intrinsics = Intrinsics::from(*l);
     intrinsics
         .validate("the lens sent with the pose")
         .map_err(|e| e.to_string())?;

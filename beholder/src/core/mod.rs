@@ -9,11 +9,11 @@
 
 pub mod deadline;
 mod effect;
-mod matching;
 mod notice;
 mod recording;
 mod registry;
 pub mod routing;
+mod skeleton;
 mod status;
 #[cfg(test)]
 mod tests;

@@ -1,4 +1,10 @@
-//! The message the beholder's Status carries for the user.
+//! The message the beholder's Status carries for the user, and matching's
+//! part in it.
+
+use mimikry_protocol::TrackingState;
+use mimikry_reconstruction::FrameOutput;
+
+use super::Core;
 
 /// The message the Status carries for the user.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -40,5 +46,21 @@ impl Notice {
             self,
             Notice::MatchPrompt | Notice::Matching(_) | Notice::Resuming
         )
+    }
+}
+
+impl Core {
+    /// While the actor stands for matching, the notice says what the
+    /// matcher misses; once matched, it is cleared. Another notice (a
+    /// recording under way, say) is not overwritten.
+    pub(super) fn matching_notice(&mut self, output: &FrameOutput) {
+        let ours = self.notice.as_ref().is_some_and(Notice::is_matching);
+        if let Some(f) = output.match_failure {
+            if self.notice.is_none() || ours {
+                self.notice = Some(Notice::Matching(f.explain()));
+            }
+        } else if output.state == TrackingState::Tracking && ours {
+            self.notice = None;
+        }
     }
 }

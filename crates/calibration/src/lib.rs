@@ -40,6 +40,7 @@ pub mod report;
 mod solve;
 pub mod timed;
 pub mod wand;
+mod wand_pose;
 pub mod world;
 
 pub use report::{CameraReport, Grade, Report};

@@ -8,7 +8,7 @@
 use mimikry_geometry::{DistortedPx, Intrinsics};
 use nalgebra::{Isometry3, Matrix2, Matrix2x3, Matrix3, Point3, SMatrix, Vector2, Vector3};
 
-use crate::bundle::WandPose;
+use crate::wand_pose::WandPose;
 
 pub(crate) type Mat2x5 = SMatrix<f64, 2, 5>;
 

@@ -17,6 +17,7 @@ mod camera_info;
 mod grey;
 mod pose_file;
 mod rig;
+mod wire;
 
 use nalgebra::{
     Isometry3, Matrix2, OMatrix, Point3, Translation3, U3, Unit, UnitQuaternion, Vector2, Vector3,

@@ -13,6 +13,7 @@
 pub mod body;
 pub mod bump;
 pub mod bvh;
+mod detect;
 pub mod joints_csv;
 pub mod lenses;
 pub mod motion;

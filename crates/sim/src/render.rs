@@ -8,8 +8,8 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+use crate::detect::{apparent_radius_px, visible_markers};
 use crate::occlusion::Body;
-use crate::rays::{apparent_radius_px, visible_markers};
 use crate::{Markers, SimError};
 
 pub use mimikry_geometry::GreyImage;

@@ -18,8 +18,10 @@ use rand_distr::{Distribution, Normal};
 
 use mimikry_geometry::{Camera, DistortedPx};
 
+use crate::detect::{
+    Detection, RayOptions, apparent_radius_px, ghost, observed_px, visible_markers,
+};
 use crate::occlusion::Body;
-use crate::rays::{Detection, RayOptions, apparent_radius_px, ghost, observed_px, visible_markers};
 use crate::{Motion, SimError};
 
 /// The Raspberry Pi camera v2's (Sony IMX219) rolling-shutter readout in
@@ -291,7 +293,7 @@ pub fn detect_timed(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rays::rng_for;
+    use crate::detect::rng_for;
     use crate::{Joint, MotionOptions};
     use mimikry_geometry::Rig;
 

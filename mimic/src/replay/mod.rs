@@ -20,7 +20,7 @@ use mimikry_recording::ReadOptions;
 use mimikry_replay::{JointsCsvWriter, RecordingFrames, debug_message, frame_rate_hz};
 
 use crate::AppMode;
-use crate::commands::{CommandLog, SendCommand};
+use crate::commands::CommandRequests;
 use crate::layers::DebugLayers;
 use crate::view::{Ack, Frustum, Inbound, SystemView};
 
@@ -393,23 +393,15 @@ pub fn show_frame(
 
 /// In a replay the debug layers are switched here; the rest needs a live
 /// system.
-fn replay_commands(
-    time: Res<Time<Real>>,
-    mut requests: MessageReader<SendCommand>,
-    mut log: ResMut<CommandLog>,
-) {
-    let now = time.elapsed_secs_f64();
-    for r in requests.read() {
-        let id = log.issue(r.spotter_id, &r.action, now);
-        match r.action {
-            CommandAction::DebugData { .. } => log.ack(Ack {
-                command_id: id,
-                daemon: DaemonKind::Mimic,
-                spotter_id: 0,
-            }),
-            _ => log.fail(id, "not available while replaying a recording".into()),
-        }
-    }
+fn replay_commands(mut requests: CommandRequests) {
+    requests.issue_each(|log, id, r| match r.action {
+        CommandAction::DebugData { .. } => log.ack(Ack {
+            command_id: id,
+            daemon: DaemonKind::Mimic,
+            spotter_id: 0,
+        }),
+        _ => log.fail(id, "not available while replaying a recording".into()),
+    });
 }
 
 /// Tracked frames of the take and the first one.

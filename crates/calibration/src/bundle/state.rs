@@ -5,10 +5,11 @@
 use mimikry_geometry::Intrinsics;
 use nalgebra::{DMatrix, DVector, Isometry3, SMatrix, SVector, Unit, UnitQuaternion, Vector3};
 
-use super::{LensPrior, WandPose};
+use super::options::LensPrior;
 use crate::projection::{
     CAMERA_PARAMS, POSE_PARAMS, huber, linearise, residual, step_lens, tangent_basis,
 };
+use crate::wand_pose::WandPose;
 use crate::{CalibrationError, Wand, WandSample};
 
 type MatC = SMatrix<f64, CAMERA_PARAMS, CAMERA_PARAMS>;

@@ -1,11 +1,9 @@
-//! Matching as the user sees it: the notice while the actor stands for
-//! it, and the skeleton it learns, saved so a restart resumes with it.
+//! The skeleton learned at a match: handed out to be saved (at once, and
+//! again as the trackers adapt it), and resumed with after a restart.
 
 use std::time::Duration;
 
 use mimikry_body::SegmentLengths;
-use mimikry_protocol::TrackingState;
-use mimikry_reconstruction::FrameOutput;
 
 use super::{Core, Effect, Notice};
 
@@ -46,20 +44,6 @@ impl Core {
         if save {
             self.skeleton_saved = Some((skeleton, at));
             out.push(Effect::SaveSkeleton(skeleton));
-        }
-    }
-
-    /// While the actor stands for matching, the notice says what the
-    /// matcher misses; once matched, it is cleared. Another notice (a
-    /// recording under way, say) is not overwritten.
-    pub(super) fn matching_notice(&mut self, output: &FrameOutput) {
-        let ours = self.notice.as_ref().is_some_and(Notice::is_matching);
-        if let Some(f) = output.match_failure {
-            if self.notice.is_none() || ours {
-                self.notice = Some(Notice::Matching(f.explain()));
-            }
-        } else if output.state == TrackingState::Tracking && ours {
-            self.notice = None;
         }
     }
 }
