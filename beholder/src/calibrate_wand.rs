@@ -39,6 +39,8 @@ pub struct CalibrateWand {
     pub read: ReadOptions,
     /// Refine each lens in the adjustment (else the lenses are taken as given).
     pub refine_lens: bool,
+    /// The L-frame, its markers' height above the floor among it.
+    pub l_frame: LFrame,
 }
 
 /// What it did.
@@ -73,6 +75,7 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
         &args.out_dir,
         &args.wand,
         args.refine_lens,
+        &args.l_frame,
     )
     .with_context(|| format!("calibrating from {}", args.recording.display()))?;
     let written = write_solution(&args.out_dir, &solution)?;
@@ -89,8 +92,9 @@ pub fn calibrate_wand(args: &CalibrateWand) -> Result<CalibrateWandSummary> {
 /// first, then the wave): each spotter's intrinsics from
 /// `intrinsics_dir/<name>.yaml`, its previous pose (for the report) from
 /// `out_dir/<name>.pose.toml` where there is one; the lenses refined in
-/// the adjustment if `refine_lens`. The beholder's live wand calibration
-/// calls it too (`[wand] refine_lens`).
+/// the adjustment if `refine_lens`; the world's floor `l_frame.height_m`
+/// below the L-frame's marker centres. The beholder's live wand
+/// calibration calls it too (`[wand] refine_lens`, `l_frame_height_mm`).
 pub fn solve_frames(
     names: &BTreeMap<u16, String>,
     frames: &[BlobFrame],
@@ -98,6 +102,7 @@ pub fn solve_frames(
     out_dir: &Path,
     wand: &Wand,
     refine_lens: bool,
+    l_frame: &LFrame,
 ) -> Result<WandSolution> {
     let mut ids: Vec<u16> = frames
         .iter()
@@ -184,7 +189,7 @@ pub fn solve_frames(
         "wand samples"
     );
     let world = WorldFrame::LFrame {
-        frame: LFrame::default(),
+        frame: *l_frame,
         views,
     };
     let mut options = SolveOptions::default();

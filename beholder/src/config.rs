@@ -164,11 +164,17 @@ pub struct WandConfig {
     /// Refine each lens in the adjustment (accepted: each spotter is sent
     /// its refined lens with its pose); false: the lenses are held.
     pub refine_lens: bool,
+    /// The L-frame's marker centres above the floor, millimetres (a
+    /// marker's radius plus the frame's thickness under it; 0 to 500): the
+    /// world's z = 0 is then the floor under them. 0 takes the centres'
+    /// plane as the floor.
+    pub l_frame_height_mm: f64,
 }
 
 impl Default for WandConfig {
     /// The 0, 150, 500 mm wand; `intrinsics/` and `calibration/` in the
-    /// working directory; 120 s at most; the lenses refined.
+    /// working directory; 120 s at most; the lenses refined; the L-frame's
+    /// marker centres taken as the floor's plane.
     fn default() -> Self {
         WandConfig {
             markers_mm: mimikry_calibration::wand::DEFAULT_WAND_MM.to_vec(),
@@ -176,6 +182,7 @@ impl Default for WandConfig {
             out_dir: PathBuf::from("calibration"),
             max_seconds: 120.0,
             refine_lens: true,
+            l_frame_height_mm: 0.0,
         }
     }
 }
@@ -184,6 +191,14 @@ impl WandConfig {
     /// The wand of `markers_mm`.
     pub fn wand(&self) -> Result<mimikry_calibration::Wand, mimikry_calibration::CalibrationError> {
         mimikry_calibration::Wand::new(self.markers_mm.iter().map(|v| v / 1000.0).collect())
+    }
+
+    /// The L-frame: the docs' arms, its markers `l_frame_height_mm` up.
+    pub fn l_frame(&self) -> mimikry_calibration::world::LFrame {
+        mimikry_calibration::world::LFrame {
+            height_m: self.l_frame_height_mm / 1000.0,
+            ..Default::default()
+        }
     }
 }
 
@@ -219,7 +234,7 @@ impl BeholderConfig {
         let body = toml::to_string(&BeholderConfig::default()).unwrap_or_default();
         format!(
             "# Mimikry beholder configuration. Every key is optional; these are the defaults.\n\
-             # Units: milliseconds (_ms), hertz (_hz), metres (_m), degrees (_deg), bytes.\n\
+             # Units: milliseconds (_ms), hertz (_hz), metres (_m), millimetres (_mm), degrees (_deg), bytes.\n\
              # [network]: ZeroMQ endpoints; spotters connect to spotters_bind (PUSH) and\n\
              # commands_bind (SUB), the mimic to control_bind (PUSH) and output_bind (SUB).\n\
              # [processing.intersect] estimate: \"least_squares\" or \"centroid\" (the thesis).\n\
@@ -232,7 +247,9 @@ impl BeholderConfig {
              # [wand]: the live wand calibration (mimic's window, `beholder send wand-calibration`):\n\
              # the wand's markers_mm, the spotters' <name>.yaml in intrinsics_dir, the accepted\n\
              # calibration's pose files and report.toml into out_dir; refine_lens: each lens\n\
-             # refined in the adjustment and sent to its spotter with its pose.\n\n{body}"
+             # refined in the adjustment and sent to its spotter with its pose; l_frame_height_mm:\n\
+             # the L-frame's marker centres above the floor, millimetres (a marker's radius plus the\n\
+             # frame's thickness; the world's z = 0 is the floor under them; 0: their plane is the floor).\n\n{body}"
         )
     }
 
@@ -326,6 +343,11 @@ impl BeholderConfig {
         if !(m.is_finite() && m > 0.0 && m <= 600.0) {
             return bad("wand.max_seconds", format!("must be in (0, 600], got {m}"));
         }
+        if let Err(reason) =
+            mimikry_calibration::world::check_l_frame_height_m(self.wand.l_frame_height_mm / 1000.0)
+        {
+            return bad("wand.l_frame_height_mm", reason);
+        }
         let i = &self.processing.intersect;
         for (key, v) in [
             (
@@ -382,6 +404,14 @@ mod tests {
         std::fs::write(&path, "[wand]\nmarkers_mm = [0, 250, 500]\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("wand.markers_mm") && e.contains("alike"), "{e}");
+        for bad in ["-1", "nan", "600"] {
+            std::fs::write(&path, format!("[wand]\nl_frame_height_mm = {bad}\n")).unwrap();
+            let e = BeholderConfig::load(&path).unwrap_err().to_string();
+            assert!(e.contains("wand.l_frame_height_mm"), "{bad}: {e}");
+        }
+        std::fs::write(&path, "[wand]\nl_frame_height_mm = 25\n").unwrap();
+        let c = BeholderConfig::load(&path).unwrap();
+        assert_eq!(c.wand.l_frame().height_m, 0.025);
         std::fs::write(&path, "[processing.intersect]\nestimate = \"median\"\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("estimate") || e.contains("median"), "{e}");

@@ -483,6 +483,7 @@ impl CoreShell {
             &self.wand.out_dir,
             &wand,
             self.wand.refine_lens,
+            &self.wand.l_frame(),
         )
     }
 

@@ -125,6 +125,12 @@ enum Command {
         /// Take the lenses as given instead of refining them.
         #[arg(long)]
         hold_lens: bool,
+        /// The L-frame's marker centres above the floor, millimetres (a
+        /// marker's radius plus the frame's thickness under it, 0 to 500):
+        /// the world's z = 0 is then the floor under them; 0 takes their
+        /// plane as the floor. As `[wand] l_frame_height_mm`.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        l_frame_height_mm: f64,
     },
     /// Print the default configuration (every key, documented).
     PrintDefaultConfig,
@@ -385,8 +391,15 @@ fn real_main(cli: Cli) -> Result<()> {
             out,
             skip_corrupt,
             hold_lens,
+            l_frame_height_mm,
         } => {
             let wand = mimikry_calibration::Wand::from_mm_list(&wand_mm).context("--wand-mm")?;
+            let l_frame = mimikry_calibration::world::LFrame {
+                height_m: l_frame_height_mm / 1000.0,
+                ..Default::default()
+            };
+            mimikry_calibration::world::check_l_frame_height_m(l_frame.height_m)
+                .map_err(|reason| anyhow::anyhow!("--l-frame-height-mm: {reason}"))?;
             let single = wand.is_single();
             let s = beholder::calibrate_wand::calibrate_wand(
                 &beholder::calibrate_wand::CalibrateWand {
@@ -396,6 +409,7 @@ fn real_main(cli: Cli) -> Result<()> {
                     out_dir: out,
                     read: read_options(skip_corrupt),
                     refine_lens: !hold_lens,
+                    l_frame,
                 },
             )?;
             let r = &s.report;
@@ -406,7 +420,8 @@ fn real_main(cli: Cli) -> Result<()> {
             };
             println!(
                 "{:?}: mean ray error {:.3} mm, {length}, reprojection {:.3} px RMS; \
-                 {} wand samples ({} used{}), L-frame still for {} frames, arms {}",
+                 {} wand samples ({} used{}), L-frame still for {} frames, arms {}, \
+                 the floor {} mm below its marker centres",
                 r.grade,
                 r.mean_ray_error_mm,
                 r.reprojection_rms_px,
@@ -420,6 +435,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 s.l_frame_instants,
                 r.l_frame_arms_mm
                     .map_or("-".to_string(), |[a, b]| format!("{a:.2} and {b:.2} mm")),
+                r.l_frame_height_mm.unwrap_or(0.0),
             );
             for c in &r.cameras {
                 println!(

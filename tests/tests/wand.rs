@@ -6,7 +6,9 @@
 //! the true poses built from the rig's positions and look-at points in
 //! Python, a grid through the volume projected with OpenCV through both),
 //! a second run keeps the first's files in `previous/` and reports how far
-//! each camera moved, and bad input gives one clear error. Live: spotters
+//! each camera moved, bad input gives one clear error, and an L-frame
+//! whose marker centres sit 25 mm above the floor, told its height, puts
+//! the floor at z = 0 (not told, every camera 25 mm low). Live: spotters
 //! without a pose, told `Wand { on: true }`, send their blobs' pixels and
 //! the beholder records them; and the beholder's live wand calibration
 //! (the mimic's window) collects, solves, saves and sends the poses.
@@ -301,6 +303,111 @@ fn a_missing_intrinsics_file_a_take_without_the_l_frame_and_a_bad_wand_are_one_c
             stderr.contains("--wand-mm") && stderr.contains("wand:"),
             "{stderr}"
         );
+    }
+}
+
+/// Each camera's centre in the pose files in `out` minus its centre in
+/// `rig`, mm, and the worst orientation error, degrees.
+fn centre_offsets_mm(rig: &Rig, out: &Path) -> (Vec<nalgebra::Vector3<f64>>, f64) {
+    let mut worst_deg = 0.0f64;
+    let offsets = rig
+        .cameras()
+        .iter()
+        .map(|camera| {
+            let pose = PoseFile::read(&out.join(format!("{}.pose.toml", camera.name)))
+                .expect("a pose file");
+            let found = pose.world_from_camera().expect("a pose");
+            let truth = camera.world_from_camera();
+            worst_deg = worst_deg.max(found.rotation.angle_to(&truth.rotation).to_degrees());
+            1000.0 * (found.translation.vector - truth.translation.vector)
+        })
+        .collect();
+    (offsets, worst_deg)
+}
+
+/// The L-frame's marker centres 25 mm above the floor (a 20 mm marker on a
+/// 15 mm frame): told so, `calibrate-wand` puts every camera where the rig
+/// has it; not told, every camera comes out 25 mm low (the centres' plane
+/// taken as the floor). A bad height is one clear error naming the flag.
+#[test]
+fn an_l_frame_whose_markers_sit_25_mm_up_is_told_its_height_and_the_floor_is_the_floor() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let (recording, intrinsics) = record_wave(
+        dir.path(),
+        &[
+            "--rig",
+            "builtin:ring6",
+            "--seconds",
+            "30",
+            "--noise-px",
+            "0.2",
+            "--seed",
+            "13",
+            "--l-frame-height-mm",
+            "25",
+        ],
+    );
+    let rig = Rig::load("builtin:ring6").expect("ring6");
+    let told = dir.path().join("told");
+    let stdout = calibrate(
+        &recording,
+        &intrinsics,
+        &told,
+        &["--l-frame-height-mm", "25"],
+    );
+    assert!(
+        stdout.contains("the floor 25 mm below its marker centres"),
+        "{stdout}"
+    );
+    let (offsets, deg) = centre_offsets_mm(&rig, &told);
+    let worst = offsets.iter().map(|o| o.norm()).fold(0.0, f64::max);
+    // Measured 0.27 mm, 0.0062 deg; not told, every camera 24.89 to
+    // 25.11 mm low and at most 0.28 mm off sideways.
+    println!("told 25 mm: worst camera centre {worst:.3} mm, {deg:.5} deg");
+    assert!(
+        worst <= 1.0 && deg <= 0.01,
+        "worst {worst:.3} mm, {deg:.5} deg"
+    );
+    let report = std::fs::read_to_string(told.join("report.toml")).expect("report.toml");
+    assert!(report.contains("l_frame_height_mm = 25.0"), "{report}");
+
+    let not_told = dir.path().join("not_told");
+    calibrate(&recording, &intrinsics, &not_told, &[]);
+    let (low, low_deg) = centre_offsets_mm(&rig, &not_told);
+    for (camera, o) in rig.cameras().iter().zip(&low) {
+        println!(
+            "not told: {} off by ({:.3}, {:.3}, {:.3}) mm",
+            camera.name, o.x, o.y, o.z
+        );
+        assert!(
+            (o.z + 25.0).abs() <= 1.0 && o.xy().norm() <= 1.0,
+            "{}: ({:.3}, {:.3}, {:.3}) mm",
+            camera.name,
+            o.x,
+            o.y,
+            o.z
+        );
+    }
+    assert!(low_deg <= 0.01, "{low_deg:.5} deg");
+
+    for bad in ["-5", "NaN", "600"] {
+        let output = Command::new(binary("beholder"))
+            .arg("calibrate-wand")
+            .arg(&recording)
+            .args([
+                "--intrinsics",
+                "x",
+                "--out",
+                "y",
+                "--l-frame-height-mm",
+                bad,
+            ])
+            .output()
+            .expect("beholder runs");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{bad}: {stderr}");
+        assert!(stderr.contains("--l-frame-height-mm"), "{bad}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{bad}: {stderr}");
     }
 }
 

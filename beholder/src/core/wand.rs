@@ -102,10 +102,11 @@ impl Core {
                     frames: BTreeMap::new(),
                     cameras: BTreeMap::new(),
                     solution: None,
-                    message: Some(
-                        "lay the L-frame on the floor and keep it still, then take it away and wave the wand"
-                            .into(),
-                    ),
+                    message: Some(format!(
+                        "lay the L-frame on the floor and keep it still, then take it away and wave the wand \
+                         (the floor taken {} mm below its marker centres, [wand] l_frame_height_mm)",
+                        self.cfg.wand.l_frame_height_mm
+                    )),
                     last_progress: at,
                 });
             }
@@ -277,13 +278,9 @@ impl Core {
                 {
                     let q = pose.rotation.coords;
                     // The refined lens goes with the pose solved for it.
-                    let lens = figures.focal_change_percent.map(|_| SpotterLens {
-                        width_px: lens.width_px,
-                        height_px: lens.height_px,
-                        focal_px: [lens.fx, lens.fy],
-                        principal_point_px: [lens.cx, lens.cy],
-                        distortion: lens.distortion,
-                    });
+                    let lens = figures
+                        .focal_change_percent
+                        .map(|_| SpotterLens::from(*lens));
                     let action = CommandAction::SetPose {
                         pose: SpotterPose {
                             world_from_camera_rotation_xyzw: [q.x, q.y, q.z, q.w],

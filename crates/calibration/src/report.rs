@@ -114,6 +114,10 @@ pub struct Report {
     pub world_frame: String,
     /// The L-frame's arms as measured after the solve, mm (long, short).
     pub l_frame_arms_mm: Option<[f64; 2]>,
+    /// The L-frame's marker centres above the floor the world frame was
+    /// set with, mm (its z = 0 that far below them; absent without an
+    /// L-frame, and in reports written before it was given).
+    pub l_frame_height_mm: Option<f64>,
     /// Per camera.
     pub cameras: Vec<CameraReport>,
 }
@@ -123,7 +127,8 @@ pub struct Report {
 /// the cameras' poses before, where known; `given_intrinsics` the lenses
 /// the solve was given, `intrinsics` those it ended with (the samples'
 /// normalised points undistorted with them): where they differ, the report
-/// says how much each lens moved.
+/// says how much each lens moved. `l_frame`: the L-frame's arms as
+/// measured and its marker height as given, mm, where it set the world.
 #[expect(
     clippy::too_many_arguments,
     reason = "every figure needs its inputs; one call site"
@@ -138,7 +143,7 @@ pub(crate) fn report(
     wand: &Wand,
     bundle: &Bundle,
     world_frame: &str,
-    l_frame_arms_mm: Option<[f64; 2]>,
+    l_frame: Option<([f64; 2], f64)>,
 ) -> Report {
     let n = names.len();
     let (gw, gh) = COVERAGE_GRID;
@@ -234,7 +239,8 @@ pub(crate) fn report(
         iterations: bundle.iterations,
         rounds: bundle.rounds,
         world_frame: world_frame.to_string(),
-        l_frame_arms_mm,
+        l_frame_arms_mm: l_frame.map(|(arms, _)| arms),
+        l_frame_height_mm: l_frame.map(|(_, height)| height),
         cameras,
     }
 }

@@ -7,7 +7,8 @@ use crate::bundle::{BundleOptions, adjust};
 use crate::initial::chain_poses;
 use crate::report::report;
 use crate::world::{
-    LFrame, LFrameView, find_l_frame, l_frame_scale, world_from_centres, world_from_l_frame,
+    LFrame, LFrameView, check_l_frame_height_m, find_l_frame, l_frame_scale, world_from_centres,
+    world_from_l_frame,
 };
 use crate::{CalibrationError, Report, Wand, WandSample};
 
@@ -39,9 +40,10 @@ impl CameraInput {
 /// How the world frame is set.
 #[derive(Debug, Clone, PartialEq)]
 pub enum WorldFrame {
-    /// From an L-frame of three markers on the floor.
+    /// From an L-frame of three markers on the floor: the floor (z = 0)
+    /// its markers' height below their centres.
     LFrame {
-        /// Its arms.
+        /// Its arms and its markers' height.
         frame: LFrame,
         /// The cameras' views of it.
         views: Vec<LFrameView>,
@@ -104,6 +106,10 @@ pub fn solve(
             ),
         });
     }
+    if let WorldFrame::LFrame { frame, .. } = world {
+        check_l_frame_height_m(frame.height_m)
+            .map_err(|reason| CalibrationError::Input { reason })?;
+    }
     let names: Vec<String> = cameras.iter().map(|c| c.name.clone()).collect();
     let mut per_camera = vec![0usize; cameras.len()];
     for v in samples.iter().flat_map(|s| &s.views) {
@@ -145,7 +151,7 @@ pub fn solve(
         refined_samples = undistort_samples(samples, &bundle.lenses)?;
         &refined_samples
     };
-    let (world_from_solve, frame_name, arms) = match world {
+    let (world_from_solve, frame_name, l_frame) = match world {
         WorldFrame::LFrame { frame, views } => {
             let views = undistort_l_frame(views, &bundle.lenses)?;
             let found = find_l_frame(&bundle.camera_from_world, &views, frame)?;
@@ -154,7 +160,11 @@ pub fn solve(
                 1000.0 * (long - corner).norm(),
                 1000.0 * (short - corner).norm(),
             ];
-            (world_from_l_frame(&found)?, "l_frame", Some(arms))
+            (
+                world_from_l_frame(&found, frame)?,
+                "l_frame",
+                Some((arms, 1000.0 * frame.height_m)),
+            )
         }
         WorldFrame::FloorTarget => {
             let (solved, target) = floor_target_centres(cameras, &bundle.camera_from_world);
@@ -178,7 +188,7 @@ pub fn solve(
         wand,
         &bundle,
         frame_name,
-        arms,
+        l_frame,
     );
     Ok(Calibration {
         world_from_camera: bundle

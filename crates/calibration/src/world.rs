@@ -9,23 +9,50 @@ use nalgebra::{
 use crate::CalibrationError;
 use crate::projection::{Ray, least_squares_point, ray};
 
-/// The L-frame: three markers on the floor, the corner at the world's origin,
-/// one along +x, one along +y (marker centres; the docs' default 1000 mm and
-/// 500 mm).
+/// The L-frame: three markers on the floor, the corner above the world's
+/// origin, one along +x, one along +y (marker centres; the docs' default
+/// 1000 mm and 500 mm), their centres `height_m` above the floor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LFrame {
     /// The corner to the marker on +x, metres.
     pub long_arm_m: f64,
     /// The corner to the marker on +y, metres.
     pub short_arm_m: f64,
+    /// The markers' centres above the floor, metres: a marker's radius
+    /// plus the frame's own thickness under it. The world's z = 0 is the
+    /// floor, so the markers come out at z = `height_m`; 0 (the default)
+    /// takes the centres' plane as the floor.
+    pub height_m: f64,
 }
 
 impl Default for LFrame {
+    /// 1000 mm and 500 mm arms, the centres taken as the floor's plane.
     fn default() -> Self {
         LFrame {
             long_arm_m: 1.0,
             short_arm_m: 0.5,
+            height_m: 0.0,
         }
+    }
+}
+
+/// The highest marker-centre height an L-frame is taken with, metres
+/// (more is a mistake: millimetres given as metres, or a frame on a table).
+pub const MAX_L_FRAME_HEIGHT_M: f64 = 0.5;
+
+/// Whether `height_m` can be an L-frame's marker-centre height (0 to
+/// [`MAX_L_FRAME_HEIGHT_M`]); the reason, in millimetres, if not. Callers
+/// put the key or flag in front.
+pub fn check_l_frame_height_m(height_m: f64) -> Result<(), String> {
+    if height_m.is_finite() && (0.0..=MAX_L_FRAME_HEIGHT_M).contains(&height_m) {
+        Ok(())
+    } else {
+        Err(format!(
+            "the L-frame's marker centres must be 0 to {} mm above the floor \
+             (a marker's radius plus the frame's thickness), got {} mm",
+            MAX_L_FRAME_HEIGHT_M * 1000.0,
+            height_m * 1000.0
+        ))
     }
 }
 
@@ -199,9 +226,15 @@ fn l_frame_points(
     Ok(found)
 }
 
-/// `world_from_solve` that puts the L-frame's corner at the origin, its
-/// long arm along +x and its markers on the z = 0 plane (z up).
-pub fn world_from_l_frame(found: &LFrameFound) -> Result<Isometry3<f64>, CalibrationError> {
+/// `world_from_solve` that puts the L-frame's corner `frame.height_m`
+/// above the origin, its long arm along +x and its markers on the
+/// z = `frame.height_m` plane (z up), so that z = 0 is the floor they lie
+/// on.
+pub fn world_from_l_frame(
+    found: &LFrameFound,
+    frame: &LFrame,
+) -> Result<Isometry3<f64>, CalibrationError> {
+    check_l_frame_height_m(frame.height_m).map_err(|reason| CalibrationError::World { reason })?;
     let [corner, long, short] = found.markers;
     let x = long - corner;
     let y_ish = short - corner;
@@ -218,7 +251,7 @@ pub fn world_from_l_frame(found: &LFrameFound) -> Result<Isometry3<f64>, Calibra
     let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
         solve_from_world_rotation.transpose(),
     ));
-    let translation = -(rotation * corner.coords);
+    let translation = Vector3::z() * frame.height_m - rotation * corner.coords;
     Ok(Isometry3::from_parts(
         Translation3::from(translation),
         rotation,
@@ -306,10 +339,50 @@ mod tests {
             ],
             rays: [2, 2, 2],
         };
-        let world_from_solve = world_from_l_frame(&found).expect("frame");
+        let world_from_solve = world_from_l_frame(&found, &LFrame::default()).expect("frame");
         let w = |p: &Point3<f64>| world_from_solve * p;
         assert!((w(&found.markers[0]) - Point3::origin()).norm() < 1e-12);
         assert!((w(&found.markers[1]) - Point3::new(1.0, 0.0, 0.0)).norm() < 1e-12);
         assert!((w(&found.markers[2]) - Point3::new(0.0, 0.5, 0.0)).norm() < 1e-12);
+        // Marker centres 25 mm up: the same axes, the floor 25 mm below them.
+        let raised = LFrame {
+            height_m: 0.025,
+            ..LFrame::default()
+        };
+        let up = world_from_l_frame(&found, &raised).expect("frame");
+        for m in &found.markers {
+            let (a, b) = (up * m, world_from_solve * m);
+            assert!(
+                (a - b - Vector3::new(0.0, 0.0, 0.025)).norm() < 1e-12,
+                "{a} {b}"
+            );
+        }
+        assert!(up.rotation.angle_to(&world_from_solve.rotation) < 1e-12);
+    }
+
+    #[test]
+    fn a_negative_nan_or_absurd_height_is_refused_in_millimetres() {
+        assert_eq!(check_l_frame_height_m(0.0), Ok(()));
+        assert_eq!(check_l_frame_height_m(0.5), Ok(()));
+        for bad in [-0.001, f64::NAN, f64::INFINITY, 0.51, 25.0] {
+            let e = check_l_frame_height_m(bad).expect_err("refused");
+            assert!(e.contains("mm above the floor"), "{e}");
+        }
+        let found = LFrameFound {
+            markers: [
+                Point3::origin(),
+                Point3::new(1.0, 0.0, 0.0),
+                Point3::new(0.0, 0.5, 0.0),
+            ],
+            rays: [2, 2, 2],
+        };
+        let bad = LFrame {
+            height_m: -0.01,
+            ..LFrame::default()
+        };
+        assert!(matches!(
+            world_from_l_frame(&found, &bad),
+            Err(CalibrationError::World { .. })
+        ));
     }
 }

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{NOISE_PX, errors, inputs, l_frame_views, print_report};
+use common::{NOISE_PX, errors, inputs, l_frame_views, l_frame_views_at, print_report};
 use mimikry_calibration::world::LFrame;
 use mimikry_calibration::{
     CalibrationError, IdentifyOptions, SolveOptions, Wand, WandSample, WorldFrame,
@@ -63,6 +63,80 @@ fn a_single_waved_marker_and_the_l_frame_calibrate_the_ring() {
         (arms[0] - 1000.0).abs() < 1.0 && (arms[1] - 500.0).abs() < 1.0,
         "{arms:?}"
     );
+}
+
+#[test]
+fn an_l_frame_whose_markers_sit_25_mm_up_told_its_height_puts_the_floor_at_z_0() {
+    let rig = builtin_rig("ring6").expect("rig");
+    let mut rng = ChaCha8Rng::seed_from_u64(35);
+    let l_frame = l_frame_views_at(&rig, 0.025, 120, &mut rng);
+    let samples = single_wave(&rig, &mut rng);
+    let solve_with = |height_m: f64| {
+        solve(
+            &inputs(&rig),
+            &samples,
+            &Wand::single(),
+            &WorldFrame::LFrame {
+                frame: LFrame {
+                    height_m,
+                    ..LFrame::default()
+                },
+                views: l_frame.clone(),
+            },
+            &SolveOptions::default(),
+        )
+        .expect("calibrated")
+    };
+    let told = solve_with(0.025);
+    let (mm, deg) = errors(&rig, &told.world_from_camera);
+    // Measured 0.43 mm, 0.0074 deg; not told, 24.67 to 25.27 mm low.
+    println!("told 25 mm: worst camera {mm:.3} mm, {deg:.5} deg");
+    assert!(mm <= 1.0 && deg <= 0.01, "{mm:.3} mm, {deg:.5} deg");
+    assert_eq!(told.report.l_frame_height_mm, Some(25.0));
+    // Not told, the markers' centres are taken as the floor: every camera
+    // 25 mm low, nothing else changed.
+    let not_told = solve_with(0.0);
+    for ((camera, low), up) in rig
+        .cameras()
+        .iter()
+        .zip(&not_told.world_from_camera)
+        .zip(&told.world_from_camera)
+    {
+        let off = 1000.0 * (low.translation.vector - camera.world_from_camera().translation.vector);
+        println!(
+            "not told: {} off by ({:.3}, {:.3}, {:.3}) mm",
+            camera.name, off.x, off.y, off.z
+        );
+        assert!(
+            (off.z + 25.0).abs() <= 1.0 && off.xy().norm() <= 1.0,
+            "{off:?}"
+        );
+        let shift = 1000.0 * (up.translation.vector - low.translation.vector);
+        assert!(
+            (shift - nalgebra::Vector3::new(0.0, 0.0, 25.0)).norm() < 1e-6,
+            "{shift:?}"
+        );
+        assert!(up.rotation.angle_to(&low.rotation) < 1e-9);
+    }
+    // A bad height is refused before anything is solved.
+    for bad in [-0.001, f64::NAN, 0.6] {
+        let e = solve(
+            &inputs(&rig),
+            &samples,
+            &Wand::single(),
+            &WorldFrame::LFrame {
+                frame: LFrame {
+                    height_m: bad,
+                    ..LFrame::default()
+                },
+                views: l_frame.clone(),
+            },
+            &SolveOptions::default(),
+        )
+        .expect_err("refused");
+        assert!(matches!(e, CalibrationError::Input { .. }), "{e}");
+        assert!(e.to_string().contains("mm above the floor"), "{e}");
+    }
 }
 
 #[test]

@@ -128,6 +128,11 @@ struct WandArgs {
     /// How long the L-frame is seen first, seconds.
     #[arg(long, default_value_t = 2.0)]
     l_frame_s: f64,
+    /// The L-frame's marker centres above the floor, millimetres (a real
+    /// frame's: a marker's radius plus the frame's thickness; 0: their
+    /// centres on the floor's plane).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    l_frame_height_mm: f64,
     /// Frames per second.
     #[arg(long, default_value_t = 60.0)]
     fps: f64,
@@ -346,12 +351,17 @@ fn wand(a: WandArgs) -> Result<()> {
     if !(a.noise_px.is_finite() && a.noise_px >= 0.0) {
         bail!("--noise-px must be zero or positive, got {}", a.noise_px);
     }
+    let h = a.l_frame_height_mm;
+    if !(h.is_finite() && (0.0..=500.0).contains(&h)) {
+        bail!("--l-frame-height-mm must be 0 to 500 (the marker centres above the floor), got {h}");
+    }
     let recording = mimikry_sim::wand::WandRecording {
         wave: mimikry_sim::wand::WandWave {
             offsets_m: wand_offsets_m(&a.wand_mm)?,
             ..Default::default()
         },
         l_frame_s: a.l_frame_s,
+        l_frame_height_m: h / 1000.0,
         wave_s: a.seconds,
         rate_hz: a.fps,
         noise_px: a.noise_px,

@@ -10,7 +10,7 @@
 use std::path::Path;
 
 use mimikry_geometry::{Camera, DistortedPx, Rig, STUDIO_CENTRE_M};
-use mimikry_protocol::{Envelope, Message, Rays, Trigger, encode};
+use mimikry_protocol::{Envelope, encode};
 use mimikry_recording::{Content, FileHeader, Writer};
 use nalgebra::{Point3, Vector3};
 use rand::Rng;
@@ -18,9 +18,10 @@ use rand::seq::SliceRandom;
 use rand_distr::{Distribution, Normal};
 
 use crate::SimError;
+use crate::detect::{Detection, apparent_radius_px, rng_for};
 use crate::rays::{
-    Detection, SIM_EPOCH_UNIX_NS, apparent_radius_px, exposed_rays, newest_frame, one_per_camera,
-    rng_for, sim_epoch, timing_metadata, to_wire, write_hellos,
+    SIM_EPOCH_UNIX_NS, exposed_rays, newest_frame, one_per_camera, timing_metadata,
+    trigger_envelope, triggered_rays, write_hellos,
 };
 use crate::timing::CameraTiming;
 
@@ -106,13 +107,20 @@ impl WandWave {
 }
 
 /// The L-frame's marker centres: the corner at the origin, one 1 m along +x,
-/// one 0.5 m along +y (what the world frame is defined by).
+/// one 0.5 m along +y (what the world frame is defined by), their centres
+/// on the floor's plane.
 pub fn l_frame_markers() -> [Point3<f64>; 3] {
     [
         Point3::origin(),
         Point3::new(1.0, 0.0, 0.0),
         Point3::new(0.0, 0.5, 0.0),
     ]
+}
+
+/// [`l_frame_markers`] with their centres `height_m` above the floor (a
+/// real frame's: a marker's radius plus the frame's thickness).
+pub fn l_frame_markers_at(height_m: f64) -> [Point3<f64>; 3] {
+    l_frame_markers().map(|p| p + Vector3::z() * height_m)
 }
 
 /// Blobs closer than this merge into one in a real detector, pixels.
@@ -259,6 +267,9 @@ pub struct WandRecording {
     pub wave: WandWave,
     /// How long the L-frame lies there before the wave, seconds.
     pub l_frame_s: f64,
+    /// The L-frame's marker centres above the floor, metres (0: their
+    /// centres on the floor's plane, as the calibration takes by default).
+    pub l_frame_height_m: f64,
     /// Nothing in view between (the L-frame taken away), seconds.
     pub pause_s: f64,
     /// How long the wand is waved, seconds.
@@ -281,7 +292,7 @@ impl WandRecording {
     /// nothing, then the wave).
     fn scene_at(&self, t_s: f64) -> Vec<Point3<f64>> {
         if t_s < self.l_frame_s {
-            l_frame_markers().to_vec()
+            l_frame_markers_at(self.l_frame_height_m).to_vec()
         } else if t_s < self.l_frame_s + self.pause_s {
             Vec::new()
         } else {
@@ -295,6 +306,7 @@ impl Default for WandRecording {
         WandRecording {
             wave: WandWave::default(),
             l_frame_s: 2.0,
+            l_frame_height_m: 0.0,
             pause_s: 1.0,
             wave_s: 60.0,
             rate_hz: 60.0,
@@ -324,12 +336,24 @@ pub fn write_wand_recording(
             reason: format!("must be positive, got {} Hz", recording.rate_hz),
         });
     }
+    let h = recording.l_frame_height_m;
+    if !(h.is_finite() && (0.0..=0.5).contains(&h)) {
+        return Err(SimError::Input {
+            what: "L-frame height".into(),
+            reason: format!(
+                "its marker centres must be 0 to 500 mm above the floor, got {} mm",
+                h * 1000.0
+            ),
+        });
+    }
     let metadata = format!(
-        "producer = \"mimikry-sim wand {}\"\nfps = {}\nl_frame_s = {}\npause_s = {}\nwave_s = {}\nnoise_px = {}\n\
-         seed = {}\nwand_mm = {:?}\n# spotter id n is camera n of the rig, in order\nrig = '''\n{}'''\n",
+        "producer = \"mimikry-sim wand {}\"\nfps = {}\nl_frame_s = {}\nl_frame_height_mm = {}\npause_s = {}\n\
+         wave_s = {}\nnoise_px = {}\nseed = {}\nwand_mm = {:?}\n# spotter id n is camera n of the rig, in order\n\
+         rig = '''\n{}'''\n",
         env!("CARGO_PKG_VERSION"),
         recording.rate_hz,
         recording.l_frame_s,
+        recording.l_frame_height_m * 1000.0,
         recording.pause_s,
         recording.wave_s,
         recording.noise_px,
@@ -365,21 +389,13 @@ pub fn write_wand_recording(
         let frame = k + 1;
         let trigger_ns =
             SIM_EPOCH_UNIX_NS + 1_000_000_000 + (k as f64 / recording.rate_hz * 1e9).round() as u64;
-        let trigger = Envelope {
-            spotter_id: 0,
-            frame,
-            sender_epoch: sim_epoch(recording.seed, 0),
-            sent_unix_ns: trigger_ns,
-            message: Message::Trigger(Trigger {
-                trigger_unix_ns: trigger_ns,
-            }),
-        };
+        let trigger = trigger_envelope(frame, recording.seed, trigger_ns);
         writer.append(
             trigger_ns,
             &encode(&trigger).map_err(|e| output_err(e.to_string()))?,
         )?;
         let points: Vec<Point3<f64>> = if k < l_frame_frames {
-            l_frame_markers().to_vec()
+            l_frame_markers_at(recording.l_frame_height_m).to_vec()
         } else if k >= wave_from {
             let t_s = (k - wave_from) as f64 / recording.rate_hz;
             if recording.wave.hidden_at(t_s) {
@@ -415,17 +431,7 @@ pub fn write_wand_recording(
             let mut rng = rng_for(recording.seed, frame, i);
             let mut detections = detections_of(cam, seen.unwrap_or_default(), &points)?;
             detections.shuffle(&mut rng);
-            let env = Envelope {
-                spotter_id: id,
-                frame,
-                sender_epoch: sim_epoch(recording.seed, id),
-                sent_unix_ns: trigger_ns + 3_000_000,
-                message: Message::Rays(Rays {
-                    captured_unix_ns: trigger_ns + 500_000,
-                    exposure: None,
-                    rays: detections.iter().map(to_wire).collect(),
-                }),
-            };
+            let env = triggered_rays(id, frame, recording.seed, trigger_ns, &detections);
             writer.append(
                 trigger_ns + 3_200_000,
                 &encode(&env).map_err(|e| output_err(e.to_string()))?,
@@ -509,5 +515,30 @@ mod tests {
         }
         let share = hidden as f64 / f64::from(frames);
         assert!((0.03..0.08).contains(&share), "hidden {share}");
+    }
+
+    #[test]
+    fn the_l_frame_lies_at_its_height_first_and_a_bad_height_is_refused() {
+        let raised = WandRecording {
+            l_frame_height_m: 0.025,
+            ..Default::default()
+        };
+        let seen = raised.scene_at(0.5);
+        assert_eq!(seen.len(), 3);
+        for (p, floor) in seen.iter().zip(l_frame_markers()) {
+            assert!((p - floor - Vector3::new(0.0, 0.0, 0.025)).norm() < 1e-12);
+        }
+        let rig = mimikry_geometry::builtin_rig("ring4").expect("ring4");
+        let dir = tempfile::tempdir().expect("a temporary directory");
+        for bad in [-0.001, f64::NAN, 0.6] {
+            let recording = WandRecording {
+                l_frame_height_m: bad,
+                ..Default::default()
+            };
+            let e = write_wand_recording(&rig, &recording, &dir.path().join("never.mrec"))
+                .expect_err("refused")
+                .to_string();
+            assert!(e.contains("L-frame height"), "{e}");
+        }
     }
 }

@@ -2,7 +2,9 @@
 //! map over its image while the beholder collects, its views, stop and
 //! solve, the result with its grade, accept (the poses saved and sent to
 //! the spotters) or discard. The beholder does the work; the window sends
-//! the steps and draws its `WandProgress`.
+//! the steps and draws its `WandProgress`. The settings are the
+//! beholder's `[wand]` (a step carries none): the L-frame's marker height
+//! (`l_frame_height_mm`) is told in the progress's message at Start.
 
 use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
@@ -170,6 +172,11 @@ fn contents(ui: &mut egui::Ui, u: &mut WandUi) {
         ui.label(
             "Lay the L-frame on the floor, press Start, keep it still for two seconds, \
              take it away and wave the wand through the whole volume for 30 to 60 s.",
+        );
+        ui.small(
+            "The floor is taken the beholder's [wand] l_frame_height_mm below the L-frame's \
+             marker centres (a marker's radius plus the frame's thickness; 0: their plane); \
+             the beholder tells its value at Start.",
         );
         return;
     };

@@ -97,6 +97,7 @@ fn solution(ids: &[u16]) -> WandSolution {
                 rounds: 2,
                 world_frame: "l_frame".into(),
                 l_frame_arms_mm: Some([1000.0, 500.0]),
+                l_frame_height_mm: Some(0.0),
                 cameras,
             },
             kept: vec![],
@@ -217,6 +218,19 @@ fn a_single_markers_solve_reports_no_wand_length() {
     assert_eq!(p.phase, WandPhase::Solved);
     assert_eq!(p.mean_ray_error_mm, Some(0.51));
     assert_eq!(p.wand_length_rms_mm, None);
+}
+
+#[test]
+fn the_start_tells_how_far_below_the_l_frames_marker_centres_the_floor_is_taken() {
+    let mut cfg = BeholderConfig::default();
+    cfg.wand.l_frame_height_mm = 25.0;
+    let mut core = Core::new(cfg, EPOCH, false);
+    let p = &progress(&step(&mut core, WandStep::Start, 10 * MS))[0];
+    let message = p.message.as_deref().unwrap();
+    assert!(
+        message.contains("25 mm below its marker centres") && message.contains("l_frame_height_mm"),
+        "{message}"
+    );
 }
 
 #[test]

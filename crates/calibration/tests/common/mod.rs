@@ -11,7 +11,7 @@ use mimikry_calibration::{
     CameraInput, IdentifyOptions, Report, Wand, WandSample, samples_from_blobs,
 };
 use mimikry_geometry::{DistortedPx, Intrinsics, Rig};
-use mimikry_sim::wand::{WandWave, l_frame_markers, observe};
+use mimikry_sim::wand::{WandWave, l_frame_markers, l_frame_markers_at, observe};
 use nalgebra::Isometry3;
 use rand_chacha::ChaCha8Rng;
 
@@ -59,10 +59,33 @@ pub fn l_frame_views_believed(
     frames: usize,
     rng: &mut ChaCha8Rng,
 ) -> Vec<LFrameView> {
-    let markers = l_frame_markers();
+    l_frame_views_of(rig, believed, &l_frame_markers(), frames, rng)
+}
+
+/// [`l_frame_views`] of an L-frame whose marker centres sit `height_m`
+/// above the floor.
+pub fn l_frame_views_at(
+    rig: &Rig,
+    height_m: f64,
+    frames: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<LFrameView> {
+    let intrinsics: Vec<_> = rig.cameras().iter().map(|c| c.intrinsics).collect();
+    l_frame_views_of(rig, &intrinsics, &l_frame_markers_at(height_m), frames, rng)
+}
+
+/// `markers` seen through `rig`'s lenses, their blobs averaged over
+/// `frames` frames, undistorted with `believed` ones.
+fn l_frame_views_of(
+    rig: &Rig,
+    believed: &[Intrinsics],
+    markers: &[nalgebra::Point3<f64>],
+    frames: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<LFrameView> {
     let mut sums: Vec<Option<Vec<DistortedPx>>> = vec![None; rig.cameras().len()];
     for _ in 0..frames {
-        for (sum, seen) in sums.iter_mut().zip(observe(rig, &markers, NOISE_PX, rng)) {
+        for (sum, seen) in sums.iter_mut().zip(observe(rig, markers, NOISE_PX, rng)) {
             let Some(seen) = seen else { continue };
             let total = sum.get_or_insert_with(|| vec![DistortedPx { x: 0.0, y: 0.0 }; seen.len()]);
             for (t, p) in total.iter_mut().zip(&seen) {
