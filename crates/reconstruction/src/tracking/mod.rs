@@ -15,6 +15,7 @@
 //! so no new T-pose is needed.
 
 pub mod assign;
+mod bookkeeping;
 pub mod consistency;
 pub mod kalman;
 pub mod nearest;
@@ -145,8 +146,8 @@ impl Tracker {
     /// The learned skeleton.
     pub fn skeleton(&self) -> &SegmentLengths {
         match self {
-            Tracker::Predictive(t) => &t.skeleton,
-            Tracker::Nearest(t) => &t.skeleton,
+            Tracker::Predictive(t) => t.skeleton(),
+            Tracker::Nearest(t) => t.skeleton(),
         }
     }
 

@@ -14,21 +14,17 @@
 
 use nalgebra::{Point3, Vector3};
 
+use super::bookkeeping::Bookkeeping;
 use super::pose::{anatomical, plausible, uncross_shoulders};
-use super::{TrackConfig, TrackStep, enough_seen};
+use super::{TrackConfig, TrackStep};
 use mimikry_body::{Joint, JointMap, SEGMENTS, SegmentLengths};
 
 /// Tracking state of the 13 joints.
 #[derive(Debug, Clone)]
 pub struct NearestTracker {
     config: TrackConfig,
-    /// Learned lengths.
-    pub skeleton: SegmentLengths,
-    positions: JointMap<Point3<f64>>,
+    book: Bookkeeping,
     velocity: JointMap<Vector3<f64>>,
-    missing: JointMap<u32>,
-    torso_missing: u32,
-    implausible: u32,
 }
 
 impl NearestTracker {
@@ -40,46 +36,38 @@ impl NearestTracker {
     ) -> NearestTracker {
         NearestTracker {
             config,
-            skeleton,
-            positions: pose,
+            book: Bookkeeping::new(skeleton, pose),
             velocity: JointMap::splat(Vector3::zeros()),
-            missing: JointMap::splat(0),
-            torso_missing: 0,
-            implausible: 0,
         }
     }
 
     /// Continues after re-acquisition, keeping the learned skeleton.
     pub fn resume(&mut self, pose: JointMap<Option<Point3<f64>>>) {
-        for (j, known) in pose.iter() {
-            if let Some(p) = *known {
-                self.positions[j] = p;
-                self.missing[j] = 0;
-            } else {
-                self.missing[j] = self.missing[j].max(1);
-            }
-            self.velocity[j] = Vector3::zeros();
-        }
-        self.torso_missing = 0;
-        self.implausible = 0;
+        self.book.resume(&pose);
+        self.velocity = JointMap::splat(Vector3::zeros());
+    }
+
+    /// The learned lengths.
+    pub fn skeleton(&self) -> &SegmentLengths {
+        &self.book.skeleton
     }
 
     /// Last known positions.
     pub fn positions(&self) -> &JointMap<Point3<f64>> {
-        &self.positions
+        &self.book.positions
     }
 
     fn predicted(&self, j: Joint) -> Point3<f64> {
         // Constant velocity, damped while the joint is unseen.
-        let damp = 0.7f64.powi(self.missing[j].min(20) as i32);
-        self.positions[j] + self.velocity[j] * damp
+        let damp = 0.7f64.powi(self.book.missing[j].min(20) as i32);
+        self.book.positions[j] + self.velocity[j] * damp
     }
 
     fn gate(&self, j: Joint) -> f64 {
         // A joint unseen for a while may be far from where it was. Limbs
         // move a lot and their segment length keeps a wide search honest;
         // the torso moves less and has no such anchor, so its gate grows less.
-        let missing = f64::from(self.missing[j].min(10));
+        let missing = f64::from(self.book.missing[j].min(10));
         if j.is_torso() {
             self.config.max_step_torso_m * (1.0 + 0.25 * missing.min(4.0))
         } else {
@@ -103,25 +91,28 @@ impl NearestTracker {
         // parent's own marker (where it is predicted) would fit: a foot
         // does not take its unseen knee's point.
         if let Some(p) = j.limb_parent()
-            && let (None, Some((len, _))) = (assigned[p], self.skeleton.length(j, p))
+            && let (None, Some((len, _))) = (assigned[p], self.book.skeleton.length(j, p))
             && ((c - self.predicted(p)).norm() - len).abs() > tol + self.gate(p).min(0.5 * len)
         {
             return false;
         }
-        SEGMENTS.iter().zip(self.skeleton.lengths).all(|(s, len)| {
-            let other = if s.a == j {
-                s.b
-            } else if s.b == j {
-                s.a
-            } else {
-                return true;
-            };
-            let Some(o) = assigned[other] else {
-                return true;
-            };
-            let t = if s.rigid { tol } else { 3.0 * tol };
-            ((c - o).norm() - len).abs() <= t
-        })
+        SEGMENTS
+            .iter()
+            .zip(self.book.skeleton.lengths)
+            .all(|(s, len)| {
+                let other = if s.a == j {
+                    s.b
+                } else if s.b == j {
+                    s.a
+                } else {
+                    return true;
+                };
+                let Some(o) = assigned[other] else {
+                    return true;
+                };
+                let t = if s.rigid { tol } else { 3.0 * tol };
+                ((c - o).norm() - len).abs() <= t
+            })
     }
 
     /// Tracks one frame.
@@ -148,45 +139,39 @@ impl NearestTracker {
         for j in Joint::ALL {
             match assigned[j] {
                 Some(p) => {
-                    let v = p - self.positions[j];
+                    let v = p - self.book.positions[j];
                     // Velocity per frame, only from consecutive sightings.
-                    self.velocity[j] = if self.missing[j] == 0 {
+                    self.velocity[j] = if self.book.missing[j] == 0 {
                         v
                     } else {
                         Vector3::zeros()
                     };
-                    self.positions[j] = p;
-                    self.missing[j] = 0;
+                    self.book.seen(j, p);
                     measured[j] = true;
                 }
-                None => self.missing[j] += 1,
+                None => self.book.missing[j] += 1,
             }
-        }
-        if enough_seen(&measured) {
-            self.torso_missing = 0;
-        } else {
-            self.torso_missing += 1;
         }
         // Labels that stopped making sense (after the actor left the volume
         // and came back turned round, say) are not kept: a few implausible
         // frames in a row count as lost, and re-acquisition starts over.
-        if self.plausible_pose(&measured) {
-            self.implausible = 0;
-            self.adapt_lengths(&measured);
-        } else {
-            self.implausible += 1;
-        }
+        let plausible = self.plausible_pose(&measured);
+        self.book.end_frame(&measured, plausible);
         TrackStep {
-            positions: self.positions,
+            positions: self.book.positions,
             measured,
-            lost: self.torso_missing > self.config.lost_after_frames || self.implausible > 3,
+            lost: self.book.lost(self.config.lost_after_frames),
         }
     }
 
     fn plausible_pose(&self, measured: &JointMap<bool>) -> bool {
         let pose: JointMap<Option<Point3<f64>>> =
-            JointMap::from_fn(|j| measured[j].then_some(self.positions[j]));
-        plausible(&pose, &self.skeleton, 2.0 * self.config.segment_tolerance_m)
+            JointMap::from_fn(|j| measured[j].then_some(self.book.positions[j]));
+        plausible(
+            &pose,
+            &self.book.skeleton,
+            2.0 * self.config.segment_tolerance_m,
+        )
     }
 
     /// Greedy global nearest-neighbour assignment of the unassigned joints.
@@ -204,7 +189,7 @@ impl NearestTracker {
             }
             let pred = self.predicted(j);
             let gate = match gate_override {
-                Some(g) if self.missing[j] == 0 => g,
+                Some(g) if self.book.missing[j] == 0 => g,
                 _ => self.gate(j),
             };
             for (ci, c) in cands.iter().enumerate() {
@@ -212,7 +197,9 @@ impl NearestTracker {
                     continue;
                 }
                 let d = (c - pred).norm();
-                if d <= gate && (self.missing[j] == 0 || anatomical(j, c, &self.positions)) {
+                if d <= gate
+                    && (self.book.missing[j] == 0 || anatomical(j, c, &self.book.positions))
+                {
                     options.push((d, j, ci));
                 }
             }
@@ -246,7 +233,7 @@ impl NearestTracker {
                 continue;
             };
             let Some(anchor) = assigned[p] else { continue };
-            let Some((len, _)) = self.skeleton.length(j, p) else {
+            let Some((len, _)) = self.book.skeleton.length(j, p) else {
                 continue;
             };
             if ((c - anchor).norm() - len).abs() > self.config.segment_tolerance_m {
@@ -276,18 +263,6 @@ impl NearestTracker {
                 {
                     assigned[a] = None;
                 }
-            }
-        }
-    }
-
-    /// Follows slow changes of the rigid segments (markers sit on skin and
-    /// move a little against the bones): while both ends are measured in a
-    /// plausible pose, each length moves 2 % towards the measured one.
-    fn adapt_lengths(&mut self, measured: &JointMap<bool>) {
-        for (k, s) in SEGMENTS.iter().enumerate() {
-            if measured[s.a] && measured[s.b] {
-                let d = (self.positions[s.a] - self.positions[s.b]).norm();
-                self.skeleton.lengths[k] += 0.02 * (d - self.skeleton.lengths[k]);
             }
         }
     }

@@ -22,11 +22,12 @@
 use nalgebra::{Point3, Vector3};
 
 use super::assign::{self, JointOptions};
+use super::bookkeeping::Bookkeeping;
 use super::consistency::{self, SegmentTo};
 use super::kalman::JointFilter;
 use super::pose::{anatomical, segments_fit};
 use super::torso::TorsoModel;
-use super::{TrackConfig, TrackStep, enough_seen};
+use super::{TrackConfig, TrackStep};
 use crate::intersect::Point;
 use mimikry_body::{Joint, JointMap, SEGMENTS, SegmentLengths};
 
@@ -101,19 +102,13 @@ fn is_end(j: Joint) -> bool {
 #[derive(Debug, Clone)]
 pub struct PredictiveTracker {
     config: TrackConfig,
-    /// Learned lengths.
-    pub skeleton: SegmentLengths,
+    book: Bookkeeping,
     frame_period_s: f64,
     filters: JointMap<JointFilter>,
     torso: TorsoModel,
     /// Each joint's offset from its tree parent when both were last seen,
     /// metres.
     offset_from_parent_m: JointMap<Vector3<f64>>,
-    /// Last measured positions.
-    positions: JointMap<Point3<f64>>,
-    missing: JointMap<u32>,
-    torso_missing: u32,
-    implausible: u32,
 }
 
 impl PredictiveTracker {
@@ -127,7 +122,6 @@ impl PredictiveTracker {
     ) -> PredictiveTracker {
         PredictiveTracker {
             config,
-            skeleton,
             frame_period_s,
             filters: pose.map(JointFilter::new),
             torso: TorsoModel::new(&pose),
@@ -135,25 +129,16 @@ impl PredictiveTracker {
                 j.parent()
                     .map_or(Vector3::zeros(), |parent| pose[j] - pose[parent])
             }),
-            positions: pose,
-            missing: JointMap::splat(0),
-            torso_missing: 0,
-            implausible: 0,
+            book: Bookkeeping::new(skeleton, pose),
         }
     }
 
     /// Continues after re-acquisition, keeping the learned skeleton.
     pub fn resume(&mut self, pose: JointMap<Option<Point3<f64>>>) {
+        self.book.resume(&pose);
         for (j, known) in pose.iter() {
-            if let Some(p) = *known {
-                self.positions[j] = p;
-                self.filters[j].reset(p);
-                self.missing[j] = 0;
-            } else {
-                self.missing[j] = self.missing[j].max(1);
-                let at = self.filters[j].position_m;
-                self.filters[j].reset(at);
-            }
+            let at = known.unwrap_or(self.filters[j].position_m);
+            self.filters[j].reset(at);
         }
         for j in Joint::ALL {
             if let (Some(p), Some(parent)) = (pose[j], j.parent())
@@ -162,13 +147,16 @@ impl PredictiveTracker {
                 self.offset_from_parent_m[j] = p - at;
             }
         }
-        self.torso_missing = 0;
-        self.implausible = 0;
+    }
+
+    /// The learned lengths.
+    pub fn skeleton(&self) -> &SegmentLengths {
+        &self.book.skeleton
     }
 
     /// Last measured positions.
     pub fn positions(&self) -> &JointMap<Point3<f64>> {
-        &self.positions
+        &self.book.positions
     }
 
     fn accel_sigma(&self, j: Joint) -> f64 {
@@ -208,7 +196,7 @@ impl PredictiveTracker {
                 if m2 > gate2 && !near {
                     return None;
                 }
-                if self.missing[j] > 0 && !anatomical(j, p, &self.positions) {
+                if self.book.missing[j] > 0 && !anatomical(j, p, &self.book.positions) {
                     return None;
                 }
                 // A wide prediction explains any point as well as a narrow
@@ -270,7 +258,7 @@ impl PredictiveTracker {
             return Some(0.0);
         };
         let parent = child.parent()?;
-        let (len, rigid) = self.skeleton.length(child, parent)?;
+        let (len, rigid) = self.book.skeleton.length(child, parent)?;
         let (sigma, tol) = self.segment_spread(child, len, rigid);
         match parent_point {
             Some(p) => {
@@ -329,7 +317,7 @@ impl PredictiveTracker {
     pub fn step(&mut self, threeway: &[Point], twoway: &[Point]) -> TrackStep {
         let dt = self.frame_period_s;
         for j in Joint::ALL {
-            let keep = if self.missing[j] == 0 {
+            let keep = if self.book.missing[j] == 0 {
                 1.0
             } else {
                 UNSEEN_VELOCITY_KEEP
@@ -340,7 +328,7 @@ impl PredictiveTracker {
         // A hidden limb joint moves with its parent (a knee with the hip, a
         // hand with its elbow), where it was last seen from it.
         for j in mimikry_body::POST_ORDER.iter().rev().copied() {
-            if j.is_torso() || self.missing[j] == 0 {
+            if j.is_torso() || self.book.missing[j] == 0 {
                 continue;
             }
             if let Some(parent) = j.parent() {
@@ -352,10 +340,11 @@ impl PredictiveTracker {
             }
         }
         // A hidden torso joint goes where the rest of the torso puts it.
-        let known: JointMap<Option<Point3<f64>>> =
-            JointMap::from_fn(|j| (self.missing[j] == 0).then_some(self.filters[j].position_m));
+        let known: JointMap<Option<Point3<f64>>> = JointMap::from_fn(|j| {
+            (self.book.missing[j] == 0).then_some(self.filters[j].position_m)
+        });
         for j in Joint::ALL {
-            if self.missing[j] > 0
+            if self.book.missing[j] > 0
                 && let Some(at) = self.torso.place(j, &known)
             {
                 self.filters[j].update(&at, TORSO_PLACE_VAR_M2);
@@ -384,8 +373,7 @@ impl PredictiveTracker {
                         THREEWAY_VAR_M2
                     };
                     self.filters[j].update(&p, var);
-                    self.positions[j] = p;
-                    self.missing[j] = 0;
+                    self.book.seen(j, p);
                     measured[j] = true;
                     if let Some(parent) = j.parent()
                         && assigned[parent].is_some()
@@ -393,27 +381,24 @@ impl PredictiveTracker {
                         self.offset_from_parent_m[j] = p - self.filters[parent].position_m;
                     }
                 }
-                None => self.missing[j] += 1,
+                None => self.book.missing[j] += 1,
             }
         }
-        if enough_seen(&measured) {
-            self.torso_missing = 0;
-        } else {
-            self.torso_missing += 1;
-        }
         let pose: JointMap<Option<Point3<f64>>> =
-            JointMap::from_fn(|j| measured[j].then_some(self.positions[j]));
-        if segments_fit(&pose, &self.skeleton, 2.0 * self.config.segment_tolerance_m) {
-            self.implausible = 0;
+            JointMap::from_fn(|j| measured[j].then_some(self.book.positions[j]));
+        let plausible = segments_fit(
+            &pose,
+            &self.book.skeleton,
+            2.0 * self.config.segment_tolerance_m,
+        );
+        if plausible {
             self.torso.observe(&pose);
-            self.adapt_lengths(&measured);
-        } else {
-            self.implausible += 1;
         }
+        self.book.end_frame(&measured, plausible);
         TrackStep {
-            positions: self.positions,
+            positions: self.book.positions,
             measured,
-            lost: self.torso_missing > self.config.lost_after_frames || self.implausible > 3,
+            lost: self.book.lost(self.config.lost_after_frames),
         }
     }
 
@@ -425,12 +410,12 @@ impl PredictiveTracker {
     /// neighbours keeps its prediction.
     fn hold_hidden_to_segments(&mut self) {
         for j in Joint::ALL {
-            if self.missing[j] == 0 {
+            if self.book.missing[j] == 0 {
                 continue;
             }
             let segments: Vec<SegmentTo> = SEGMENTS
                 .iter()
-                .zip(self.skeleton.lengths)
+                .zip(self.book.skeleton.lengths)
                 .filter_map(|(s, len)| {
                     let (a, b, rigid) = (s.a, s.b, s.rigid);
                     let other = if a == j {
@@ -440,7 +425,7 @@ impl PredictiveTracker {
                     } else {
                         return None;
                     };
-                    if self.missing[other] > 0 {
+                    if self.book.missing[other] > 0 {
                         return None;
                     }
                     let child = if a.parent() == Some(b) { a } else { b };
@@ -465,18 +450,6 @@ impl PredictiveTracker {
             let at = consistency::refine(self.filters[j].position_m, prior_sigma, &segments);
             let v = self.filters[j].velocity_m_per_s;
             self.filters[j].follow(at, v);
-        }
-    }
-
-    /// Follows slow changes of the segments (markers sit on skin): while
-    /// both ends are measured in a plausible pose, each length moves 2 %
-    /// towards the measured one.
-    fn adapt_lengths(&mut self, measured: &JointMap<bool>) {
-        for (k, s) in SEGMENTS.iter().enumerate() {
-            if measured[s.a] && measured[s.b] {
-                let d = (self.positions[s.a] - self.positions[s.b]).norm();
-                self.skeleton.lengths[k] += 0.02 * (d - self.skeleton.lengths[k]);
-            }
         }
     }
 }
