@@ -21,6 +21,7 @@ pub mod occlusion;
 pub mod rays;
 pub mod render;
 pub mod score;
+pub mod skin;
 pub mod timing;
 pub mod wand;
 

@@ -204,6 +204,15 @@ struct MotionArgs {
     /// Body size factor.
     #[arg(long, default_value_t = 1.0)]
     scale: f64,
+    /// How far each marker sits off the studio body's place, at most,
+    /// millimetres: this actor's own shift (half to all of it) in a
+    /// direction fixed in its segment, from --seed. 0: none.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    marker_shift_mm: f64,
+    /// Soft-tissue wobble of every marker, at most this much per axis,
+    /// millimetres (smooth, 1 to 3 Hz). 0: none.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    wobble_mm: f64,
 }
 
 impl MotionArgs {
@@ -214,6 +223,11 @@ impl MotionArgs {
             tpose_frames: self.tpose_frames,
             place: self.place.unwrap_or_default(),
             scale: self.scale,
+            skin: mimikry_sim::skin::Skin {
+                shift_m: self.marker_shift_mm / 1000.0,
+                wobble_m: self.wobble_mm / 1000.0,
+                seed: self.seed,
+            },
         };
         let motion = Motion::load(&self.motion, self.marker_map.as_deref(), options)?;
         Ok((rig, motion))

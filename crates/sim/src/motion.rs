@@ -7,6 +7,7 @@ use nalgebra::{Point3, Rotation3, Vector3};
 use crate::body::{BodyPose, Procedural};
 use crate::bvh::{BvhClip, MarkerMap};
 use crate::joints_csv::read_joints_csv;
+use crate::skin::Skin;
 use crate::{Joint, Markers, SimError};
 use mimikry_geometry::STUDIO_CENTRE_M;
 
@@ -62,6 +63,9 @@ pub struct MotionOptions {
     pub place: Placement,
     /// Body size factor (1.0: a 1.75 m procedural actor, or the clip's own size).
     pub scale: f64,
+    /// How the actor wears the markers (shifted off the body's places,
+    /// wobbling); none by default.
+    pub skin: Skin,
 }
 
 impl Default for MotionOptions {
@@ -72,6 +76,7 @@ impl Default for MotionOptions {
             tpose_frames: 60,
             place: Placement::default(),
             scale: 1.0,
+            skin: Skin::default(),
         }
     }
 }
@@ -143,6 +148,10 @@ impl Motion {
                 format!("must be between 0.1 and 10, got {}", options.scale),
             ));
         }
+        options
+            .skin
+            .validate()
+            .map_err(|reason| bad("--marker-shift-mm / --wobble-mm", reason))?;
         let source = if let Some(name) = spec.strip_prefix("builtin:") {
             let p = Procedural::ALL
                 .iter()
@@ -268,7 +277,8 @@ impl Motion {
         );
         let origin = Vector3::new(self.reference_root[0], self.reference_root[1], 0.0);
         let target = Vector3::new(o.place.x_m, o.place.y_m, 0.0);
-        raw.map(|p| Point3::from(target + turn * ((p.coords - origin) * o.scale)))
+        let placed = raw.map(|p| Point3::from(target + turn * ((p.coords - origin) * o.scale)));
+        o.skin.apply(&placed, t_s)
     }
 
     /// Unplaced markers at time `t` (seconds from the first frame).

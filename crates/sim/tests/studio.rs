@@ -312,6 +312,88 @@ fn scale_changes_body_size() {
 }
 
 #[test]
+fn an_actor_wears_the_markers_off_the_bodys_places_and_wobbling() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, extra: &[&str]| {
+        let (out, truth) = (
+            dir.path().join(format!("{name}.mrec")),
+            dir.path().join(format!("{name}.csv")),
+        );
+        let mut args = vec![
+            "rays",
+            "--rig",
+            "builtin:ring6",
+            "--motion",
+            "builtin:walk",
+            "--frames",
+            "180",
+            "--out",
+            s(&out),
+            "--truth",
+            s(&truth),
+        ];
+        args.extend_from_slice(extra);
+        sim_ok(&args);
+        truth
+    };
+    let plain = truth(&write("plain", &[]));
+    let worn = truth(&write(
+        "worn",
+        &["--marker-shift-mm", "30", "--wobble-mm", "3"],
+    ));
+    let other = truth(&write(
+        "other",
+        &["--marker-shift-mm", "30", "--wobble-mm", "3", "--seed", "2"],
+    ));
+    let mut largest: f64 = 0.0;
+    for (frame, p) in &plain {
+        for (j, (a, b)) in p.iter().zip(&worn[frame]).enumerate() {
+            let d = (a - b).norm();
+            // Half to all of the 30 mm shift, give or take the 3 mm wobble
+            // on each of three axes.
+            assert!(
+                (0.015 - 0.0052..=0.03 + 0.0052).contains(&d),
+                "frame {frame} marker {j}: {d}"
+            );
+            largest = largest.max(d);
+        }
+        assert_ne!(
+            worn[frame], other[frame],
+            "another actor wears them otherwise"
+        );
+    }
+    assert!(largest > 0.025, "{largest}");
+    // The wobble moves a marker between frames while the shift does not
+    // (frames 10 and 40: the T-pose lead-in, the body still).
+    let still = truth(&write("still", &["--marker-shift-mm", "30"]));
+    let moved = |t: &std::collections::HashMap<u64, Vec<Point3<f64>>>, f: u64| {
+        (t[&f][0] - plain[&f][0]) - (t[&(f + 30)][0] - plain[&(f + 30)][0])
+    };
+    assert!(
+        moved(&still, 10).norm() < 0.0005,
+        "the shift stays in the torso's frame"
+    );
+    assert!(moved(&worn, 10).norm() > 1e-5, "the wobble moves");
+    let (o, t) = (dir.path().join("bad.mrec"), dir.path().join("bad.csv"));
+    assert_one_line_error(
+        &[
+            "rays",
+            "--rig",
+            "builtin:ring6",
+            "--motion",
+            "builtin:walk",
+            "--out",
+            s(&o),
+            "--truth",
+            s(&t),
+            "--marker-shift-mm",
+            "-5",
+        ],
+        "--marker-shift-mm",
+    );
+}
+
+#[test]
 fn recordings_are_deterministic_for_a_seed() {
     let dir = tempfile::tempdir().unwrap();
     let run = |name: &str, seed: &str| {
