@@ -229,6 +229,7 @@ fn run(s: &Scenario) -> Stats {
         scale: s.scale,
         fps: s.fps,
         tpose_frames: s.fps.round() as u32,
+        ..MotionOptions::default()
     };
     let motion = Motion::load(s.motion, None, options).unwrap();
     let frames = s.frames.unwrap_or_else(|| motion.natural_frames());
