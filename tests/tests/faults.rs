@@ -254,7 +254,19 @@ fn a_restarted_beholder_resumes_with_the_saved_skeleton_without_a_t_pose() {
             if (tpose_frames + 90..natural - 300).contains(&(take_frame(j) % natural)))
     });
     Studio::kill(&mut studio.beholder);
-    std::thread::sleep(Duration::from_millis(500));
+    // Half a second down. What the killed beholder sent before it died and
+    // this test had not read yet is read and dropped here, so the restarted
+    // one is judged by its own messages only (a CI run took such a
+    // leftover tracked frame, 0.7 ms after the restart, for the new
+    // process's).
+    let down = Instant::now();
+    let mut leftover = 0;
+    while let Some(wait) = Duration::from_millis(500).checked_sub(down.elapsed()) {
+        if studio.next(wait).is_some() {
+            leftover += 1;
+        }
+    }
+    println!("{leftover} messages of the killed beholder read after its death");
     let restarted = Instant::now();
     // As systemd restarts it: no --match-on-start, nobody asks for a match.
     studio.start_beholder(&[]);
