@@ -174,15 +174,6 @@ impl<T> JointMap<T> {
         JointMap(self.0.map(f))
     }
 
-    /// Every value turned by `f`, which is told its joint.
-    pub fn map_joints<U>(self, mut f: impl FnMut(Joint, T) -> U) -> JointMap<U> {
-        let mut joints = Joint::ALL.into_iter();
-        JointMap(self.0.map(|v| {
-            let joint = joints.next().unwrap_or(Joint::Head);
-            f(joint, v)
-        }))
-    }
-
     /// The joints and their values, in the wire's order.
     pub fn iter(&self) -> impl Iterator<Item = (Joint, &T)> {
         Joint::ALL.into_iter().zip(self.0.iter())
@@ -320,7 +311,7 @@ mod tests {
         assert_eq!(m[Joint::RightFoot], 12);
         m[Joint::Hip] = 40;
         assert_eq!(m.as_array()[2], 40);
-        let names = m.map_joints(|j, _| j.name());
+        let names = JointMap::from_fn(Joint::name);
         assert_eq!(names.into_array(), JOINT_NAMES);
         let seen: Vec<Joint> = m.iter().map(|(j, _)| j).collect();
         assert_eq!(seen, Joint::ALL);
