@@ -22,6 +22,69 @@ pub fn binary(name: &str) -> PathBuf {
     path
 }
 
+/// Which build the studio's processes come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Binaries {
+    /// The profile of this test run (`target/debug` under `cargo test`).
+    #[default]
+    Test,
+    /// The release build users run (`target/release`), for the tests that
+    /// measure timing: built by [`release_binary`] once.
+    Release,
+}
+
+impl Binaries {
+    /// The path of workspace binary `name` in this build.
+    pub fn path(self, name: &str) -> PathBuf {
+        match self {
+            Binaries::Test => binary(name),
+            Binaries::Release => release_binary(name),
+        }
+    }
+}
+
+/// The path of workspace binary `name` built in release mode. The first
+/// call runs the README demo's own build (`cargo build --release -p
+/// beholder -p spotter -p mimikry-demo`, about 4 minutes from clean on two
+/// cores; nothing to do when the demo's test ran first); panics with
+/// cargo's output when that build fails. `MIMIKRY_RELEASE_BINARIES=DIR`
+/// takes the binaries in `DIR` instead, unbuilt (another commit's, to
+/// compare).
+pub fn release_binary(name: &str) -> PathBuf {
+    static BUILT: std::sync::OnceLock<Result<PathBuf, String>> = std::sync::OnceLock::new();
+    let dir = BUILT.get_or_init(|| {
+        if let Some(dir) = std::env::var_os("MIMIKRY_RELEASE_BINARIES") {
+            return Ok(PathBuf::from(dir));
+        }
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .expect("the workspace root")
+            .to_path_buf();
+        let out = std::process::Command::new(env!("CARGO"))
+            .current_dir(&root)
+            .args(["build", "--release", "--locked"])
+            .args(["-p", "beholder", "-p", "spotter", "-p", "mimikry-demo"])
+            .output()
+            .map_err(|e| format!("cargo does not run: {e}"))?;
+        if !out.status.success() {
+            return Err(format!(
+                "the release build failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            ));
+        }
+        let target = std::env::var_os("CARGO_TARGET_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| root.join("target"));
+        Ok(target.join("release"))
+    });
+    let path = match dir {
+        Ok(dir) => dir.join(name),
+        Err(why) => panic!("{name} in release mode: {why}"),
+    };
+    assert!(path.exists(), "{} is not built", path.display());
+    path
+}
+
 /// A child process killed and reaped when dropped (also when a test fails),
 /// unless taken back with [`KillOnDrop::take`].
 #[derive(Debug)]
@@ -194,6 +257,8 @@ pub struct Studio {
     pub spotters: Vec<Option<KillOnDrop>>,
     /// Subscribed to everything the beholder publishes.
     pub output: zmq::Socket,
+    /// The build the beholder and the spotters come from.
+    pub binaries: Binaries,
     _ctx: zmq::Context,
 }
 
@@ -237,6 +302,18 @@ impl Studio {
         rate_hz: f64,
         extra_beholder: &str,
     ) -> Studio {
+        Studio::start_beholder_only_from(base, cameras, rate_hz, extra_beholder, Binaries::Test)
+    }
+
+    /// As [`Studio::start_beholder_only`], the beholder and later the
+    /// spotters from `binaries`.
+    pub fn start_beholder_only_from(
+        base: u16,
+        cameras: u16,
+        rate_hz: f64,
+        extra_beholder: &str,
+        binaries: Binaries,
+    ) -> Studio {
         let dir = tempfile::tempdir().expect("a temporary directory");
         let port = |i: u16| format!("tcp://127.0.0.1:{}", base + i);
         std::fs::write(
@@ -271,6 +348,7 @@ impl Studio {
             beholder: None,
             spotters: (0..cameras).map(|_| None).collect(),
             output,
+            binaries,
             _ctx: ctx,
         };
         s.start_beholder(&[]);
@@ -296,7 +374,7 @@ impl Studio {
     /// Starts (or restarts) the beholder with extra arguments.
     pub fn start_beholder(&mut self, extra: &[&str]) {
         let log = std::fs::File::create(self.dir.path().join("beholder.log")).expect("a log");
-        let child = std::process::Command::new(binary("beholder"))
+        let child = std::process::Command::new(self.binaries.path("beholder"))
             .current_dir(self.dir.path())
             .args(["run", "--config", "beholder.toml"])
             .args(extra)
@@ -312,7 +390,7 @@ impl Studio {
     pub fn start_spotter(&mut self, i: u16, with_pose: bool) {
         let log =
             std::fs::File::create(self.dir.path().join(format!("spotter{i}.log"))).expect("a log");
-        let mut c = std::process::Command::new(binary("spotter"));
+        let mut c = std::process::Command::new(self.binaries.path("spotter"));
         c.current_dir(self.dir.path())
             .args(["run", "--config", "spotter.toml", "--id", &i.to_string()])
             .args(["--name", &format!("cam{i}")]);
