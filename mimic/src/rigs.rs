@@ -1,7 +1,7 @@
 //! The two rigs. Simple: 13 spheres and the thesis's coloured lines (left
 //! hand -> right hand through elbows and shoulders, head -> hip, left foot
-//! -> hip -> right foot); a joint that is only "last known" this frame is a
-//! small grey sphere. Complex: a skinned humanoid (the built-in mannequin or
+//! -> hip -> right foot); a joint not measured this frame (placed by the
+//! body around it, or last known) is a small grey sphere. Complex: a skinned humanoid (the built-in mannequin or
 //! a glTF model) whose bones take their rotations from the markers
 //! ([`crate::retarget`]).
 

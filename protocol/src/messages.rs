@@ -155,7 +155,8 @@ pub enum CommandAction {
     EstimatePose,
     /// Start model matching (the actor stands in a T-pose).
     MatchModel,
-    /// Set the binarisation threshold, 0..255.
+    /// Set the binarisation threshold, within [`crate::THRESHOLD_RANGE`]
+    /// (1..=255; a spotter refuses 0, which makes every pixel bright).
     SetThreshold {
         /// Grey level; pixels at or above it are bright.
         threshold: u8,
@@ -535,7 +536,9 @@ impl TrackingState {
 pub struct JointSample {
     /// Position in the world frame, metres (meaningless while `known` is false).
     pub position_m: [f64; 3],
-    /// Measured this frame (true) or the last known value (false).
+    /// Measured this frame (true), or placed without a measurement (false):
+    /// where the body around it puts it (the predictive labeller) or its
+    /// last known position (the nearest neighbour).
     pub measured: bool,
     /// Whether the joint has ever been assigned.
     pub known: bool,

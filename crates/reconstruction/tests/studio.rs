@@ -103,6 +103,13 @@ struct Stats {
     frames: u64,
     tracked: u64,
     all_right: u64,
+    /// Tracked frames in the cylinder with every joint, the hidden ones
+    /// included, within 30 mm of its truth (the rule for a frame
+    /// right).
+    whole_body_right: u64,
+    /// Per hidden joint-frame (tracked, in the cylinder, not measured):
+    /// its distance from the truth, metres.
+    hidden_errors_m: Vec<f64>,
     swaps: u64,
     matched_at: Option<u64>,
     measured_joints: u64,
@@ -142,6 +149,20 @@ impl Stats {
     fn right_fraction(&self) -> f64 {
         self.all_right as f64 / self.tracked.max(1) as f64
     }
+    /// The share of tracked frames whose 13 joints, hidden or not, all lie
+    /// within 30 mm of the truth.
+    fn whole_body_fraction(&self) -> f64 {
+        self.whole_body_right as f64 / self.tracked.max(1) as f64
+    }
+    /// Hidden joints' error at quantile `q`, millimetres (NaN if none).
+    fn hidden_mm(&self, q: f64) -> f64 {
+        let mut v = self.hidden_errors_m.clone();
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * q).round() as usize] * 1e3
+    }
     /// The first frames (in the cylinder) with a wrong measured label or
     /// not tracking, each with its wrong joints (index:error mm) and the
     /// joints not measured: the place to start reading a failure.
@@ -167,14 +188,52 @@ impl Stats {
         }
         lines.join("; ")
     }
+    /// Per joint ever hidden while tracked in the cylinder: how often,
+    /// its error's median and 90th percentile, and the longest gap
+    /// (frames unmeasured in a row).
+    fn hidden_by_joint(&self) -> String {
+        let mut gap = [0u32; 13];
+        let mut longest = [0u32; 13];
+        let mut errors: [Vec<f64>; 13] = std::array::from_fn(|_| Vec::new());
+        for (_, state, measured, errs, inside, _) in &self.log {
+            for j in 0..13 {
+                gap[j] = if measured[j] { 0 } else { gap[j] + 1 };
+                if *inside && *state == TrackingState::Tracking && !measured[j] {
+                    longest[j] = longest[j].max(gap[j]);
+                    errors[j].push(errs[j]);
+                }
+            }
+        }
+        let mut parts = Vec::new();
+        for (j, e) in errors.iter_mut().enumerate() {
+            if e.is_empty() {
+                continue;
+            }
+            e.sort_by(f64::total_cmp);
+            let q = |q: f64| e[((e.len() - 1) as f64 * q).round() as usize] * 1e3;
+            parts.push(format!(
+                "{} {}x median {:.0} p90 {:.0} mm longest {} frames",
+                Joint::ALL[j].name(),
+                e.len(),
+                q(0.5),
+                q(0.9),
+                longest[j]
+            ));
+        }
+        parts.join("; ")
+    }
     fn summary(&self) -> String {
         format!(
-            "frames {} matched at {:?} tracked {} labels right {:.4} swaps {} | error rms {:.3} mm p99 {:.3} mm max {:.3} mm over {} measured joints, {:.4} of those seen twice measured",
+            "frames {} matched at {:?} tracked {} labels right {:.4} swaps {} | whole body within 30 mm {:.4}, hidden joints median {:.1} mm p90 {:.1} mm over {} | error rms {:.3} mm p99 {:.3} mm max {:.3} mm over {} measured joints, {:.4} of those seen twice measured",
             self.frames,
             self.matched_at,
             self.tracked,
             self.right_fraction(),
             self.swaps,
+            self.whole_body_fraction(),
+            self.hidden_mm(0.5),
+            self.hidden_mm(0.9),
+            self.hidden_errors_m.len(),
             self.rms_mm(),
             self.percentile_mm(0.99),
             self.max_mm(),
@@ -282,7 +341,12 @@ fn run(s: &Scenario) -> Stats {
                     if e > 0.03 {
                         right = false;
                     }
+                } else {
+                    st.hidden_errors_m.push(e);
                 }
+            }
+            if errs.iter().all(|&e| e <= 0.03) {
+                st.whole_body_right += 1;
             }
             // A left/right swap: a measured joint sits on its twin's truth.
             for (l, r) in [
@@ -317,6 +381,7 @@ fn run(s: &Scenario) -> Stats {
 
 fn assert_accuracy(name: &str, st: &Stats) {
     println!("{name}: {}", st.summary());
+    println!("{name}, hidden joints: {}", st.hidden_by_joint());
     assert!(
         st.matched_at.is_some_and(|k| k < 90),
         "{name}: matching did not succeed in the T-pose: {}",
@@ -355,6 +420,37 @@ fn assert_accuracy(name: &str, st: &Stats) {
         "{name}: {:.4} of the joints seen by two cameras or more measured",
         st.measured_share()
     );
+    let floor = whole_body_floor(name);
+    assert!(
+        st.whole_body_fraction() >= floor,
+        "{name}: all 13 joints within 30 mm in {:.4} of tracked frames (floor {floor}); hidden joints: {}",
+        st.whole_body_fraction(),
+        st.hidden_by_joint()
+    );
+}
+
+/// The share of tracked frames in which all 13 joints, the hidden ones
+/// placed by the body included, must lie within 30 mm of the truth (the
+/// body issue's rule for a frame right), by take. Measured (deterministic,
+/// ring6, 0.2 px), with the joints no camera measures placed by the body,
+/// and before (reported where last measured): walk 0.930 (0.798), squat
+/// 0.854 (0.639), CMU 01_01 0.716 (0.679), jump 0.909 and 0.926 at 100 and
+/// 60 Hz (0.593, 0.596), crouch 0.749 and 0.743 (0.523, 0.518), kick 0.903
+/// and 0.888 (0.872, 0.889), spin 1.0 (0.999), every other built-in motion
+/// 1.0 (1.0). Held 3 to 5 % below.
+fn whole_body_floor(name: &str) -> f64 {
+    let floors = [
+        ("builtin:walk", 0.90),
+        ("builtin:squat", 0.81),
+        ("cmu", 0.69),
+        ("builtin:jump", 0.87),
+        ("builtin:crouch", 0.71),
+        ("builtin:kick", 0.85),
+    ];
+    floors
+        .iter()
+        .find(|(take, _)| name.starts_with(take))
+        .map_or(0.999, |(_, floor)| *floor)
 }
 
 /// The share of joint-frames (tracked, in the cylinder) seen by two cameras
@@ -388,7 +484,10 @@ fn boxing_clip_at_100_and_60_hz() {
     // Scored over every frame in the cylinder (a tracker that gives up is
     // not let off): labels all right in a frame, left/right swaps.
     // Measured (deterministic, any machine): predictive 90.6 % at 100 Hz
-    // (125 swaps) and 95.1 % at 60 Hz (21 swaps), every frame tracked;
+    // (125 swaps) and 95.1 % at 60 Hz (21 swaps), every frame tracked; by
+    // the body issue's rule (all 13 joints, the hidden ones placed by the
+    // body, within 30 mm) 47.8 % at either rate (42.7 and 42.3 % with the
+    // hidden joints where they were last measured), printed, not held;
     // before hidden joints were held to their segments 83.6 % (594 swaps)
     // and 93.2 %; the thesis's nearest neighbour beside it 24.0 % and
     // 82.7 % (it loses the actor). Asserted: predictive at 88 % or more,
@@ -413,6 +512,10 @@ fn boxing_clip_at_100_and_60_hz() {
         );
         let st = run(&s);
         println!("{name} (predictive): {}", st.summary());
+        println!(
+            "{name} (predictive), hidden joints: {}",
+            st.hidden_by_joint()
+        );
         let right_of_all = |st: &Stats| st.all_right as f64 / st.frames.max(1) as f64;
         println!(
             "{name}: labels right in {:.4} of all frames (nearest neighbour {:.4})",
@@ -614,6 +717,24 @@ fn a_limb_hidden_for_two_seconds_is_labelled_again_within_three_frames() {
             .position(|(_, _, m, e, _, _)| m[end] && m[mid] && e[end] < 0.03 && e[mid] < 0.03)
             .expect("the limb is tracked again");
         println!("{name}: labelled again {back} frames after reappearing");
+        println!("{name}, hidden joints: {}", st.hidden_by_joint());
+        // While hidden the limb is placed by the body: where it moves with
+        // the torso (an arm in the spin, a leg in the turn) it stays on its
+        // joints (measured: median 1.5 and 5.7 mm; reported where last
+        // measured, before, 798 and 159 mm); a waving arm or a walking
+        // leg, which move on their own, nothing without a camera follows.
+        if let Some(limit_mm) = match motion {
+            "builtin:spin" => Some(5.0),
+            "builtin:turn" => Some(15.0),
+            _ => None,
+        } {
+            assert!(
+                st.hidden_mm(0.5) <= limit_mm,
+                "{name}: hidden joints' median error {:.1} mm (limit {limit_mm} mm): {}",
+                st.hidden_mm(0.5),
+                st.hidden_by_joint()
+            );
+        }
         assert!(
             back <= 3,
             "{name}: labelled again {back} frames after reappearing"

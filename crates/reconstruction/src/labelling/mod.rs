@@ -3,7 +3,7 @@
 //! A [`Labeller`] takes one frame's points (threeway and twoway, each with
 //! the rays it was made of) and the frame's instant, and says where each of
 //! the 13 joints is, whether it was measured this frame or only carried on
-//! (predicted or last known), and the state (Idle, Matching, Tracking,
+//! (placed by the body around it, or last known), and the state (Idle, Matching, Tracking,
 //! Lost). The [`Processor`](crate::Processor) intersects the rays and hands
 //! the points to the labeller chosen by [`LabellerKind`]:
 //! - [`LabellerKind::Predictive`] (the default) and [`LabellerKind::Nearest`]
@@ -90,7 +90,8 @@ pub struct LabelFrame<'a> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LabelledJoint {
     /// Where it is, metres, world frame: measured this frame, or carried on
-    /// (predicted or last known); `None` while it is unknown.
+    /// (placed by the body around it, or last known); `None` while it is
+    /// unknown.
     pub position_m: Option<Point3<f64>>,
     /// Measured this frame (else carried on).
     pub measured: bool,

@@ -95,7 +95,9 @@ impl Default for TrackConfig {
 /// One frame's tracking result.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackStep {
-    /// Positions (measured this frame or last known), metres.
+    /// Positions, metres: measured this frame, or for a joint not measured
+    /// where the tracker puts it (the predictive tracker: from the body
+    /// around it; the nearest neighbour: last known).
     pub positions: JointMap<Point3<f64>>,
     /// Measured this frame.
     pub measured: JointMap<bool>,

@@ -19,6 +19,8 @@
 //! carried by its parent (a torso joint placed by the rest of the torso),
 //! so a limb that reappears is found again from its segment to its parent.
 
+mod hidden;
+
 use nalgebra::{Point3, Vector3};
 
 use super::assign::{self, JointOptions};
@@ -109,6 +111,8 @@ pub struct PredictiveTracker {
     /// Each joint's offset from its tree parent when both were last seen,
     /// metres.
     offset_from_parent_m: JointMap<Vector3<f64>>,
+    /// The limbs' offsets in the torso's frame, for placing hidden joints.
+    limbs: hidden::LimbOffsets,
 }
 
 impl PredictiveTracker {
@@ -130,6 +134,7 @@ impl PredictiveTracker {
                     .map_or(Vector3::zeros(), |parent| pose[j] - pose[parent])
             }),
             book: Bookkeeping::new(skeleton, pose),
+            limbs: hidden::LimbOffsets::new(),
         }
     }
 
@@ -396,7 +401,7 @@ impl PredictiveTracker {
         }
         self.book.end_frame(&measured, plausible);
         TrackStep {
-            positions: self.book.positions,
+            positions: self.placed_by_body(&measured),
             measured,
             lost: self.book.lost(self.config.lost_after_frames),
         }

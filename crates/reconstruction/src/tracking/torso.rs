@@ -54,7 +54,11 @@ const LEARN_RATE: f64 = 0.05;
 const MIN_AXIS_M: f64 = 0.02;
 
 /// An orthonormal frame at `a`: first axis towards `b`, second towards `c`.
-fn frame(a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>) -> Option<[Vector3<f64>; 3]> {
+pub(crate) fn frame(
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    c: &Point3<f64>,
+) -> Option<[Vector3<f64>; 3]> {
     let e1 = b - a;
     if e1.norm() < MIN_AXIS_M {
         return None;
