@@ -22,7 +22,7 @@
 //! Measured on the studio's takes (ring6, 0.2 px), the hidden joints'
 //! median error against their reported last measured place before: the
 //! spin with an arm hidden 2 s 798 -> 1.5 mm, the jump 50 -> 3 mm, the CMU
-//! walk 103 -> 58 mm; `crates/reconstruction/tests/studio.rs` prints every
+//! walk 103 -> 58 mm; `crates/reconstruction/tests/studio/` prints every
 //! take's figures and holds them.
 
 use mimikry_body::{Joint, JointMap, POST_ORDER, SEGMENTS};
