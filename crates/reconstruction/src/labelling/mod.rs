@@ -3,8 +3,8 @@
 //! A [`Labeller`] takes one frame's points (threeway and twoway, each with
 //! the rays it was made of) and the frame's instant, and says where each of
 //! the 13 joints is, whether it was measured this frame or only carried on
-//! (placed by the body around it, or last known), and the state (Idle, Matching, Tracking,
-//! Lost). The [`Processor`](crate::Processor) intersects the rays and hands
+//! (placed by the body around it, or last known), and the state (Idle,
+//! Matching, Tracking, Lost). The [`Processor`](crate::Processor) intersects the rays and hands
 //! the points to the labeller chosen by [`LabellerKind`]:
 //! - [`LabellerKind::Predictive`] (the default) and [`LabellerKind::Nearest`]
 //!   (the thesis's nearest neighbour, the reference): both in
