@@ -312,11 +312,10 @@ impl BeholderConfig {
             );
         }
         let vmc = &self.streaming.vmc_target;
-        if !vmc.is_empty() && std::net::ToSocketAddrs::to_socket_addrs(vmc.as_str()).is_err() {
-            return bad(
-                "streaming.vmc_target",
-                format!("expected HOST:PORT, got {vmc:?}"),
-            );
+        if !vmc.is_empty()
+            && let Err(reason) = check_vmc_target(vmc)
+        {
+            return bad("streaming.vmc_target", reason);
         }
         let c = &self.continuous;
         for (key, v) in [
@@ -368,6 +367,29 @@ impl BeholderConfig {
     }
 }
 
+/// Why `target` is no `HOST:PORT` a UDP socket can send to: the wrong
+/// form (no port, a port that is no number), or the right form with a host
+/// that does not resolve.
+fn check_vmc_target(target: &str) -> Result<(), String> {
+    let form = || format!("expected HOST:PORT, got {target:?}");
+    let (host, port) = target.rsplit_once(':').ok_or_else(form)?;
+    // `[::1]:39539`: the brackets are the form's, not the host's.
+    let bare = host
+        .strip_prefix('[')
+        .and_then(|h| h.strip_suffix(']'))
+        .unwrap_or(host);
+    if bare.is_empty() || bare.contains(char::is_whitespace) || port.parse::<u16>().is_err() {
+        return Err(form());
+    }
+    match std::net::ToSocketAddrs::to_socket_addrs(target).map(|mut a| a.next()) {
+        Ok(Some(_)) => Ok(()),
+        Ok(None) => Err(format!(
+            "cannot resolve host {bare:?} (of {target:?}): no address"
+        )),
+        Err(e) => Err(format!("cannot resolve host {bare:?} (of {target:?}): {e}")),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -377,6 +399,45 @@ mod tests {
         let text = BeholderConfig::default_toml();
         let back: BeholderConfig = toml::from_str(&text).unwrap();
         assert_eq!(back, BeholderConfig::default());
+    }
+
+    #[test]
+    fn a_vmc_target_of_the_wrong_form_or_an_unresolvable_host_says_which() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.toml");
+        for form in [
+            "nowhere",
+            "host:",
+            ":39539",
+            "host:port",
+            "host:70000",
+            "[]:1",
+        ] {
+            std::fs::write(&path, format!("[streaming]\nvmc_target = {form:?}\n")).unwrap();
+            let e = BeholderConfig::load(&path).unwrap_err().to_string();
+            assert!(
+                e.contains("streaming.vmc_target") && e.contains("expected HOST:PORT"),
+                "{form}: {e}"
+            );
+        }
+        // The right form, a host no resolver knows (`.invalid` is reserved).
+        std::fs::write(
+            &path,
+            "[streaming]\nvmc_target = \"no-such-host.invalid:39539\"\n",
+        )
+        .unwrap();
+        let e = BeholderConfig::load(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("streaming.vmc_target")
+                && e.contains("b.toml")
+                && e.contains("cannot resolve host \"no-such-host.invalid\"")
+                && !e.contains("expected HOST:PORT"),
+            "{e}"
+        );
+        for good in ["127.0.0.1:39539", "[::1]:39539", "localhost:39539"] {
+            std::fs::write(&path, format!("[streaming]\nvmc_target = {good:?}\n")).unwrap();
+            BeholderConfig::load(&path).unwrap_or_else(|e| panic!("{good}: {e}"));
+        }
     }
 
     #[test]
@@ -397,7 +458,10 @@ mod tests {
         assert!(e.contains("timing.deadline_margin_ms"), "{e}");
         std::fs::write(&path, "[streaming]\nvmc_target = \"nowhere\"\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
-        assert!(e.contains("streaming.vmc_target"), "{e}");
+        assert!(
+            e.contains("streaming.vmc_target") && e.contains("expected HOST:PORT"),
+            "{e}"
+        );
         std::fs::write(&path, "[continuous]\nmoved_residual_mm = 0\n").unwrap();
         let e = BeholderConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("continuous.moved_residual_mm"), "{e}");

@@ -145,7 +145,8 @@ enum Action {
     MatchModel,
     /// Set the spotters' binarisation threshold.
     SetThreshold {
-        /// Grey level 1..=255.
+        /// Grey level 1..=255 (0 would make every pixel a blob).
+        #[arg(value_parser = clap::value_parser!(u8).range(1..=255))]
         threshold: u8,
     },
     /// Start recording rays (beholder) or frames (spotters).
@@ -299,10 +300,69 @@ fn read_options(skip_corrupt: bool) -> ReadOptions {
     }
 }
 
+/// What `beholder send` says of the acknowledgements of `action`: a line
+/// per daemon that carried it out, and the refusals (the error). A
+/// spotter's acknowledgement says what became of the command; the
+/// beholder's carries its notice for the user, which is the command's
+/// result only for matching and ray recordings (for the rest it was
+/// taken, or forwarded, and its notice is about something else).
+fn acknowledgements(
+    action: &Action,
+    acks: &[mimikry_daemon::send::Ack],
+) -> (Vec<String>, Vec<String>) {
+    let beholder_says = matches!(
+        action,
+        Action::MatchModel
+            | Action::StartRecording { what: Kind::Rays }
+            | Action::StopRecording { what: Kind::Rays }
+    );
+    let mut said = Vec::new();
+    let mut refusals = Vec::new();
+    if acks.is_empty() {
+        said.push("sent".to_string());
+    }
+    for a in acks {
+        let (who, result) = match a.daemon {
+            mimikry_protocol::DaemonKind::Spotter => {
+                (format!("spotter {}", a.spotter_id), a.message.as_deref())
+            }
+            other => (
+                format!("{other:?}").to_lowercase(),
+                a.message.as_deref().filter(|_| beholder_says || a.refused),
+            ),
+        };
+        match (a.refused, result) {
+            (true, Some(m)) => refusals.push(format!("refused by {who}: {m}")),
+            (true, None) => refusals.push(format!("refused by {who}")),
+            (false, Some(m)) => said.push(format!("acknowledged by {who}: {m}")),
+            (false, None) => said.push(format!("acknowledged by {who}")),
+        }
+    }
+    (said, refusals)
+}
+
+/// An error and its causes on one line, each said once: a cause whose
+/// text the error above it already ends with (`{path}: {source}`) is
+/// not repeated.
+fn one_line(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text == part || text.ends_with(&format!(": {part}")) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&part);
+    }
+    text
+}
+
 fn main() {
     mimikry_daemon::init_logging("info");
     if let Err(e) = real_main(Cli::parse()) {
-        eprintln!("beholder: {e:#}");
+        eprintln!("beholder: {}", one_line(&e));
         std::process::exit(1);
     }
 }
@@ -330,18 +390,12 @@ fn real_main(cli: Cli) -> Result<()> {
                 action.to_wire(),
                 Duration::from_secs_f64(wait),
             )?;
-            if acks.is_empty() {
-                println!("sent");
+            let (said, refusals) = acknowledgements(&action, &acks);
+            for line in said {
+                println!("{line}");
             }
-            for a in acks {
-                let who = match a.daemon {
-                    mimikry_protocol::DaemonKind::Spotter => format!("spotter {}", a.spotter_id),
-                    other => format!("{other:?}").to_lowercase(),
-                };
-                match a.message {
-                    Some(m) => println!("acknowledged by {who}: {m}"),
-                    None => println!("acknowledged by {who}"),
-                }
+            if !refusals.is_empty() {
+                anyhow::bail!("{}", refusals.join("; "));
             }
             Ok(())
         }
@@ -496,5 +550,90 @@ fn real_main(cli: Cli) -> Result<()> {
             )
             .context("beholder run")
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mimikry_daemon::send::Ack;
+    use mimikry_protocol::DaemonKind;
+
+    fn ack(daemon: DaemonKind, spotter_id: u16, message: &str, refused: bool) -> Ack {
+        Ack {
+            daemon,
+            spotter_id,
+            message: Some(message.into()),
+            refused,
+        }
+    }
+
+    #[test]
+    fn send_says_each_command_s_own_result_and_fails_on_a_refusal() {
+        let threshold = Action::SetThreshold { threshold: 120 };
+        // The beholder's notice is not the threshold's result.
+        let acks = [
+            ack(DaemonKind::Beholder, 0, "matching: no pair of knees", false),
+            ack(DaemonKind::Spotter, 1, "threshold set to 120", false),
+        ];
+        let (said, refusals) = acknowledgements(&threshold, &acks);
+        assert_eq!(
+            said,
+            [
+                "acknowledged by beholder",
+                "acknowledged by spotter 1: threshold set to 120"
+            ]
+        );
+        assert!(refusals.is_empty());
+        // One spotter refuses: the error says who and why.
+        let acks = [
+            ack(DaemonKind::Spotter, 1, "threshold set to 120", false),
+            ack(DaemonKind::Spotter, 2, "set-threshold refused: why", true),
+        ];
+        let (said, refusals) = acknowledgements(&threshold, &acks);
+        assert_eq!(said, ["acknowledged by spotter 1: threshold set to 120"]);
+        assert_eq!(
+            refusals,
+            ["refused by spotter 2: set-threshold refused: why"]
+        );
+        // Matching's result is the beholder's notice.
+        let acks = [ack(DaemonKind::Beholder, 0, "stand in a T-pose", false)];
+        let (said, _) = acknowledgements(&Action::MatchModel, &acks);
+        assert_eq!(said, ["acknowledged by beholder: stand in a T-pose"]);
+    }
+
+    #[test]
+    fn a_threshold_of_zero_is_refused_on_the_command_line() {
+        let e = Cli::try_parse_from(["beholder", "send", "set-threshold", "0"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("1..=255"), "{e}");
+        assert!(Cli::try_parse_from(["beholder", "send", "set-threshold", "1"]).is_ok());
+        assert_eq!(
+            mimikry_protocol::THRESHOLD_RANGE,
+            1..=255,
+            "the range above"
+        );
+    }
+
+    #[test]
+    fn an_error_and_its_cause_are_said_once() {
+        let io = std::io::Error::from(std::io::ErrorKind::NotFound);
+        #[derive(Debug, thiserror::Error)]
+        #[error("{path}: {source}")]
+        struct Io {
+            path: String,
+            source: std::io::Error,
+        }
+        let e = anyhow::Error::new(Io {
+            path: "take.mrec".into(),
+            source: io,
+        });
+        assert_eq!(one_line(&e), "take.mrec: entity not found");
+        let e = e.context("replay");
+        assert_eq!(one_line(&e), "replay: take.mrec: entity not found");
+        // Causes that are not repeated are all said.
+        let e = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(one_line(&e), "outer: inner");
     }
 }

@@ -457,3 +457,134 @@ fn logs_into_a_file_carry_no_colour_codes_and_follow_mimikry_log() {
     let quiet = run("error");
     assert!(!quiet.contains("INFO"), "{quiet}");
 }
+
+/// `beholder send` against a running beholder and one stand-in spotter
+/// that carries out every command but an image stream, which it refuses:
+/// each acknowledgement's own result is said, never an earlier Status's
+/// text, and a refusal is the error (exit code 1).
+#[test]
+fn send_says_the_command_s_result_and_fails_when_it_is_refused() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let base = 17460;
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), base);
+    let _daemon = start(&["run", "--config", cfg.to_str().unwrap(), "--seconds", "30"]);
+    let stop = Arc::new(AtomicBool::new(false));
+    let spotter = {
+        let stop = Arc::clone(&stop);
+        std::thread::spawn(move || {
+            let ctx = zmq::Context::new();
+            let push = ctx.socket(zmq::PUSH).unwrap();
+            push.set_linger(0).unwrap();
+            push.connect(&format!("tcp://127.0.0.1:{base}")).unwrap();
+            let sub = ctx.socket(zmq::SUB).unwrap();
+            for s in beholder::live::spotter_subscriptions(1) {
+                sub.set_subscribe(&s).unwrap();
+            }
+            sub.connect(&format!("tcp://127.0.0.1:{}", base + 1))
+                .unwrap();
+            let envelope = |message| Envelope {
+                spotter_id: 1,
+                frame: 0,
+                sender_epoch: 77,
+                sent_unix_ns: now_ns(),
+                message,
+            };
+            let status = |acked: Option<u32>, message: &str, refused: bool| {
+                Message::Status(mimikry_protocol::Status {
+                    daemon: mimikry_protocol::DaemonKind::Spotter,
+                    state: "idle".into(),
+                    frame_rate_hz: 0.0,
+                    calibrated: false,
+                    reprojection_rms_px: None,
+                    blobs_per_frame: 0.0,
+                    acked_command_id: acked,
+                    message: Some(message.into()),
+                    counters: acked
+                        .filter(|_| refused)
+                        .map(|id| {
+                            mimikry_protocol::Counter::new(CounterName::RefusedCommand, id.into())
+                        })
+                        .into_iter()
+                        .collect(),
+                })
+            };
+            let hello = Message::Hello(Hello {
+                name: "cam1".into(),
+                width_px: 1640,
+                height_px: 1232,
+                software_version: "test".into(),
+                calibrated: false,
+            });
+            push.send(encode(&envelope(hello)).unwrap(), 0).unwrap();
+            let mut acked = None;
+            let mut last_said = Instant::now();
+            while !stop.load(Ordering::Relaxed) {
+                if last_said.elapsed() > Duration::from_millis(100) {
+                    // An earlier Status's text, which no acknowledgement may repeat.
+                    let said = status(acked, "an old problem", false);
+                    push.send(encode(&envelope(said)).unwrap(), 0).unwrap();
+                    last_said = Instant::now();
+                }
+                if sub.poll(zmq::POLLIN, 20).unwrap() == 0 {
+                    continue;
+                }
+                let Ok(bytes) = sub.recv_bytes(0) else {
+                    continue;
+                };
+                let Ok(env) = decode(&bytes, &DecodeLimits::default()) else {
+                    continue;
+                };
+                if let Message::Command(c) = env.message {
+                    acked = Some(c.command_id);
+                    let ack = match c.action {
+                        CommandAction::ImageStream { .. } => {
+                            status(acked, "image-stream refused: no camera here", true)
+                        }
+                        _ => status(acked, "looking for the floor target", false),
+                    };
+                    push.send(encode(&envelope(ack)).unwrap(), 0).unwrap();
+                }
+            }
+        })
+    };
+    let send = |action: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_beholder"))
+            .arg("send")
+            .args(action)
+            .args(["--control", &format!("tcp://127.0.0.1:{}", base + 2)])
+            .args(["--output", &format!("tcp://127.0.0.1:{}", base + 3)])
+            .args(["--wait", "1.5"])
+            .output()
+            .unwrap()
+    };
+    std::thread::sleep(Duration::from_secs(1));
+    let out = send(&["estimate-pose"]);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stdout}{stderr}");
+    assert!(
+        stdout.contains("acknowledged by spotter 1: looking for the floor target")
+            && stdout.contains("acknowledged by beholder")
+            && !stdout.contains("an old problem"),
+        "{stdout}"
+    );
+    let out = send(&["image-stream", "grey"]);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert_eq!(out.status.code(), Some(1), "{stdout}{stderr}");
+    assert!(
+        stderr
+            .trim_end()
+            .ends_with("beholder: refused by spotter 1: image-stream refused: no camera here"),
+        "{stderr}"
+    );
+    assert!(!stdout.contains("spotter 1"), "{stdout}");
+    stop.store(true, Ordering::Relaxed);
+    spotter.join().unwrap();
+}

@@ -315,3 +315,18 @@ fn the_labeller_is_chosen_by_flag_or_config_and_a_wrong_name_is_refused() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_missing_recording_is_one_line_naming_it_and_its_cause_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.mrec");
+    let joints = dir.path().join("joints.csv");
+    let out = beholder(&["replay", s(&missing), "--joints", s(&joints)]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains(s(&missing)), "{stderr}");
+    // The OS's words once (they were said twice, by the error and its cause).
+    let os = std::fs::File::open(&missing).unwrap_err().to_string();
+    assert_eq!(stderr.matches(os.as_str()).count(), 1, "{stderr}");
+}

@@ -104,6 +104,10 @@ pub enum CounterName {
     RecordedFrames,
     /// Spotter: frames the frame recording dropped.
     RecordingDropped,
+    /// The command this Status acknowledges (`acked_command_id`) was
+    /// refused: its id (the Status message says why). Absent when the
+    /// acknowledged command was carried out.
+    RefusedCommand,
 }
 
 impl CounterName {
@@ -154,6 +158,7 @@ impl CounterName {
             Threshold => "threshold",
             RecordedFrames => "recorded_frames",
             RecordingDropped => "recording_dropped",
+            RefusedCommand => "refused_command",
         })
     }
 }
@@ -176,6 +181,13 @@ impl Counter {
 }
 
 impl Status {
+    /// Whether this Status acknowledges `command_id` and says it was
+    /// refused ([`CounterName::RefusedCommand`]).
+    pub fn refused(&self, command_id: u32) -> bool {
+        self.acked_command_id == Some(command_id)
+            && self.counter(CounterName::RefusedCommand) == Some(u64::from(command_id))
+    }
+
     /// The value of a signed counter (written with
     /// [`CounterName::signed`]), if the status has it.
     pub fn signed_counter(&self, name: CounterName) -> Option<i64> {
@@ -242,6 +254,7 @@ mod tests {
             Threshold,
             RecordedFrames,
             RecordingDropped,
+            RefusedCommand,
         ];
         let names: std::collections::HashSet<_> = all.iter().map(|n| n.name()).collect();
         assert_eq!(names.len(), all.len());
@@ -276,5 +289,26 @@ mod tests {
         let mut without = status.clone();
         without.counters.clear();
         assert_eq!(without.counter(Frames), None);
+    }
+
+    #[test]
+    fn a_refusal_is_the_acknowledged_command_s_only() {
+        let mut status = Status {
+            daemon: DaemonKind::Spotter,
+            state: "detecting".into(),
+            frame_rate_hz: 0.0,
+            calibrated: true,
+            reprojection_rms_px: None,
+            blobs_per_frame: 0.0,
+            acked_command_id: Some(7),
+            message: Some("set-threshold refused".into()),
+            counters: vec![Counter::new(CounterName::RefusedCommand, 7)],
+        };
+        assert!(status.refused(7));
+        assert!(!status.refused(8), "another command's acknowledgement");
+        status.acked_command_id = Some(9);
+        assert!(!status.refused(9), "refused 7, carried out 9");
+        status.counters.clear();
+        assert!(!status.refused(9));
     }
 }

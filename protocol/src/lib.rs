@@ -42,6 +42,11 @@ pub fn spotter_subscriptions(spotter_id: u16) -> Vec<Vec<u8>> {
     ]
 }
 
+/// The grey levels a [`CommandAction::SetThreshold`] (and a spotter's
+/// `[detect] threshold`) may be: pixels at or above the threshold are
+/// bright, so 0 would make every pixel one blob.
+pub const THRESHOLD_RANGE: std::ops::RangeInclusive<u8> = 1..=255;
+
 /// Hard ceiling for any payload, whatever a receiver configures (64 MiB).
 pub const HARD_MAX_PAYLOAD_BYTES: u32 = 64 * 1024 * 1024;
 

@@ -66,6 +66,32 @@ pub enum CalibError {
         /// Why.
         reason: String,
     },
+    /// The board's corners do not fit one lens: the photos are of another
+    /// board than the one given.
+    #[error(
+        "RMS reprojection error {rms_px:.3} px over {views} views is above the limit of \
+         {limit_px} px: are the photos of a {board} board with {square_mm} mm squares \
+         (--board COLSxROWS inner corners, --square-mm)? Nothing written \
+         (--max-rms-px raises the limit)"
+    )]
+    ReprojectionTooLarge {
+        /// The calibration's RMS reprojection error, pixels.
+        rms_px: f64,
+        /// The limit, pixels.
+        limit_px: f64,
+        /// Views calibrated from.
+        views: usize,
+        /// The board given, inner corners, e.g. `9x6`.
+        board: String,
+        /// Its square side given, millimetres.
+        square_mm: f64,
+    },
+    /// The reprojection limit given is not a positive number of pixels.
+    #[error("--max-rms-px: expected a positive number of pixels, got {value}")]
+    RmsLimit {
+        /// What was given.
+        value: f64,
+    },
     /// OpenCV itself failed.
     #[error("OpenCV {call}: {reason}")]
     OpenCv {
@@ -294,6 +320,33 @@ pub struct Calibration {
 
 /// Fewest views `calibrate` accepts.
 pub const MIN_VIEWS: usize = 3;
+
+/// Largest RMS reprojection error an intrinsic calibration may have,
+/// pixels (the limit a pose from the floor target is held to,
+/// [`MAX_POSE_RMS_PX`]): the right board gives 0.1 to 0.5 px (OpenCV's own
+/// photos 0.25 px, the virtual camera's renders less); photos of another
+/// board than `--board` says give 9 to 36 px.
+pub const MAX_INTRINSICS_RMS_PX: f64 = MAX_POSE_RMS_PX;
+
+impl Calibration {
+    /// The calibration, if its RMS reprojection error is within `limit_px`;
+    /// else the error naming both and the `board` the corners were taken for.
+    pub fn within(self, board: &BoardSpec, limit_px: f64) -> Result<Calibration, CalibError> {
+        if !(limit_px.is_finite() && limit_px > 0.0) {
+            return Err(CalibError::RmsLimit { value: limit_px });
+        }
+        if self.rms_px.is_finite() && self.rms_px <= limit_px {
+            return Ok(self);
+        }
+        Err(CalibError::ReprojectionTooLarge {
+            rms_px: self.rms_px,
+            limit_px,
+            views: self.per_view_rms_px.len(),
+            board: board.name(),
+            square_mm: board.square_mm,
+        })
+    }
+}
 
 /// `calibrateCamera` over the corners of several views of `board`.
 pub fn calibrate<V: AsRef<[[f32; 2]]>>(
@@ -603,6 +656,56 @@ mod tests {
         }
         // Turned by 180 degrees: the first corner is OpenCV's last.
         assert_eq!(candidate_orders(11, 8)[1][0], 87);
+    }
+
+    #[test]
+    fn a_calibration_past_the_reprojection_limit_is_refused_naming_both() {
+        let board = BoardSpec::parse("4x3", 25.0).unwrap();
+        let calibration = |rms_px| Calibration {
+            intrinsics: Intrinsics {
+                width_px: 640,
+                height_px: 480,
+                fx: 530.0,
+                fy: 530.0,
+                cx: 320.0,
+                cy: 240.0,
+                distortion: [0.0; 5],
+            },
+            rms_px,
+            per_view_rms_px: vec![rms_px; 13],
+        };
+        assert!(
+            calibration(0.25)
+                .within(&board, MAX_INTRINSICS_RMS_PX)
+                .is_ok()
+        );
+        assert!(calibration(2.0).within(&board, 2.0).is_ok());
+        let e = calibration(16.812)
+            .within(&board, MAX_INTRINSICS_RMS_PX)
+            .unwrap_err();
+        assert!(matches!(
+            e,
+            CalibError::ReprojectionTooLarge { views: 13, .. }
+        ));
+        let e = e.to_string();
+        assert!(
+            e.contains("16.812 px")
+                && e.contains("limit of 2 px")
+                && e.contains("4x3 board")
+                && e.contains("--board")
+                && e.contains("--square-mm")
+                && e.contains("--max-rms-px"),
+            "{e}"
+        );
+        assert!(calibration(f64::NAN).within(&board, 2.0).is_err());
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                calibration(0.2).within(&board, bad),
+                Err(CalibError::RmsLimit { .. })
+            ));
+        }
+        // A higher limit, asked for, lets it through.
+        assert!(calibration(16.812).within(&board, 20.0).is_ok());
     }
 
     #[test]

@@ -104,7 +104,7 @@ pub struct SpotterConfig {
     pub leds: LedConfig,
     /// Pose estimation.
     pub pose: PoseConfig,
-    /// Marker detection (threshold 0..=255, areas in pixels).
+    /// Marker detection (threshold 1..=255, areas in pixels).
     pub detect: DetectConfig,
     /// The `rpicam:` source (Raspberry Pi cameras through rpicam-vid).
     pub rpicam: RpicamSettings,
@@ -209,6 +209,18 @@ impl SpotterConfig {
             return bad("pose.board", e.to_string());
         }
         let d = &self.detect;
+        let range = mimikry_protocol::THRESHOLD_RANGE;
+        if !range.contains(&d.threshold) {
+            return bad(
+                "detect.threshold",
+                format!(
+                    "must be {}..={} (0 makes every pixel a blob), got {}",
+                    range.start(),
+                    range.end(),
+                    d.threshold
+                ),
+            );
+        }
         if d.min_area_px == 0 || d.min_area_px > d.max_area_px {
             return bad(
                 "detect.min_area_px",
@@ -311,5 +323,11 @@ mod tests {
         std::fs::write(&path, "[detect]\nthreshold = 300\n").unwrap();
         let e = SpotterConfig::load(&path).unwrap_err().to_string();
         assert!(e.contains("threshold"), "{e}");
+        std::fs::write(&path, "[detect]\nthreshold = 0\n").unwrap();
+        let e = SpotterConfig::load(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("detect.threshold") && e.contains("1..=255"),
+            "{e}"
+        );
     }
 }

@@ -62,8 +62,8 @@ enum Command {
         /// Image files: a directory, a glob pattern or one file (PGM, PNG, JPEG).
         #[arg(long)]
         input: String,
-        /// Binarisation threshold (0..=255; default from the config, 160).
-        #[arg(long)]
+        /// Binarisation threshold (1..=255; default from the config, 160).
+        #[arg(long, value_parser = clap::value_parser!(u8).range(1..=255))]
         threshold: Option<u8>,
         /// Blobs CSV to write.
         #[arg(long)]
@@ -83,6 +83,10 @@ enum Command {
         /// Square side, millimetres.
         #[arg(long, default_value_t = 25.0)]
         square_mm: f64,
+        /// Refuse (write nothing) when the RMS reprojection error is above
+        /// this, pixels: the right board gives well under 1 px.
+        #[arg(long, default_value_t = spotter::calib::MAX_INTRINSICS_RMS_PX)]
+        max_rms_px: f64,
         /// Views to take live (near-duplicates are skipped).
         #[arg(long, default_value_t = 30)]
         views: usize,
@@ -265,6 +269,7 @@ fn real_main(cli: Cli) -> Result<()> {
             images,
             board,
             square_mm,
+            max_rms_px,
             views,
             out,
             name,
@@ -276,6 +281,9 @@ fn real_main(cli: Cli) -> Result<()> {
                 cfg.source = s;
             }
             let board = BoardSpec::parse(&board, square_mm)?;
+            if !(max_rms_px.is_finite() && max_rms_px > 0.0) {
+                return Err(spotter::calib::CalibError::RmsLimit { value: max_rms_px }.into());
+            }
             let report = match images {
                 Some(glob) => calibrate_from_images(&glob, &board)?,
                 None => {
@@ -295,6 +303,11 @@ fn real_main(cli: Cli) -> Result<()> {
                         },
                     )?
                 }
+            };
+            // The wrong board's corners fit no lens: nothing is written.
+            let report = spotter::offline::CalibrationReport {
+                calibration: report.calibration.within(&board, max_rms_px)?,
+                ..report
             };
             let name = name.unwrap_or(cfg.name);
             write_intrinsics(&out, &name, &report.calibration.intrinsics)?;

@@ -117,6 +117,8 @@ pub struct Machine {
     preview: PreviewSettings,
     message: Option<String>,
     acked: Option<u32>,
+    /// The last command acknowledged, when it was refused.
+    refused: Option<u32>,
     calibrated: bool,
 }
 
@@ -138,6 +140,7 @@ impl Machine {
             preview: PreviewSettings::default(),
             message: None,
             acked: None,
+            refused: None,
             calibrated: have_pose,
         }
     }
@@ -172,6 +175,19 @@ impl Machine {
         self.acked
     }
 
+    /// The last command acknowledged, when it was refused (the message
+    /// says why); `None` when it was carried out.
+    pub fn refused(&self) -> Option<u32> {
+        self.refused.filter(|&id| self.acked == Some(id))
+    }
+
+    /// The last command acknowledged could not be carried out after all
+    /// (the daemon's part of it failed): refused, for `reason`.
+    pub fn refuse(&mut self, reason: impl Into<String>) {
+        self.message = Some(reason.into());
+        self.refused = self.acked;
+    }
+
     /// Sets the message shown in Status.
     pub fn set_message(&mut self, message: impl Into<String>) {
         self.message = Some(message.into());
@@ -191,18 +207,38 @@ impl Machine {
     }
 
     /// Applies a command (already known to be addressed to this spotter).
+    /// The message then says what became of it (the acknowledgement's
+    /// text); a command that cannot be carried out is [`Machine::refused`]
+    /// and changes nothing.
     pub fn on_command(&mut self, command_id: u32, action: &CommandAction) -> Vec<Effect> {
         let mut effects = Vec::new();
         if self.state == State::Exiting {
             return effects;
         }
+        let mut refused = false;
         match action {
             CommandAction::EstimatePose => {
                 self.retry_after_s = 0.0;
                 self.message = Some("looking for the floor target".into());
                 self.go(State::EstimatingPose, &mut effects);
             }
-            CommandAction::SetThreshold { threshold } => self.threshold = (*threshold).max(1),
+            CommandAction::SetThreshold { threshold } => {
+                if mimikry_protocol::THRESHOLD_RANGE.contains(threshold) {
+                    self.threshold = *threshold;
+                    self.message = Some(format!("threshold set to {threshold}"));
+                } else {
+                    let range = mimikry_protocol::THRESHOLD_RANGE;
+                    tracing::warn!(threshold, "threshold refused");
+                    self.message = Some(format!(
+                        "set-threshold refused: threshold {threshold} is outside {}..={} \
+                         (0 makes every pixel a blob); keeping {}",
+                        range.start(),
+                        range.end(),
+                        self.threshold
+                    ));
+                    refused = true;
+                }
+            }
             CommandAction::ImageStream {
                 mode,
                 jpeg_quality,
@@ -218,25 +254,53 @@ impl Machine {
                         PreviewSettings::default().max_rate_hz
                     },
                     downscale: (*downscale).clamp(1, 16),
-                }
+                };
+                let p = self.preview;
+                self.message = Some(match p.mode {
+                    ImageMode::Off => "preview off".into(),
+                    mode => format!(
+                        "preview {} at most {} Hz, JPEG quality {}, 1/{} size",
+                        if mode == ImageMode::Grey {
+                            "grey"
+                        } else {
+                            "binarised"
+                        },
+                        p.max_rate_hz,
+                        p.jpeg_quality,
+                        p.downscale
+                    ),
+                });
             }
             CommandAction::StartRecording {
                 what: RecordingKind::Frames,
             } => effects.push(Effect::StartFrameRecording),
             CommandAction::StopRecording {
                 what: RecordingKind::Frames,
-            } => effects.push(Effect::StopFrameRecording),
-            CommandAction::Shutdown => self.exit(&mut effects),
+            } => {
+                // The daemon says what it finished, if it was recording.
+                self.message = Some("no frame recording to stop".into());
+                effects.push(Effect::StopFrameRecording);
+            }
+            CommandAction::Shutdown => {
+                self.message = Some("shutting down".into());
+                self.exit(&mut effects);
+            }
             // Only a spotter without a pose changes: one with a pose detects anyway.
             CommandAction::Wand { on: true } if self.state == State::Idle => {
                 self.message = Some("wand calibration: sending blob pixels".into());
                 self.go(State::Wanding, &mut effects);
             }
             CommandAction::Wand { on: false } if self.state == State::Wanding => {
-                self.message = None;
+                self.message = Some("wand calibration ended".into());
                 self.go(State::Idle, &mut effects);
             }
-            CommandAction::Wand { .. } => {}
+            CommandAction::Wand { on } => {
+                self.message = Some(if *on {
+                    format!("wand calibration: {} goes on as it is", self.state.name())
+                } else {
+                    "no wand calibration to end".into()
+                });
+            }
             CommandAction::SetPose { pose } => match crate::rays::world_from_camera(pose)
                 .and_then(|p| Ok((p, crate::rays::lens(pose)?)))
             {
@@ -254,6 +318,7 @@ impl Machine {
                 Err(reason) => {
                     tracing::error!(%reason, "pose refused");
                     self.message = Some(format!("pose refused: {reason}"));
+                    refused = true;
                 }
             },
             // Meant for the beholder.
@@ -269,6 +334,7 @@ impl Machine {
             } => {}
         }
         self.acked = Some(command_id);
+        self.refused = refused.then_some(command_id);
         effects
     }
 
@@ -427,6 +493,7 @@ mod tests {
         assert_eq!(idle.state(), State::Idle);
         assert!(!idle.calibrated());
         assert!(idle.message().unwrap().contains("refused"));
+        assert_eq!(idle.refused(), Some(8));
         // So is a lens that is no lens.
         let mut bad = pose.clone();
         bad.lens = Some(mimikry_protocol::SpotterLens {
@@ -504,6 +571,32 @@ mod tests {
             )
             .is_empty()
         );
+    }
+
+    #[test]
+    fn a_threshold_out_of_range_is_refused_and_the_old_one_kept() {
+        let mut m = Machine::new(true, 160);
+        m.on_command(1, &CommandAction::SetThreshold { threshold: 0 });
+        assert_eq!(m.threshold(), 160, "0 would make every pixel a blob");
+        assert_eq!((m.acked(), m.refused()), (Some(1), Some(1)));
+        let said = m.message().unwrap();
+        assert!(
+            said.contains("set-threshold refused")
+                && said.contains("threshold 0")
+                && said.contains("1..=255")
+                && said.contains("keeping 160"),
+            "{said}"
+        );
+        // The next command's acknowledgement says what became of it.
+        m.on_command(2, &CommandAction::SetThreshold { threshold: 1 });
+        assert_eq!(m.threshold(), 1);
+        assert_eq!((m.acked(), m.refused()), (Some(2), None));
+        assert_eq!(m.message(), Some("threshold set to 1"));
+        m.on_command(3, &CommandAction::SetThreshold { threshold: 255 });
+        assert_eq!(m.threshold(), 255);
+        // A failure of the daemon's part refuses the command acknowledged.
+        m.refuse("cannot record frames: disk full");
+        assert_eq!(m.refused(), Some(3));
     }
 
     #[test]

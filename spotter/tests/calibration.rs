@@ -94,6 +94,52 @@ fn intrinsics_from_opencvs_photos_match_opencvs_result() {
     assert!(stdout.contains("worst views: left"), "{stdout}");
 }
 
+/// OpenCV's photos of its 9x6 board, calibrated as a 4x3 one: the corners
+/// found fit no lens (about 17 px RMS); nothing is written, and the error
+/// says the RMS, the limit and what to check. Asked for, a higher limit
+/// lets it through.
+#[test]
+fn photos_of_another_board_are_refused_with_the_reprojection_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("left.yaml");
+    let glob = format!("{OPENCV_DATA}/left*.jpg");
+    let args = |extra: &[&str]| {
+        let mut args = vec![
+            "calibrate-intrinsics",
+            "--images",
+            &glob,
+            "--board",
+            "4x3",
+            "--square-mm",
+            "25",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let (ok, stdout, stderr) = args(&[]);
+    assert!(!ok, "{stdout}");
+    assert!(!out.exists(), "a lens file was written");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("RMS reprojection error")
+            && stderr.contains("above the limit of 2 px")
+            && stderr.contains("4x3 board")
+            && stderr.contains("--board")
+            && stderr.contains("--square-mm"),
+        "{stderr}"
+    );
+    let (ok, _, stderr) = args(&["--max-rms-px", "0"]);
+    assert!(!ok && stderr.contains("--max-rms-px"), "{stderr}");
+    let (ok, stdout, stderr) = args(&["--max-rms-px", "100"]);
+    assert!(ok, "{stderr}");
+    assert!(
+        out.exists() && stdout.contains("RMS reprojection error"),
+        "{stdout}"
+    );
+}
+
 #[test]
 fn poses_from_the_floor_target_match_the_truth_for_every_ring6_camera() {
     let dir = tempfile::tempdir().unwrap();

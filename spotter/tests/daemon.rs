@@ -223,6 +223,33 @@ fn registers_estimates_its_pose_detects_streams_and_records() {
         ("cam2", 1640, false)
     );
 
+    // A threshold of 0 (every pixel a blob) is refused in the
+    // acknowledgement, which says why; a good one is taken and said.
+    let zero = stand_in.command(3, CommandAction::SetThreshold { threshold: 0 });
+    let good = stand_in.command(3, CommandAction::SetThreshold { threshold: 160 });
+    assert!(
+        stand_in.run_until(Duration::from_secs(10), &mut seen, |s| {
+            statuses(s).any(|st| st.acked_command_id == Some(good))
+        }),
+        "the threshold commands were not acknowledged: {:?}",
+        last_status(&seen)
+    );
+    let refusal = statuses(&seen)
+        .find(|st| st.acked_command_id == Some(zero))
+        .expect("threshold 0 acknowledged");
+    assert!(refusal.refused(zero), "{refusal:?}");
+    let said = refusal.message.as_deref().unwrap_or_default();
+    assert!(
+        said.contains("set-threshold refused") && said.contains("1..=255"),
+        "{said}"
+    );
+    assert_eq!(refusal.counter(CounterName::Threshold), Some(160));
+    let taken = statuses(&seen)
+        .find(|st| st.acked_command_id == Some(good))
+        .unwrap();
+    assert!(!taken.refused(good), "{taken:?}");
+    assert_eq!(taken.message.as_deref(), Some("threshold set to 160"));
+
     // A command for another spotter is not ours.
     let other = stand_in.command(9, CommandAction::SetThreshold { threshold: 99 });
     // Pose estimation on the floor target, then Detecting.

@@ -43,15 +43,18 @@ fn socket_err(what: impl Into<String>) -> impl FnOnce(zmq::Error) -> SendError {
     move |source| SendError::Socket { what, source }
 }
 
-/// Who acknowledged a command.
+/// Who acknowledged a command, and what became of it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Ack {
     /// Beholder or spotter.
     pub daemon: DaemonKind,
     /// The spotter's id (0 for the beholder).
     pub spotter_id: u16,
-    /// The Status message's text, if any.
+    /// The acknowledging Status's message, if any: a spotter's says what
+    /// became of the command; the beholder's is its notice for the user.
     pub message: Option<String>,
+    /// The daemon refused the command (the message says why).
+    pub refused: bool,
 }
 
 /// Sends `action` (to `spotter_id`, 0 = all) through `control` and collects
@@ -115,6 +118,7 @@ pub fn send_command(
             let ack = Ack {
                 daemon: s.daemon,
                 spotter_id: env.spotter_id,
+                refused: s.refused(command_id),
                 message: s.message,
             };
             if !acks

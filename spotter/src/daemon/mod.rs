@@ -248,8 +248,8 @@ impl Daemon {
                     tracing::info!(id = c.command_id, action = ?c.action, "command");
                     let effects = self.machine.on_command(c.command_id, &c.action);
                     self.apply(effects);
-                    // Acknowledge at once.
-                    self.send_status();
+                    // Acknowledge at once, with what became of it.
+                    self.send_ack();
                 }
                 _ => {}
             }
@@ -285,7 +285,9 @@ impl Daemon {
             match e {
                 Effect::Lights(l) => self.set_lights(l),
                 Effect::StartFrameRecording => {
-                    if self.recording.is_some() {
+                    if let Some(r) = &self.recording {
+                        let said = format!("already recording: {}", r.summary());
+                        self.machine.set_message(said);
                         continue;
                     }
                     match FrameRecording::start(
@@ -302,7 +304,7 @@ impl Daemon {
                         Err(err) => {
                             tracing::error!(error = %format!("{err:#}"), "cannot record frames");
                             self.machine
-                                .set_message(format!("cannot record frames: {err:#}"));
+                                .refuse(format!("cannot record frames: {err:#}"));
                         }
                     }
                 }

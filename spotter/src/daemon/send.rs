@@ -87,6 +87,16 @@ impl Daemon {
     }
 
     pub(super) fn send_status(&mut self) {
+        self.status(false);
+    }
+
+    /// The Status that acknowledges the command just handled: its message
+    /// is what became of the command (not a frame recording's progress).
+    pub(super) fn send_ack(&mut self) {
+        self.status(true);
+    }
+
+    fn status(&mut self, ack: bool) {
         let elapsed = self.last_status.elapsed().as_secs_f64().max(1e-3);
         self.last_status = Instant::now();
         let c = &mut self.counters;
@@ -119,7 +129,12 @@ impl Daemon {
         if let Some(r) = &self.recording {
             counters.push(counter(CounterName::RecordedFrames, r.frames));
             counters.push(counter(CounterName::RecordingDropped, r.dropped));
-            message = Some(r.summary());
+            if !ack {
+                message = Some(r.summary());
+            }
+        }
+        if let Some(id) = self.machine.refused() {
+            counters.push(counter(CounterName::RefusedCommand, u64::from(id)));
         }
         tracing::debug!(state = self.machine.state().name(), fps, blobs, "status");
         let env = Envelope {
