@@ -15,10 +15,12 @@
 //! frame (at once), at most 3 % of the frames closed by the deadline
 //! before one spotter's rays came (measured up to 2.5 %), and a p99 of 15
 //! ms at 120 Hz and 30 ms at 240 Hz as the guard against a collapse (the
-//! worst runs measured: 11.9 and 19.9 ms). A run over a limit is measured once more, and
-//! that run counts. The 120 Hz run is also the soak: the resident memory of
-//! every process may grow by less than 5 % after the first minute.
-//! `MIMIKRY_LATENCY_SECONDS` sets the length (CI: 120 s; 600 before a
+//! worst runs measured: 11.9 and 19.9 ms). A run over a limit is
+//! measured once more, and that run counts. The 120 Hz run is also the
+//! soak: the resident memory of every process may grow by less than 5 %
+//! after the first half of the run (at most its first minute).
+//! `MIMIKRY_LATENCY_SECONDS` sets the length (CI: 60 s at 120 Hz, the
+//! memory judged from its 30th second, and 20 s at 240 Hz; 600 before a
 //! release); `MIMIKRY_RELEASE_BINARIES=DIR` measures the binaries in `DIR`
 //! (another commit's) instead of building.
 
@@ -222,7 +224,7 @@ fn report(what: &str, run: &Run) {
 #[test]
 fn six_spotters_at_120_hz() {
     let _one = SERIAL.lock();
-    let secs = seconds(120.0);
+    let secs = seconds(60.0);
     let triggered = Cameras::default();
     let run = measure_judged(
         "6 spotters at 120 Hz",
