@@ -72,6 +72,12 @@ pub struct Core {
     /// Some while a recording is open: when it started.
     recording_since: Option<Duration>,
     acked: Option<u32>,
+    /// Why the command being handled is refused, set while handling it.
+    refusal: Option<String>,
+    /// The last acknowledged command, if the beholder refused it: its id
+    /// (every Status acknowledging it says `refused_command`), why, and
+    /// whether a Status said why (the first one does, in its message).
+    refused: Option<Refused>,
     notice: Option<Notice>,
     /// The skeleton last saved (or resumed with), and when.
     skeleton_saved: Option<(SegmentLengths, Duration)>,
@@ -81,6 +87,15 @@ pub struct Core {
     /// Send a Status at the next poll (a spotter came or went).
     status_now: bool,
     late_or_duplicate: u64,
+}
+
+/// A command the beholder refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Refused {
+    command_id: u32,
+    why: String,
+    /// A Status carried `why` in its message.
+    said: bool,
 }
 
 /// When a trigger went out.
@@ -125,6 +140,8 @@ impl Core {
             debug: DebugData::default(),
             recording_since: None,
             acked: None,
+            refusal: None,
+            refused: None,
             notice: None,
             skeleton_saved: None,
             frames_done: 0,
@@ -344,6 +361,11 @@ impl Core {
             _ => {}
         }
         self.acked = Some(command.command_id);
+        self.refused = self.refusal.take().map(|why| Refused {
+            command_id: command.command_id,
+            why,
+            said: false,
+        });
     }
 
     /// Something the user should read in the next Status.

@@ -32,7 +32,7 @@ pub struct ShellCounters {
 impl Core {
     /// The Status at `at`.
     pub(super) fn status(
-        &self,
+        &mut self,
         frame_rate_hz: f32,
         at: Duration,
         now_unix_ns: u64,
@@ -93,6 +93,20 @@ impl Core {
             }
         }
         self.watch_counters(&mut counters);
+        // A refusal: the counter while the refused command is the one
+        // acknowledged, its reason in the first Status's message (then the
+        // notice again: a refusal hides no prompt for long).
+        let mut message = self.notice.as_ref().map(|n| n.text());
+        if let Some(r) = self.refused.as_mut() {
+            counters.push(Counter::new(
+                CounterName::RefusedCommand,
+                u64::from(r.command_id),
+            ));
+            if !r.said {
+                r.said = true;
+                message = Some(r.why.clone());
+            }
+        }
         if let Some(since) = self.recording_since {
             counters.push(Counter::new(
                 CounterName::RecordingBytes,
@@ -111,7 +125,7 @@ impl Core {
             reprojection_rms_px: None,
             blobs_per_frame: 0.0,
             acked_command_id: self.acked,
-            message: self.notice.as_ref().map(|n| n.text()),
+            message,
             counters,
         }
     }

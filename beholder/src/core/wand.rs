@@ -149,11 +149,14 @@ impl Core {
         self.publish_wand(at, now_unix_ns, out);
     }
 
+    /// A wand step that cannot be carried out: said in the wand's progress
+    /// and, as the command's refusal, in the acknowledging Status.
     fn wand_refused(&mut self, step: &str, reason: &str) {
         tracing::warn!(step, reason, "wand calibration");
         if let Some(w) = &mut self.wand {
             w.message = Some(format!("{step}: {reason}"));
         }
+        self.refusal = Some(format!("wand calibration {step} refused: {reason}"));
     }
 
     /// A spotter's rays for `frame`: while collecting, their pixels are kept.

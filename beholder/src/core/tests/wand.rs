@@ -409,3 +409,53 @@ fn uncalibrated_spotters_exposures_are_kept_on_the_beholders_clock() {
         }
     }
 }
+
+#[test]
+fn a_step_that_cannot_be_carried_out_is_refused_in_the_acknowledging_status() {
+    let mut core = core();
+    poll(&mut core, Duration::ZERO);
+    // Nothing collecting, nothing solved: both refused, nothing done.
+    for (k, (id, s, says)) in [
+        (
+            41,
+            WandStep::Stop,
+            "wand calibration stop refused: no wand calibration is collecting",
+        ),
+        (
+            42,
+            WandStep::Accept,
+            "wand calibration accept refused: no solved wand calibration to accept",
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let t0 = (k as u32 + 1) * 10_000 * MS;
+        let out = command(
+            &mut core,
+            id,
+            CommandAction::WandCalibration { step: s },
+            t0,
+        );
+        assert!(
+            !out.iter()
+                .any(|e| matches!(e, Effect::SaveWand(_) | Effect::SolveWand(_)))
+        );
+        let st = statuses(&poll(&mut core, t0 + 1000 * MS));
+        assert_eq!(st[0].acked_command_id, Some(id));
+        assert!(st[0].refused(id), "{st:?}");
+        assert_eq!(st[0].message.as_deref(), Some(says));
+        // Said once; the counter stays while it is the command acknowledged.
+        let later = statuses(&poll(&mut core, t0 + 3000 * MS));
+        assert!(later[0].refused(id), "{later:?}");
+        assert_ne!(later[0].message.as_deref(), Some(says));
+    }
+    // A step carried out is acknowledged without a refusal.
+    let start = CommandAction::WandCalibration {
+        step: WandStep::Start,
+    };
+    command(&mut core, 43, start, 40_000 * MS);
+    let st = statuses(&poll(&mut core, 41_000 * MS));
+    assert_eq!(st[0].acked_command_id, Some(43));
+    assert!(!st[0].refused(43) && !st[0].refused(42), "{st:?}");
+}
