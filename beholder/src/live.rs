@@ -35,6 +35,10 @@ use crate::unix_ns;
 use recorder::Recorder;
 use vmc::Vmc;
 
+/// The longest the core's thread sleeps with nothing to do, so it sees a
+/// stop (Ctrl-C, `--seconds`) soon.
+const MAX_SLEEP: Duration = Duration::from_millis(20);
+
 /// Options of `beholder run`.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -264,7 +268,14 @@ impl CoreShell {
             if self.shared.should_stop(stop, deadline_at) {
                 break;
             }
-            match rx.recv_timeout(Duration::from_millis(2)) {
+            // Asleep until a message comes or the core needs the time;
+            // awake at least every MAX_SLEEP to see a stop.
+            let sleep = self
+                .core
+                .poll_timeout()
+                .saturating_sub(self.start.elapsed())
+                .min(MAX_SLEEP);
+            match rx.recv_timeout(sleep) {
                 Ok(msg) => {
                     self.handle(msg);
                     // Take whatever else is queued before processing.

@@ -17,6 +17,7 @@ mod skeleton;
 mod status;
 #[cfg(test)]
 mod tests;
+mod timeout;
 mod wand;
 mod watch;
 
@@ -486,10 +487,7 @@ impl Core {
         shell: &ShellCounters,
         out: &mut Vec<Effect>,
     ) {
-        let timeout = Duration::from_secs_f64(self.cfg.timing.spotter_timeout_ms / 1000.0);
-        // A spotter without a pose sends no rays, only its Status once a
-        // second: give it three of those before calling it offline.
-        let idle_timeout = timeout.max(Duration::from_secs(3));
+        let (timeout, idle_timeout) = self.spotter_timeouts();
         for id in self.spotters.expire(at, timeout, idle_timeout) {
             self.assembler.unregister(id);
             self.deadline.forget(id);
@@ -505,10 +503,11 @@ impl Core {
             tracing::warn!(spotter = id, %name, "spotter offline");
         }
         self.wand_progress_due(at, now_unix_ns, out);
-        let every = Duration::from_secs_f64(1.0 / self.cfg.timing.status_rate_hz);
         // A spotter that comes or goes is told at once, not with the next
         // regular Status.
-        if std::mem::take(&mut self.status_now) || at.saturating_sub(self.last_status) >= every {
+        if std::mem::take(&mut self.status_now)
+            || at.saturating_sub(self.last_status) >= self.status_every()
+        {
             let elapsed_s = at.saturating_sub(self.last_status).as_secs_f64().max(1e-3);
             let frame_rate_hz = self.frames_since_status as f64 / elapsed_s;
             self.last_status = at;

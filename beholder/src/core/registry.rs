@@ -112,6 +112,20 @@ impl Registry {
         gone
     }
 
+    /// When [`Registry::expire`] with these limits next marks a spotter
+    /// offline unless it is heard from: the first instant past the limit of
+    /// the online spotter heard from longest ago. None with none online.
+    pub fn next_expiry(&self, timeout: Duration, idle_timeout: Duration) -> Option<Duration> {
+        self.spotters
+            .values()
+            .filter(|s| s.online)
+            .map(|s| {
+                let limit = if s.calibrated { timeout } else { idle_timeout };
+                s.last_seen + limit + Duration::from_nanos(1)
+            })
+            .min()
+    }
+
     /// The spotter `id`, if known.
     pub fn get(&self, id: u16) -> Option<&SpotterInfo> {
         self.spotters.get(&id)
@@ -175,10 +189,21 @@ mod tests {
             r.expire(600 * MS, timeout, idle).is_empty(),
             "not past it yet"
         );
-        assert_eq!(r.expire(601 * MS, timeout, idle), vec![1]);
+        let due = r.next_expiry(timeout, idle).expect("two online");
+        assert!(due > 600 * MS && due <= 601 * MS, "{due:?}");
+        assert!(
+            r.expire(due - Duration::from_nanos(1), timeout, idle)
+                .is_empty()
+        );
+        assert_eq!(r.expire(due, timeout, idle), vec![1]);
+        assert_eq!(
+            r.next_expiry(timeout, idle),
+            Some(idle + Duration::from_nanos(1))
+        );
         assert!(r.expire(602 * MS, timeout, idle).is_empty(), "once");
         assert_eq!(r.online(), 1);
         assert_eq!(r.expire(3001 * MS, timeout, idle), vec![2]);
+        assert_eq!(r.next_expiry(timeout, idle), None, "none online");
         assert_eq!(r.seen(1, 1, 3002 * MS), Seen::BackOnline);
         assert_eq!(r.seen(1, 1, 3003 * MS), Seen::Known);
         assert_eq!(r.online(), 1);

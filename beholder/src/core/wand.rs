@@ -341,6 +341,15 @@ impl Core {
         }
     }
 
+    /// When [`Core::wand_progress_due`] next publishes: while collecting,
+    /// [`PROGRESS_EVERY`] after the last progress.
+    pub(super) fn wand_progress_next(&self) -> Option<Duration> {
+        self.wand
+            .as_ref()
+            .filter(|w| w.collecting())
+            .map(|w| w.last_progress + PROGRESS_EVERY)
+    }
+
     /// Publishes where the wand calibration stands.
     fn publish_wand(&mut self, at: Duration, now_unix_ns: u64, out: &mut Vec<Effect>) {
         let Some(w) = &mut self.wand else {

@@ -212,6 +212,18 @@ impl Assembler {
         out
     }
 
+    /// When [`Assembler::poll`] with `deadline` next emits a frame unless
+    /// more rays come: the oldest pending frame's deadline (at once when it
+    /// is complete already), None with nothing pending.
+    pub fn next_due(&self, deadline: Duration) -> Option<Duration> {
+        let (_, p) = self.pending.iter().next()?;
+        let expected = self.expected();
+        if !expected.is_empty() && expected.is_subset(&p.reported) {
+            return Some(p.opened_at);
+        }
+        Some(p.opened_at + deadline)
+    }
+
     /// Emits every pending frame up to and including `frame` (e.g. at the end
     /// of a recording, or when a later trigger shows they are done).
     pub fn flush_through(&mut self, frame: u64) -> Vec<AssembledFrame> {
@@ -304,6 +316,30 @@ mod tests {
             vec![(1, false), (2, true)]
         );
         assert_eq!(a.counters().partial_frames, 1);
+    }
+
+    #[test]
+    fn the_next_due_frame_is_the_oldest_pending_ones_deadline() {
+        let mut a = Assembler::new();
+        a.register(1, true);
+        a.register(2, true);
+        let deadline = 8 * MS;
+        assert_eq!(a.next_due(deadline), None);
+        a.open(5, 100 * MS);
+        a.open(6, 116 * MS);
+        assert_eq!(a.next_due(deadline), Some(108 * MS));
+        // Not due just before, emitted at the instant it names.
+        assert!(
+            a.poll(108 * MS - Duration::from_nanos(1), deadline)
+                .is_empty()
+        );
+        let out = a.poll(108 * MS, deadline);
+        assert_eq!(out.iter().map(|f| f.frame).collect::<Vec<_>>(), vec![5]);
+        assert_eq!(a.next_due(deadline), Some(124 * MS));
+        // A complete frame is due at once.
+        a.add(1, 6, &[ray()], 117 * MS);
+        a.add(2, 6, &[ray()], 118 * MS);
+        assert_eq!(a.next_due(deadline), Some(116 * MS));
     }
 
     #[test]

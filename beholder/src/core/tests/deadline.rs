@@ -106,3 +106,49 @@ fn rays_after_their_frame_closed_lengthen_the_deadline() {
     assert_eq!(c.assembler.counters().partial_frames, 1);
     assert_eq!(c.deadline.current(), 11 * MS);
 }
+
+#[test]
+fn the_core_says_when_it_next_needs_the_time() {
+    let mut cfg = BeholderConfig::default();
+    cfg.timing.deadline = DeadlineMode::Fixed;
+    cfg.timing.frame_deadline_ms = 12.0;
+    let mut c = Core::new(cfg, EPOCH, false);
+    let just_before = |t: Duration| t - Duration::from_nanos(1);
+    feed(&mut c, hello(1, true), b"h1", Duration::ZERO);
+    feed(&mut c, hello(2, true), b"h2", Duration::ZERO);
+    // The hellos are told at once.
+    assert_eq!(c.poll_timeout(), Duration::ZERO);
+    assert_eq!(statuses(&poll(&mut c, Duration::ZERO)).len(), 1);
+    // Then nothing until the spotters' silence limit (600 ms), before the
+    // next Status (1 s).
+    assert_eq!(c.poll_timeout(), 600 * MS + Duration::from_nanos(1));
+    let mut out = Vec::new();
+    c.trigger_sent(1, 100 * MS, 1_000, vec![], &mut out);
+    feed(&mut c, rays(1, 1, 1), b"r", 101 * MS);
+    feed(&mut c, rays(2, 1, 1), b"r", 101 * MS);
+    assert!(
+        joints(&poll(&mut c, 101 * MS)).len() == 1,
+        "complete at once"
+    );
+    // A frame spotter 2 does not deliver: due at its deadline, not before.
+    c.trigger_sent(2, 116 * MS, 2_000, vec![], &mut out);
+    feed(&mut c, rays(1, 1, 2), b"r", 117 * MS);
+    let due = c.poll_timeout();
+    assert_eq!(due, 128 * MS);
+    assert!(joints(&poll(&mut c, just_before(due))).is_empty());
+    assert_eq!(joints(&poll(&mut c, due)), vec![(2, 2_000)]);
+    // Spotter 2 goes silent past its limit (600 ms after 101 ms), before
+    // the next Status (1 s): said at once.
+    let offline = c.poll_timeout();
+    assert_eq!(offline, 701 * MS + Duration::from_nanos(1));
+    assert!(statuses(&poll(&mut c, just_before(offline))).is_empty());
+    assert_eq!(statuses(&poll(&mut c, offline)).len(), 1, "told at once");
+    // Spotter 1 (heard at 117 ms) next, then only the Status a second on.
+    let offline_1 = c.poll_timeout();
+    assert_eq!(offline_1, 717 * MS + Duration::from_nanos(1));
+    assert_eq!(statuses(&poll(&mut c, offline_1)).len(), 1);
+    let next = c.poll_timeout();
+    assert_eq!(next, offline_1 + 1000 * MS);
+    assert!(statuses(&poll(&mut c, just_before(next))).is_empty());
+    assert_eq!(statuses(&poll(&mut c, next)).len(), 1);
+}
