@@ -7,8 +7,10 @@
 //! builds the Status, and hands back [`Effect`]s for the shell to carry
 //! out.
 
+mod acks;
 pub mod deadline;
 mod effect;
+mod frames;
 mod notice;
 mod recording;
 mod registry;
@@ -21,7 +23,6 @@ mod timeout;
 mod wand;
 mod watch;
 
-use std::collections::BTreeMap;
 use std::time::Duration;
 
 use mimikry_body::SegmentLengths;
@@ -29,11 +30,12 @@ use mimikry_calibration::continuous::Watch;
 use mimikry_protocol::{
     Command, CommandAction, Envelope, Joints, Message, RecordingKind, TrackingState,
 };
-use mimikry_reconstruction::alignment::Alignment;
-use mimikry_reconstruction::assembly::{Added, AssembledFrame, Assembler};
-use mimikry_reconstruction::temporal::AlignConfig;
+use mimikry_reconstruction::assembly::{Added, AssembledFrame};
 use mimikry_reconstruction::{Method, Processor};
 
+use self::acks::Acks;
+use self::frames::Frames;
+use self::status::Pace;
 use crate::config::BeholderConfig;
 pub use deadline::Deadline;
 pub use effect::Effect;
@@ -57,60 +59,24 @@ pub struct Core {
     cfg: BeholderConfig,
     epoch: u64,
     processor: Processor,
-    assembler: Assembler,
-    triggers: BTreeMap<u64, Trigger>,
-    deadline: Deadline,
-    clocks: Clocks,
-    alignment: Alignment,
+    /// Triggers, assembly, deadline, clocks, alignment.
+    frames: Frames,
     /// Continuous calibration: each camera's rays against the tracked markers.
     watch: Watch,
     /// The live wand calibration, while there is one.
     wand: Option<wand::WandSession>,
-    /// Ids of the commands the core itself sends (counting down from the top).
-    next_own_command_id: u32,
     spotters: Registry,
     debug: DebugData,
     /// Some while a recording is open: when it started.
     recording_since: Option<Duration>,
-    acked: Option<u32>,
-    /// Why the command being handled is refused, set while handling it.
-    refusal: Option<String>,
-    /// The last acknowledged command, if the beholder refused it: its id
-    /// (every Status acknowledging it says `refused_command`), why, and
-    /// whether a Status said why (the first one does, in its message).
-    refused: Option<Refused>,
+    /// Commands acknowledged and refused, and the core's own.
+    acks: Acks,
     notice: Option<Notice>,
     /// The skeleton last saved (or resumed with), and when.
     skeleton_saved: Option<(SegmentLengths, Duration)>,
-    frames_done: u64,
-    frames_since_status: u64,
-    last_status: Duration,
-    /// Send a Status at the next poll (a spotter came or went).
-    status_now: bool,
-    late_or_duplicate: u64,
+    /// When Statuses went out and what happened since.
+    pace: Pace,
 }
-
-/// A command the beholder refused.
-#[derive(Debug, Clone, PartialEq, Eq)]
-struct Refused {
-    command_id: u32,
-    why: String,
-    /// A Status carried `why` in its message.
-    said: bool,
-}
-
-/// When a trigger went out.
-#[derive(Debug, Clone, Copy)]
-struct Trigger {
-    /// Monotonic, since start.
-    at: Duration,
-    /// Wall clock, Unix nanoseconds.
-    unix_ns: u64,
-}
-
-/// Triggers remembered (16 s at 60 Hz), so rays arriving after their
-/// frame closed still tell how long their spotter needed.
-const MAX_TRIGGERS: usize = 1000;
 
 impl Core {
     /// A core for this configuration; `epoch` identifies this run in every
@@ -126,30 +92,19 @@ impl Core {
             processor.start_matching();
         }
         Core {
-            deadline: Deadline::new(&cfg.timing),
-            alignment: Alignment::new(cfg.timing.alignment, AlignConfig::default()),
+            frames: Frames::new(&cfg.timing),
             watch: Watch::new(cfg.continuous),
             wand: None,
-            next_own_command_id: u32::MAX,
             cfg,
             epoch,
             processor,
-            assembler: Assembler::new(),
-            triggers: BTreeMap::new(),
-            clocks: Clocks::default(),
             spotters: Registry::default(),
             debug: DebugData::default(),
             recording_since: None,
-            acked: None,
-            refusal: None,
-            refused: None,
+            acks: Acks::default(),
             notice: None,
             skeleton_saved: None,
-            frames_done: 0,
-            frames_since_status: 0,
-            last_status: Duration::ZERO,
-            status_now: false,
-            late_or_duplicate: 0,
+            pace: Pace::default(),
         }
     }
 
@@ -183,17 +138,7 @@ impl Core {
         raw: Vec<u8>,
         out: &mut Vec<Effect>,
     ) {
-        self.assembler.open(frame, at);
-        self.triggers.insert(
-            frame,
-            Trigger {
-                at,
-                unix_ns: trigger_unix_ns,
-            },
-        );
-        while self.triggers.len() > MAX_TRIGGERS {
-            self.triggers.pop_first();
-        }
+        self.frames.triggered(frame, at, trigger_unix_ns);
         self.record(trigger_unix_ns, raw, out);
     }
 
@@ -219,9 +164,10 @@ impl Core {
                 if let Some(s) = self.spotters.get_mut(id) {
                     s.size_px = [h.width_px, h.height_px];
                 }
-                self.assembler.register(id, h.calibrated);
-                self.status_now = true;
-                if !self.assembler.all_calibrated() && self.processor.state() != TrackingState::Idle
+                self.frames.assembler.register(id, h.calibrated);
+                self.pace.status_now = true;
+                if !self.frames.assembler.all_calibrated()
+                    && self.processor.state() != TrackingState::Idle
                 {
                     self.notice = Some(Notice::WaitingForCalibration);
                 }
@@ -234,8 +180,8 @@ impl Core {
                 Seen::BackOnline => {
                     tracing::info!(spotter = id, "spotter back online");
                     let calibrated = self.spotters.get(id).is_some_and(|s| s.calibrated);
-                    self.assembler.register(id, calibrated);
-                    self.status_now = true;
+                    self.frames.assembler.register(id, calibrated);
+                    self.pace.status_now = true;
                 }
                 Seen::Known | Seen::Unknown => {}
             },
@@ -243,20 +189,21 @@ impl Core {
         match &env.message {
             Message::Rays(r) => {
                 let added = self
+                    .frames
                     .assembler
                     .add_exposed(id, env.frame, &r.rays, r.exposure, at);
-                let trigger = self.triggers.get(&env.frame).copied();
+                let trigger = self.frames.triggers.get(&env.frame).copied();
                 if matches!(added, Added::Accepted | Added::Late)
                     && let Some(t) = trigger
                 {
-                    self.deadline.delivered(id, at.saturating_sub(t.at));
+                    self.frames.deadline.delivered(id, at.saturating_sub(t.at));
                 }
                 // Uncalibrated spotters' clocks too: a wand calibration
                 // brings their exposures to the beholder's clock.
                 if matches!(added, Added::Accepted | Added::Late | Added::Unregistered)
                     && let Some(t) = trigger
                 {
-                    self.clocks.exchange(
+                    self.frames.clocks.exchange(
                         id,
                         t.unix_ns,
                         r.captured_unix_ns,
@@ -267,7 +214,7 @@ impl Core {
                 let trigger_unix_ns = trigger.map(|t| t.unix_ns);
                 self.wand_rays(id, env.frame, &r.rays, r.exposure, trigger_unix_ns, at);
                 if matches!(added, Added::Late | Added::Duplicate) {
-                    self.late_or_duplicate += 1;
+                    self.frames.late_or_duplicate += 1;
                 }
             }
             Message::Status(st) => {
@@ -277,10 +224,10 @@ impl Core {
                     }
                     s.calibrated = st.calibrated;
                     let registered = st.calibrated && s.online;
-                    self.assembler.register(id, registered);
+                    self.frames.assembler.register(id, registered);
                 }
                 if self.notice == Some(Notice::WaitingForCalibration)
-                    && self.assembler.all_calibrated()
+                    && self.frames.assembler.all_calibrated()
                 {
                     self.notice = None;
                 }
@@ -350,7 +297,7 @@ impl Core {
             }
             CommandAction::SetAlignment { mode } => {
                 tracing::info!(mode = mode.name(), "alignment");
-                self.alignment.set_mode(*mode);
+                self.frames.alignment.set_mode(*mode);
             }
             CommandAction::Shutdown => {
                 tracing::info!("shutdown requested");
@@ -361,12 +308,7 @@ impl Core {
             }
             _ => {}
         }
-        self.acked = Some(command.command_id);
-        self.refused = self.refusal.take().map(|why| Refused {
-            command_id: command.command_id,
-            why,
-            said: false,
-        });
+        self.acks.acknowledged(command.command_id);
     }
 
     /// Something the user should read in the next Status.
@@ -384,8 +326,13 @@ impl Core {
         shell: &ShellCounters,
         out: &mut Vec<Effect>,
     ) {
-        for frame in self.assembler.poll(at, self.deadline.current()) {
+        for frame in self
+            .frames
+            .assembler
+            .poll(at, self.frames.deadline.current())
+        {
             let trigger_unix_ns = self
+                .frames
                 .triggers
                 .get(&frame.frame)
                 .map_or(now_unix_ns, |t| t.unix_ns);
@@ -425,8 +372,8 @@ impl Core {
         now_unix_ns: u64,
         out: &mut Vec<Effect>,
     ) {
-        let clocks = &self.clocks;
-        let aligned = self.alignment.align(&frame, trigger_unix_ns, |id| {
+        let clocks = &self.frames.clocks;
+        let aligned = self.frames.alignment.align(&frame, trigger_unix_ns, |id| {
             clocks
                 .offset_s(id, now_unix_ns)
                 .map(|s| (s * 1e9).round() as i64)
@@ -441,8 +388,7 @@ impl Core {
         self.matching_notice(&output);
         let matched = self.processor.skeletons_learned() != learned;
         self.save_skeleton(matched, at, out);
-        self.frames_done += 1;
-        self.frames_since_status += 1;
+        self.pace.frame();
         tracing::trace!(frame = frame.frame, state = ?output.state, rays = frame.rays.len(), "processed");
         let DebugData {
             rays,
@@ -489,12 +435,9 @@ impl Core {
     ) {
         let (timeout, idle_timeout) = self.spotter_timeouts();
         for id in self.spotters.expire(at, timeout, idle_timeout) {
-            self.assembler.unregister(id);
-            self.deadline.forget(id);
-            self.clocks.forget(id);
-            self.alignment.forget(id);
+            self.frames.forget(id);
             self.watch.forget(id);
-            self.status_now = true;
+            self.pace.status_now = true;
             let name = self
                 .spotters
                 .get(id)
@@ -505,13 +448,7 @@ impl Core {
         self.wand_progress_due(at, now_unix_ns, out);
         // A spotter that comes or goes is told at once, not with the next
         // regular Status.
-        if std::mem::take(&mut self.status_now)
-            || at.saturating_sub(self.last_status) >= self.status_every()
-        {
-            let elapsed_s = at.saturating_sub(self.last_status).as_secs_f64().max(1e-3);
-            let frame_rate_hz = self.frames_since_status as f64 / elapsed_s;
-            self.last_status = at;
-            self.frames_since_status = 0;
+        if let Some(frame_rate_hz) = self.pace.status_due(at, self.status_every()) {
             let status = self.status(frame_rate_hz as f32, at, now_unix_ns, shell);
             out.push(self.envelope(0, 0, now_unix_ns, Message::Status(status)));
         }

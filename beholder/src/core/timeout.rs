@@ -13,14 +13,12 @@ impl Core {
     /// progress, the next Status. At or before the last `poll`'s instant
     /// when something is due at once.
     pub fn poll_timeout(&self) -> Duration {
-        let status = if self.status_now {
-            self.last_status
-        } else {
-            self.last_status + self.status_every()
-        };
+        let status = self.pace.next_status(self.status_every());
         let (timeout, idle_timeout) = self.spotter_timeouts();
         [
-            self.assembler.next_due(self.deadline.current()),
+            self.frames
+                .assembler
+                .next_due(self.frames.deadline.current()),
             self.spotters.next_expiry(timeout, idle_timeout),
             self.wand_progress_next(),
         ]

@@ -156,7 +156,8 @@ impl Core {
         if let Some(w) = &mut self.wand {
             w.message = Some(format!("{step}: {reason}"));
         }
-        self.refusal = Some(format!("wand calibration {step} refused: {reason}"));
+        self.acks
+            .refuse(format!("wand calibration {step} refused: {reason}"));
     }
 
     /// A spotter's rays for `frame`: while collecting, their pixels are kept.
@@ -205,7 +206,7 @@ impl Core {
         // When the camera exposed them, on the beholder's clock (the
         // clock offset at the frame's trigger).
         let exposed = exposure.zip(trigger_unix_ns).and_then(|(e, t)| {
-            let offset_s = self.clocks.offset_s(id, t)?;
+            let offset_s = self.frames.clocks.offset_s(id, t)?;
             Some(Exposed::from_exposure(&e, offset_s))
         });
         // A second Rays message of a spotter for a frame: the first is kept.
@@ -303,10 +304,9 @@ impl Core {
                 ));
                 for (id, action) in sent {
                     let command = Command {
-                        command_id: self.next_own_command_id,
+                        command_id: self.acks.own_command_id(),
                         action,
                     };
-                    self.next_own_command_id = self.next_own_command_id.wrapping_sub(1);
                     out.push(Effect::ToSpotters(Box::new(Envelope {
                         spotter_id: id,
                         frame: 0,

@@ -68,7 +68,7 @@ impl Core {
                 WatchEvent::PoseChanged { .. } | WatchEvent::Drifting { .. }
             ) {
                 self.notice = Some(Notice::Camera(text));
-                self.status_now = true;
+                self.pace.status_now = true;
             }
         }
     }

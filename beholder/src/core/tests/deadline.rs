@@ -88,7 +88,7 @@ fn the_adaptive_deadline_waits_for_a_slow_spotter_until_it_goes_offline() {
     let (published, _) = run_frames(&mut c, 71, 60, 1120 * MS, None);
     assert_eq!(published, (71..=130).collect::<Vec<_>>());
     assert_eq!(c.spotters().online(), 1);
-    assert_eq!(c.deadline.current(), 5 * MS);
+    assert_eq!(c.frames.deadline.current(), 5 * MS);
 }
 
 #[test]
@@ -98,13 +98,13 @@ fn rays_after_their_frame_closed_lengthen_the_deadline() {
     feed(&mut c, hello(2, true), b"h2", Duration::ZERO);
     // Both fast at first: the deadline is 5 ms.
     run_frames(&mut c, 1, 20, Duration::ZERO, Some(3 * MS));
-    assert_eq!(c.deadline.current(), 5 * MS);
+    assert_eq!(c.frames.deadline.current(), 5 * MS);
     // Spotter 2 slows to 9 ms: its first frame closes without it, but its
     // late rays count and no later frame closes without it.
     let (published, _) = run_frames(&mut c, 21, 30, 320 * MS, Some(9 * MS));
     assert_eq!(published, (21..=50).collect::<Vec<_>>());
-    assert_eq!(c.assembler.counters().partial_frames, 1);
-    assert_eq!(c.deadline.current(), 11 * MS);
+    assert_eq!(c.frames.assembler.counters().partial_frames, 1);
+    assert_eq!(c.frames.deadline.current(), 11 * MS);
 }
 
 #[test]
