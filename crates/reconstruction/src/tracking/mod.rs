@@ -26,7 +26,7 @@ pub mod torso;
 use nalgebra::Point3;
 
 use crate::intersect::{Intersections, Point};
-use crate::labelling::LabellerKind;
+use crate::labelling::kind::LabellerKind;
 use mimikry_body::{Joint, JointMap, SegmentLengths};
 pub use nearest::NearestTracker;
 pub use pose::{implausibility, plausible, reacquire};
