@@ -3,7 +3,9 @@
 the forward kinematics, which must reproduce every measured joint of the
 joints CSV of the same take within TOLERANCE_MM (BVH segment lengths are
 fixed, so only their variation may differ). Also prints how much of the
-difference the segments' length changes along each chain explain.
+difference the segments' length changes along each chain explain, and
+(not judged) the worst and mean difference over every joint the CSV holds
+while tracking, the ones placed without a measurement included.
 
 Usage: check_bvh.py TAKE.bvh JOINTS.csv [TOLERANCE_MM (20)]
 The BVH covers the CSV rows from the first one with all 13 joints measured.
@@ -40,16 +42,25 @@ def main():
     bvh_path, csv_path = sys.argv[1], sys.argv[2]
     tolerance = float(sys.argv[3]) if len(sys.argv) > 3 else 20.0
     rows = []
+    # Every joint the CSV places while tracking (measured or not).
+    placed_rows = []
     with open(csv_path, newline="") as f:
         for row in csv.DictReader(f):
             measured = row["measured"]
-            pos = {}
+            pos, placed = {}, {}
             for n, name in enumerate(NAMES):
+                if row[f"{name}_x"] == "":
+                    continue
+                p = tuple(float(row[f"{name}_{a}"]) for a in "xyz")
                 if measured[n] == "1":
-                    pos[name] = tuple(float(row[f"{name}_{a}"]) for a in "xyz")
+                    pos[name] = p
+                if measured[n] == "1" or row["state"] == "tracking":
+                    placed[name] = p
             rows.append(pos)
+            placed_rows.append(placed)
     first = next(i for i, r in enumerate(rows) if len(r) == 13)
     rows = rows[first:]
+    placed_rows = placed_rows[first:]
     root = bvhio.readAsHierarchy(bvh_path)
     joints = {j.Name: j for j, _, _ in root.layout()}
     missing = [n for n in NAMES if n not in joints]
@@ -66,9 +77,16 @@ def main():
     worst_plain = (0.0, None, None)
     worst_excess = (-1e9, None, None)
     compared = 0
+    placed_worst, placed_sum, placed_n = (0.0, None, None), 0.0, 0
     for k in range(frames):
         root.loadPose(k, recursive=True)
         pos = rows[k]
+        for name, p in placed_rows[k].items():
+            err = dist(world_mm(joints[name].PositionWorld), p)
+            placed_sum += err
+            placed_n += 1
+            if err > placed_worst[0]:
+                placed_worst = (err, k, name)
         for name in NAMES:
             chain, j = [], name
             while j in PARENT:
@@ -87,7 +105,9 @@ def main():
     print(
         f"{frames} frames, {compared} measured joints compared: worst difference "
         f"{worst_plain[0]:.1f} mm ({worst_plain[2]} at frame {worst_plain[1]}); the marker-to-marker "
-        f"length changes explain all but {max(worst_excess[0], 0.0):.1f} mm"
+        f"length changes explain all but {max(worst_excess[0], 0.0):.1f} mm; with the joints "
+        f"placed while tracking ({placed_n}): worst {placed_worst[0]:.1f} mm ({placed_worst[2]} at "
+        f"frame {placed_worst[1]}), mean {placed_sum / max(placed_n, 1):.2f} mm"
     )
     if compared == 0 or worst_plain[0] > tolerance:
         print(f"FAIL: above {tolerance} mm")

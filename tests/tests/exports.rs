@@ -39,8 +39,9 @@ fn c3d_and_bvh_of_a_take_match_its_joints_in_independent_readers() {
     // from the hip's centre) or the labels go wrong, it cannot follow.
     // Measured here and printed, the BVH not asserted (the C3D is):
     // jump 24.7 mm (a landing where head and chest go unmeasured together),
-    // crouch 85.5 mm, CMU 01_01 690 mm (the actor leaves the cylinder),
-    // boxing 144 mm (wrong labels).
+    // crouch 49.3 mm, CMU 01_01 479 mm (the actor leaves the cylinder),
+    // boxing 144 mm (wrong labels). The checker also prints every joint
+    // placed while tracking against the BVH (crates/export/README.md).
     let bvh_not_asserted = [
         "builtin:jump",
         "builtin:crouch",

@@ -524,8 +524,12 @@ pub fn export(
     }
     progress.store(700, Ordering::Relaxed);
     if !bvh.is_empty() {
+        let posed: Vec<mimikry_body::Partial> = frames
+            .iter()
+            .map(|(o, _, _)| mimikry_replay::skeleton_pose(o))
+            .collect();
         let (text, _) =
-            mimikry_export::bvh::write_bvh(&take, fps).map_err(|e| format!("{bvh}: {e}"))?;
+            mimikry_export::bvh::write_bvh(&posed, fps).map_err(|e| format!("{bvh}: {e}"))?;
         std::fs::write(bvh, text).map_err(|e| format!("{bvh}: {e}"))?;
         written.push(bvh.clone());
     }
