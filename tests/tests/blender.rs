@@ -27,9 +27,8 @@ const FK_TOLERANCE_MM: f64 = 0.5;
 /// (b): Blender's joints against the joints CSV, the walk below: measured
 /// worst 3.41 mm (right knee), mean 0.628 mm over 7629 measured joints
 /// (the same as `check_bvh.py` finds with bvhio: the BVH's bones keep their
-/// length, the markers' distances do not); 3.41 and 0.602 mm since the
-/// skeleton is given the placed hip and limbs (2026-12-25). Held at the
-/// first measurement + 20 %.
+/// length, the markers' distances do not); the same since the skeleton is
+/// given the placed joints (2026-12-25). Held at the measured + 20 %.
 const CSV_MAX_MM: f64 = 3.41 * 1.2;
 const CSV_MEAN_MM: f64 = 0.628 * 1.2;
 

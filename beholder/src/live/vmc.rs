@@ -62,7 +62,7 @@ impl Vmc {
         let Some(stream) = &mut self.stream else {
             return;
         };
-        let bytes = stream.frame(&mimikry_replay::skeleton_pose(out), time_s);
+        let bytes = stream.frame(&mimikry_replay::observed(out), time_s);
         // Never wait for a receiver: UDP, non-blocking, errors counted.
         match self.socket.send_to(&bytes, self.target.as_str()) {
             Ok(_) => self.sent += 1,

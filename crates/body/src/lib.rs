@@ -15,7 +15,7 @@ pub mod tree;
 
 pub use joint::{Joint, JointMap, Side};
 pub use lengths::SegmentLengths;
-pub use skeleton::{Partial, Pose, Skeleton, Solved};
+pub use skeleton::{Observed, Partial, Pose, Skeleton, Solved};
 pub use tree::{POST_ORDER, SEGMENT_COUNT, SEGMENTS, Segment};
 
 /// Why a body cannot be made.

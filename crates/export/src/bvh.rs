@@ -10,7 +10,7 @@ use std::fmt::Write;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use mimikry_body::skeleton::NODES;
-use mimikry_body::{Partial, Skeleton, Solved};
+use mimikry_body::{Observed, Partial, Skeleton, Solved};
 
 use crate::ExportError;
 
@@ -37,21 +37,23 @@ pub fn zxy_degrees(q: &UnitQuaternion<f64>) -> [f64; 3] {
     [a.to_degrees(), b.to_degrees(), cc.to_degrees()]
 }
 
-/// The BVH text of `frames` (the joints measured in each) at `fps`. The
-/// first frame with every joint measured (the matched T-pose) is the rest
-/// pose and the first frame written; after it, a bone whose joints were not
-/// measured keeps its last bend (see [`Skeleton::solve`]). Returns the text
-/// and the index of the first exported frame.
-pub fn write_bvh(frames: &[Partial], fps: f64) -> Result<(String, usize), ExportError> {
+/// The BVH text of `frames` (the joints measured and placed in each) at
+/// `fps`. The first frame with every joint measured (the matched T-pose) is
+/// the rest pose and the first frame written; after it, each frame is
+/// solved as [`Skeleton::solve`] says. Returns the text and the index of
+/// the first exported frame.
+pub fn write_bvh(frames: &[Observed], fps: f64) -> Result<(String, usize), ExportError> {
     if !(fps.is_finite() && fps > 0.0) {
         return Err(ExportError::FrameRate { fps });
     }
     let (first, rest) = frames
         .iter()
         .enumerate()
-        .find_map(|(k, f)| f.complete().map(|p| (k, p)))
+        .find_map(|(k, f)| f.measured.complete().map(|p| (k, p)))
         .ok_or(ExportError::NoCompleteFrame)?;
-    let skeleton = Skeleton::fitted(&rest, &frames[first..])?;
+    // The joint centres from the measured joints alone.
+    let measured: Vec<Partial> = frames[first..].iter().map(|f| f.measured).collect();
+    let skeleton = Skeleton::fitted(&rest, &measured)?;
     let mut out = String::from("HIERARCHY\n");
     hierarchy(&skeleton, 0, 0, &mut out);
     let count = frames.len() - first;

@@ -15,7 +15,7 @@ use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rosc::{OscBundle, OscMessage, OscPacket, OscTime, OscType};
 
 use mimikry_body::skeleton::NODES;
-use mimikry_body::{Joint, Partial, Pose, Skeleton, Solved};
+use mimikry_body::{Joint, Observed, Pose, Skeleton, Solved};
 
 use crate::ExportError;
 
@@ -80,9 +80,9 @@ impl VmcStream {
         })
     }
 
-    /// The OSC bundle of one frame (joints measured this frame, or None),
+    /// The OSC bundle of one frame (its joints measured and placed),
     /// `time_s` seconds into the take.
-    pub fn frame(&mut self, joints: &Partial, time_s: f64) -> Vec<u8> {
+    pub fn frame(&mut self, joints: &Observed, time_s: f64) -> Vec<u8> {
         let s = self.skeleton.solve(joints, self.previous.as_ref());
         let to_avatar = |q: &UnitQuaternion<f64>| self.facing.inverse() * q * self.facing;
         let mut content = Vec::with_capacity(NODES.len() + 3);
@@ -181,7 +181,7 @@ mod tests {
     fn the_rest_pose_streams_as_the_avatars_t_pose() {
         let r = rest();
         let mut stream = VmcStream::new(&r).unwrap();
-        let msgs = decode(&stream.frame(&r.map(Some), 0.0));
+        let msgs = decode(&stream.frame(&Observed::measured(r.map(Some)), 0.0));
         let bones: Vec<&OscMessage> = msgs
             .iter()
             .filter(|m| m.addr == "/VMC/Ext/Bone/Pos")

@@ -16,7 +16,9 @@ pub use joints_csv::JointsCsvWriter;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use mimikry_body::{Joint, JointMap};
+#[cfg(test)]
+use mimikry_body::Joint;
+use mimikry_body::{JointMap, Observed};
 use mimikry_protocol::{DebugPoint, DebugRay, DecodeLimits, JOINT_NAMES, Message, TrackingState};
 use mimikry_reconstruction::alignment::AlignMode;
 use mimikry_reconstruction::assembly::AssembledFrame;
@@ -92,7 +94,7 @@ pub fn replay(
 ) -> Result<ReplaySummary, OfflineError> {
     let mut frames = RecordingFrames::open(recording, read)?.with_alignment(alignment);
     let mut take: Vec<mimikry_body::Partial> = Vec::new();
-    let mut bvh_take: Vec<mimikry_body::Partial> = Vec::new();
+    let mut bvh_take: Vec<Observed> = Vec::new();
     let mut triggers: Vec<u64> = Vec::new();
     let mut processor = Processor::new(*processing, Method::Production);
     processor.start_matching();
@@ -124,7 +126,7 @@ pub fn replay(
         csv.write(&out, time_s)?;
         if exports.bvh.is_some() || exports.c3d.is_some() {
             take.push(JointMap::from(out.joints).map(|j| j.measured.then(|| j.position_m.into())));
-            bvh_take.push(skeleton_pose(&out));
+            bvh_take.push(observed(&out));
             triggers.push(rf.trigger_unix_ns);
         }
         summary.frames += 1;
@@ -279,23 +281,16 @@ pub fn debug_message(
     }
 }
 
-/// The joints a frame's skeleton (the BVH, VMC) is solved from: the measured ones and,
-/// while tracking, those the labeller placed without a measurement (by the
-/// body around them) where that costs no measured joint its place: every
-/// torso joint, and a limb joint with nothing measured below it (a hidden
-/// elbow or knee above a measured hand or foot is left to the skeleton's
-/// two-bone inverse kinematics, which keeps the hand or foot where it was
-/// measured).
-pub fn skeleton_pose(out: &FrameOutput) -> mimikry_body::Partial {
+/// A frame's joints for the skeleton (the BVH, VMC): the measured ones
+/// and, while tracking, where the labeller placed the others
+/// ([`mimikry_body::Observed::aimed_at`] says which of those it aims at).
+pub fn observed(out: &FrameOutput) -> Observed {
     let joints = JointMap::from(out.joints);
     let tracking = out.state == TrackingState::Tracking;
-    let measured_below = |j: Joint| j.children().any(|c| joints[c].measured);
-    JointMap::from_fn(|j| {
-        let s = &joints[j];
-        let placed =
-            tracking && s.known && (j == Joint::Hip || (!j.is_torso() && !measured_below(j)));
-        (s.measured || placed).then(|| s.position_m.into())
-    })
+    Observed {
+        measured: joints.map(|j| j.measured.then(|| j.position_m.into())),
+        placed: joints.map(|j| (tracking && j.known && !j.measured).then(|| j.position_m.into())),
+    }
 }
 
 #[cfg(test)]
@@ -318,29 +313,20 @@ mod tests {
     }
 
     #[test]
-    fn the_skeleton_takes_placed_joints_where_no_measured_joint_pays_for_them() {
-        let hidden = [
-            Joint::Hip,
-            Joint::Chest,
-            Joint::LeftKnee,
-            Joint::RightKnee,
-            Joint::RightFoot,
-        ];
-        let pose = skeleton_pose(&frame(TrackingState::Tracking, &hidden));
-        // The root where the body put it; a hidden chest left to the torso's
-        // other markers; a knee above a measured foot left to the two-bone
-        // inverse kinematics; a knee and foot with nothing measured below
-        // them where the body put them.
-        let taken: Vec<Joint> = hidden.into_iter().filter(|j| pose[*j].is_some()).collect();
-        assert_eq!(taken, vec![Joint::Hip, Joint::RightKnee, Joint::RightFoot]);
-        assert_eq!(pose[Joint::Hip], Some(nalgebra::Point3::new(2.0, 0.0, 1.0)));
-        assert!(
-            Joint::ALL
-                .iter()
-                .all(|j| hidden.contains(j) || pose[*j].is_some())
-        );
-        // Not tracking: the measured joints alone.
-        let lost = skeleton_pose(&frame(TrackingState::Lost, &hidden));
-        assert!(hidden.iter().all(|j| lost[*j].is_none()));
+    fn placed_joints_go_to_the_skeleton_only_while_tracking() {
+        let hidden = [Joint::Hip, Joint::LeftKnee];
+        let o = observed(&frame(TrackingState::Tracking, &hidden));
+        for j in Joint::ALL {
+            let at = Some(nalgebra::Point3::new(j.index() as f64, 0.0, 1.0));
+            let (measured, placed) = if hidden.contains(&j) {
+                (None, at)
+            } else {
+                (at, None)
+            };
+            assert_eq!((o.measured[j], o.placed[j]), (measured, placed), "{j}");
+        }
+        let lost = observed(&frame(TrackingState::Lost, &hidden));
+        assert!(Joint::ALL.iter().all(|j| lost.placed[*j].is_none()));
+        assert_eq!(lost.measured, o.measured);
     }
 }

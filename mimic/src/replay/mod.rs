@@ -524,9 +524,9 @@ pub fn export(
     }
     progress.store(700, Ordering::Relaxed);
     if !bvh.is_empty() {
-        let posed: Vec<mimikry_body::Partial> = frames
+        let posed: Vec<mimikry_body::Observed> = frames
             .iter()
-            .map(|(o, _, _)| mimikry_replay::skeleton_pose(o))
+            .map(|(o, _, _)| mimikry_replay::observed(o))
             .collect();
         let (text, _) =
             mimikry_export::bvh::write_bvh(&posed, fps).map_err(|e| format!("{bvh}: {e}"))?;

@@ -26,11 +26,13 @@
 
 mod centres;
 mod hierarchy;
+mod observed;
 
 use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 
 use self::centres::{fit_centre, pelvis_frame, segment_frame, thorax_frame};
 pub use self::hierarchy::{Anchor, CENTRES, Centre, NODES, Node, Rule};
+pub use self::observed::Observed;
 use crate::{BodyError, Joint, JointMap};
 
 /// The 13 joint positions, metres, world frame (Z up).
@@ -154,14 +156,16 @@ impl Skeleton {
         })
     }
 
-    /// Solves one frame. A hidden elbow or knee whose hand or foot was
-    /// measured is placed by two-bone inverse kinematics (bending as last
-    /// frame). Where a rotation cannot be found otherwise (a joint it needs
-    /// was not measured, or the spine lies along the shoulder line) the node
-    /// keeps its rotation relative to its parent from `previous`; an
-    /// unmeasured hip keeps the previous root position.
-    pub fn solve(&self, pose: &Partial, previous: Option<&Solved>) -> Solved {
-        let filled = self.fill_torso(pose);
+    /// Solves one frame: every bone aimed at the joints of
+    /// [`Observed::aimed_at`]. A hidden elbow or knee whose hand or foot was
+    /// measured is placed by two-bone inverse kinematics, bending towards
+    /// where the labeller placed it (or, not placed, as last frame). Where a
+    /// rotation cannot be found otherwise (a joint it needs is missing, or
+    /// the spine lies along the shoulder line) the node keeps its rotation
+    /// relative to its parent from `previous`; a missing hip keeps the
+    /// previous root position.
+    pub fn solve(&self, frame: &Observed, previous: Option<&Solved>) -> Solved {
+        let filled = self.fill_torso(&frame.aimed_at());
         let pose = &filled;
         let mut global = [UnitQuaternion::identity(); 19];
         let mut local = [UnitQuaternion::identity(); 19];
@@ -191,8 +195,12 @@ impl Skeleton {
                 Rule::Aim(child) => {
                     let rest_dir = self.rest[child] - self.rest_at[i];
                     let target = pose[child].or_else(|| {
-                        let last = before.get_or_insert_with(|| previous.map(|s| self.forward(s)));
-                        self.two_bone(i, child, pose, &at[i], last.as_ref())
+                        let bend = frame.placed[child].or_else(|| {
+                            let last =
+                                before.get_or_insert_with(|| previous.map(|s| self.forward(s)));
+                            last.as_ref().map(|b| b[child])
+                        });
+                        self.two_bone(i, child, pose, &at[i], bend)
                     });
                     match target {
                         Some(c) if (c - at[i]).norm() > 1e-9 => {
@@ -257,14 +265,15 @@ impl Skeleton {
 
     /// Where hidden joint `child` (aimed at from node `i`, at `start`) must
     /// be for its own measured child to be reached: two-bone inverse
-    /// kinematics, bending in the plane the limb bent in last frame.
+    /// kinematics, bending in the plane of `bend` (where the joint is
+    /// thought to be: placed by the labeller, or last frame's).
     fn two_bone(
         &self,
         i: usize,
         child: Joint,
         pose: &Partial,
         start: &Point3<f64>,
-        before: Option<&Pose>,
+        bend: Option<Point3<f64>>,
     ) -> Option<Point3<f64>> {
         let mid = NODES
             .iter()
@@ -280,7 +289,7 @@ impl Skeleton {
         let to = target - start;
         let d = to.norm().clamp(1e-6, l1 + l2 - 1e-9);
         let u = to.try_normalize(1e-9)?;
-        let bend = before.map_or(Vector3::z(), |b| b[child] - start);
+        let bend = bend.map_or(Vector3::z(), |b| b - start);
         let v = (bend - u * bend.dot(&u)).try_normalize(1e-9)?;
         let a = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d);
         let h = (l1 * l1 - a * a).max(0.0).sqrt();
@@ -348,14 +357,14 @@ mod tests {
         pose[Joint::LeftElbow] = pose[Joint::LeftShoulder] + Vector3::new(0.0, 0.0, 0.30);
         pose[Joint::LeftHand] = pose[Joint::LeftElbow] + Vector3::new(0.25, 0.0, 0.0);
         pose[Joint::RightFoot] = pose[Joint::RightKnee] + Vector3::new(-0.45, 0.0, 0.0);
-        let s = sk.solve(&pose.map(Some), None);
+        let s = sk.solve(&Observed::measured(pose.map(Some)), None);
         let back = sk.forward(&s);
         for j in Joint::ALL {
             let e = (back[j] - pose[j]).norm();
             assert!(e < 1e-9, "{j}: {e}");
         }
         // The rest pose solves to no rotation at all.
-        let s0 = sk.solve(&rest.map(Some), None);
+        let s0 = sk.solve(&Observed::measured(rest.map(Some)), None);
         for q in s0.local {
             assert!(q.angle() < 1e-9);
         }
@@ -367,12 +376,41 @@ mod tests {
         let sk = Skeleton::new(&rest).unwrap();
         let mut pose = rest;
         pose[Joint::RightHand] = pose[Joint::RightElbow] + Vector3::new(0.0, 0.0, 0.25);
-        let first = sk.solve(&pose.map(Some), None);
+        let first = sk.solve(&Observed::measured(pose.map(Some)), None);
         let mut partial = pose.map(Some);
         partial[Joint::RightHand] = None;
-        let second = sk.solve(&partial, Some(&first));
+        let second = sk.solve(&Observed::measured(partial), Some(&first));
         let back = sk.forward(&second);
         assert!((back[Joint::RightHand] - pose[Joint::RightHand]).norm() < 1e-9);
+    }
+
+    #[test]
+    fn a_hidden_elbow_bends_towards_where_the_labeller_placed_it() {
+        let rest = tpose();
+        let sk = Skeleton::new(&rest).unwrap();
+        let shoulder = rest[Joint::RightShoulder];
+        let (upper, fore) = (0.30f64, 0.25f64);
+        // The hand 40 cm out from the shoulder: the elbow is on a circle
+        // about that line; last frame it was above it, now it is in front.
+        let hand = shoulder + Vector3::new(0.0, -0.40, 0.0);
+        let a = (upper * upper - fore * fore + 0.40 * 0.40) / (2.0 * 0.40);
+        let h = (upper * upper - a * a).sqrt();
+        let elbow_up = shoulder + Vector3::new(0.0, -a, h);
+        let elbow_front = shoulder + Vector3::new(h, -a, 0.0);
+        let mut pose = rest;
+        pose[Joint::RightElbow] = elbow_up;
+        pose[Joint::RightHand] = hand;
+        let first = sk.solve(&Observed::measured(pose.map(Some)), None);
+        let mut hidden = Observed::measured(pose.map(Some));
+        hidden.measured[Joint::RightElbow] = None;
+        hidden.placed[Joint::RightElbow] = Some(elbow_front);
+        let back = sk.forward(&sk.solve(&hidden, Some(&first)));
+        assert!((back[Joint::RightHand] - hand).norm() < 1e-9);
+        assert!((back[Joint::RightElbow] - elbow_front).norm() < 1e-9);
+        // Not placed: as it bent last frame.
+        hidden.placed[Joint::RightElbow] = None;
+        let back = sk.forward(&sk.solve(&hidden, Some(&first)));
+        assert!((back[Joint::RightElbow] - elbow_up).norm() < 1e-9);
     }
 
     #[test]
@@ -411,7 +449,7 @@ mod tests {
         assert!(sk.fitted_centres[0], "left shoulder centre fitted");
         let mut previous = None;
         for f in &frames {
-            let s = sk.solve(f, previous.as_ref());
+            let s = sk.solve(&Observed::measured(*f), previous.as_ref());
             let back = sk.forward(&s);
             for jt in [Joint::LeftShoulder, Joint::LeftElbow, Joint::LeftHand] {
                 let e = (back[jt] - f[jt].unwrap()).norm();
