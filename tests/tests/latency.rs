@@ -13,7 +13,8 @@
 //! days before. So the test holds what a busy shared machine does not move
 //! and a regression does: the median (5 ms; measured 1.4 to 2.7), a dropped
 //! frame (at once), at most 3 % of the frames closed by the deadline
-//! before one spotter's rays came (measured up to 2.5 %), and a p99 of 15
+//! before one spotter's rays came at 120 Hz and 6 % at 240 Hz, where 16
+//! spotters share the two cores (measured up to 2.5 %), and a p99 of 15
 //! ms at 120 Hz and 30 ms at 240 Hz as the guard against a collapse (the
 //! worst runs measured: 11.9 and 19.9 ms). A run over a limit is
 //! measured once more, and that run counts. The 120 Hz run is also the
@@ -141,19 +142,23 @@ fn measure(base: u16, cameras: u16, rate_hz: f64, secs: f64, timing: Cameras) ->
 struct Limits {
     p50_ms: f64,
     p99_ms: f64,
+    /// The share of the frames that may be closed by the deadline, percent.
+    partial_percent: u64,
 }
 
-/// The limits of the triggered runs: the median 5 ms, the p99 as given.
-const fn triggered_limits(p99_ms: f64) -> Limits {
+/// The limits of the triggered runs: the median 5 ms, the p99 and the
+/// share closed by the deadline as given.
+const fn triggered_limits(p99_ms: f64, partial_percent: u64) -> Limits {
     Limits {
         p50_ms: 5.0,
         p99_ms,
+        partial_percent,
     }
 }
 
 /// What is wrong with a run of `secs` at `rate_hz`, if anything: fewer
-/// than 95 % of the frames it triggers, one missing, more than 3 % closed
-/// by the deadline before one spotter's rays came (still published, with
+/// than 95 % of the frames it triggers, one missing, more than its share
+/// closed by the deadline before one spotter's rays came (still published, with
 /// the others' rays; a stall of a busy shared machine longer than the
 /// adaptive deadline makes them), or a median or p99 above its limit.
 fn problem(run: &Run, secs: f64, rate_hz: f64, limits: Limits) -> Option<String> {
@@ -164,7 +169,7 @@ fn problem(run: &Run, secs: f64, rate_hz: f64, limits: Limits) -> Option<String>
         Some(format!("{} frames in {secs} s", l.len()))
     } else if missing > 0 {
         Some(format!("{missing} frames dropped"))
-    } else if partial * 100 > 3 * l.len() as u64 {
+    } else if partial * 100 > limits.partial_percent * l.len() as u64 {
         Some(format!(
             "{partial} frames closed by the deadline without every spotter"
         ))
@@ -231,7 +236,7 @@ fn six_spotters_at_120_hz() {
         (17260, 6, 120.0),
         secs,
         triggered,
-        triggered_limits(15.0),
+        triggered_limits(15.0, 3),
     );
     let mut memory_ok = true;
     for (name, a, b) in &run.memory {
@@ -262,7 +267,7 @@ fn sixteen_spotters_at_240_hz() {
         (17270, 16, 240.0),
         secs,
         triggered,
-        triggered_limits(30.0),
+        triggered_limits(30.0, 6),
     );
 }
 
@@ -301,6 +306,7 @@ fn six_free_running_cameras_at_120_hz_in_each_mode() {
         let limits = Limits {
             p50_ms: limit_ms,
             p99_ms: limit_ms,
+            partial_percent: 3,
         };
         measure_judged(&what, (base, 6, 120.0), secs, timing, limits);
     }

@@ -55,6 +55,37 @@ fn record_wave(dir: &Path, args: &[&str]) -> (PathBuf, PathBuf) {
     (recording, intrinsics)
 }
 
+/// Records ring6's wave for `seconds` with 0.2 px of noise and `seed`,
+/// with `extra` arguments of `mimikry-sim wand`, into `dir`.
+fn ring6_wave(dir: &Path, seconds: &str, seed: &str, extra: &[&str]) -> (PathBuf, PathBuf) {
+    let mut args = vec![
+        "--rig",
+        "builtin:ring6",
+        "--seconds",
+        seconds,
+        "--noise-px",
+        "0.2",
+        "--seed",
+        seed,
+    ];
+    args.extend_from_slice(extra);
+    record_wave(dir, &args)
+}
+
+/// `calibrate-wand`'s grade, first on its output, is Excellent or better.
+fn assert_excellent(stdout: &str) {
+    assert!(
+        stdout.starts_with("Excellent") || stdout.starts_with("Exceptional"),
+        "{stdout}"
+    );
+}
+
+/// Every camera within a millimetre and a hundredth of a degree of the
+/// truth: `(mm, deg)` of the worst.
+fn assert_within_a_millimetre((mm, deg): (f64, f64)) {
+    assert!(mm <= 1.0 && deg <= 0.01, "worst {mm:.3} mm, {deg:.5} deg");
+}
+
 /// The worst camera of the pose files in `out` against `rig`'s truth:
 /// centre mm, orientation degrees.
 fn worst_pose_error(rig: &Rig, out: &Path) -> (f64, f64) {
@@ -87,17 +118,11 @@ fn free_running_pi_cameras_with_their_own_clocks_are_calibrated_from_views_broug
     // Pi v2 cameras at 40 Hz (rolling shutter, each its own phase, clocks
     // up to 20 ms apart), the beholder triggering at 60 Hz.
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let (recording, intrinsics) = record_wave(
+    let (recording, intrinsics) = ring6_wave(
         dir.path(),
+        "60",
+        "7",
         &[
-            "--rig",
-            "builtin:ring6",
-            "--seconds",
-            "60",
-            "--noise-px",
-            "0.2",
-            "--seed",
-            "7",
             "--timing",
             "pi-v2",
             "--camera-fps",
@@ -112,78 +137,38 @@ fn free_running_pi_cameras_with_their_own_clocks_are_calibrated_from_views_broug
         stdout.contains("brought to common instants by the cameras' exposure times"),
         "{stdout}"
     );
-    assert!(
-        stdout.starts_with("Excellent") || stdout.starts_with("Exceptional"),
-        "{stdout}"
-    );
+    assert_excellent(&stdout);
     let rig = Rig::load("builtin:ring6").expect("ring6");
     let (mm, deg) = worst_pose_error(&rig, &out);
     println!("free-running Pi v2: worst camera {mm:.3} mm, {deg:.5} deg");
-    assert!(mm <= 1.0 && deg <= 0.01, "worst {mm:.3} mm, {deg:.5} deg");
+    assert_within_a_millimetre((mm, deg));
 }
 
 #[test]
 fn a_single_waved_marker_calibrates_ring6_with_the_l_frames_scale() {
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let (recording, intrinsics) = record_wave(
-        dir.path(),
-        &[
-            "--rig",
-            "builtin:ring6",
-            "--seconds",
-            "60",
-            "--noise-px",
-            "0.2",
-            "--seed",
-            "9",
-            "--wand-mm",
-            "0",
-        ],
-    );
+    let (recording, intrinsics) = ring6_wave(dir.path(), "60", "9", &["--wand-mm", "0"]);
     let out = dir.path().join("calibration");
     let stdout = calibrate(&recording, &intrinsics, &out, &["--wand-mm", "0"]);
     assert!(stdout.contains("a single marker (no length)"), "{stdout}");
-    assert!(
-        stdout.starts_with("Excellent") || stdout.starts_with("Exceptional"),
-        "{stdout}"
-    );
+    assert_excellent(&stdout);
     let rig = Rig::load("builtin:ring6").expect("ring6");
     let (mm, deg) = worst_pose_error_of(&rig, &out, "single marker");
     // Measured 0.29 mm, 0.0037 deg (the L-frame sets the scale).
     println!("single marker: worst camera {mm:.3} mm, {deg:.5} deg");
-    assert!(mm <= 1.0 && deg <= 0.01, "worst {mm:.3} mm, {deg:.5} deg");
+    assert_within_a_millimetre((mm, deg));
 }
 
 #[test]
 fn a_recorded_wave_calibrates_ring6_within_a_millimetre_and_a_hundredth_of_a_degree() {
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let (recording, intrinsics) = record_wave(
-        dir.path(),
-        &[
-            "--rig",
-            "builtin:ring6",
-            "--seconds",
-            "60",
-            "--noise-px",
-            "0.2",
-            "--seed",
-            "7",
-        ],
-    );
+    let (recording, intrinsics) = ring6_wave(dir.path(), "60", "7", &[]);
     let out = dir.path().join("calibration");
     let stdout = calibrate(&recording, &intrinsics, &out, &[]);
-    assert!(
-        stdout.starts_with("Excellent") || stdout.starts_with("Exceptional"),
-        "{stdout}"
-    );
+    assert_excellent(&stdout);
     let rig = Rig::load("builtin:ring6").expect("ring6");
     let worst = worst_pose_error(&rig, &out);
-    assert!(
-        worst.0 <= 1.0 && worst.1 <= 0.01,
-        "worst {:.3} mm, {:.5} deg",
-        worst.0,
-        worst.1
-    );
+    assert_within_a_millimetre(worst);
     let rig_toml = dir.path().join("rig.toml");
     std::fs::write(&rig_toml, rig.to_toml()).expect("rig written");
     let checked = run_checker(
@@ -332,21 +317,8 @@ fn centre_offsets_mm(rig: &Rig, out: &Path) -> (Vec<nalgebra::Vector3<f64>>, f64
 #[test]
 fn an_l_frame_whose_markers_sit_25_mm_up_is_told_its_height_and_the_floor_is_the_floor() {
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let (recording, intrinsics) = record_wave(
-        dir.path(),
-        &[
-            "--rig",
-            "builtin:ring6",
-            "--seconds",
-            "30",
-            "--noise-px",
-            "0.2",
-            "--seed",
-            "13",
-            "--l-frame-height-mm",
-            "25",
-        ],
-    );
+    let (recording, intrinsics) =
+        ring6_wave(dir.path(), "30", "13", &["--l-frame-height-mm", "25"]);
     let rig = Rig::load("builtin:ring6").expect("ring6");
     let told = dir.path().join("told");
     let stdout = calibrate(
@@ -364,10 +336,7 @@ fn an_l_frame_whose_markers_sit_25_mm_up_is_told_its_height_and_the_floor_is_the
     // Measured 0.27 mm, 0.0062 deg; not told, every camera 24.89 to
     // 25.11 mm low and at most 0.28 mm off sideways.
     println!("told 25 mm: worst camera centre {worst:.3} mm, {deg:.5} deg");
-    assert!(
-        worst <= 1.0 && deg <= 0.01,
-        "worst {worst:.3} mm, {deg:.5} deg"
-    );
+    assert_within_a_millimetre((worst, deg));
     let report = std::fs::read_to_string(told.join("report.toml")).expect("report.toml");
     assert!(report.contains("l_frame_height_mm = 25.0"), "{report}");
 
@@ -494,19 +463,7 @@ fn a_live_wand_calibration_collects_solves_saves_and_sends_each_spotter_its_pose
         60.0,
         "[wand]\nintrinsics_dir = \"intrinsics\"\nout_dir = \"calibration\"\n",
     );
-    let (recording, _) = record_wave(
-        studio.dir.path(),
-        &[
-            "--rig",
-            "builtin:ring6",
-            "--seconds",
-            "30",
-            "--noise-px",
-            "0.2",
-            "--seed",
-            "11",
-        ],
-    );
+    let (recording, _) = ring6_wave(studio.dir.path(), "30", "11", &[]);
     let ctx = zmq::Context::new();
     let commands = ctx.socket(zmq::SUB).expect("a SUB socket");
     commands.set_subscribe(b"").expect("subscribe");
@@ -652,12 +609,7 @@ fn a_live_wand_calibration_collects_solves_saves_and_sends_each_spotter_its_pose
             "{lens:?} against {own:?}"
         );
     }
-    assert!(
-        worst.0 <= 1.0 && worst.1 <= 0.01,
-        "worst {:.3} mm, {:.5} deg",
-        worst.0,
-        worst.1
-    );
+    assert_within_a_millimetre(worst);
     assert!(studio.dir.path().join("calibration/report.toml").exists());
     // Nothing was lost on the way: the offline solve of the same recording
     // gives the same poses.

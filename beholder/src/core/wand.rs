@@ -401,7 +401,7 @@ impl Core {
             mean_ray_error_mm: report.map(|r| r.mean_ray_error_mm as f32),
             // A single marker has no length to hold.
             wand_length_rms_mm: report
-                .filter(|_| self.cfg.wand.markers_mm.len() > 1)
+                .filter(|_| self.cfg.wand.wand().is_ok_and(|w| !w.is_single()))
                 .map(|r| r.wand_length_rms_mm as f32),
             samples_used: report.map(|r| r.samples_used as u32),
             message: w.message.clone(),
