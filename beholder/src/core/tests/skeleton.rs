@@ -108,3 +108,59 @@ fn a_learned_skeleton_is_saved_at_the_match_and_a_resumed_core_tracks_without_a_
     let (effects, _) = run(&mut second, &walk, 0..40, 100);
     assert_eq!(saved(&effects).len(), 1);
 }
+
+#[test]
+fn a_saved_skeleton_of_another_actor_is_never_tracked_and_their_t_pose_matches_anew() {
+    let first_actor = Motion::load("builtin:walk", None, MotionOptions::default()).unwrap();
+    let mut first = calibrated_core(true);
+    let (effects, _) = run(&mut first, &first_actor, 0..40, 1);
+    let saved_first = saved(&effects);
+    assert_eq!(saved_first.len(), 1);
+
+    // A restarted beholder holds the first actor's skeleton (1.75 m); a
+    // shorter or a taller actor walks in (1.61, 1.66, 1.85 and 2.0 m):
+    // never tracked with it (before, the two shorter ones were while
+    // walking, at labels that fitted the skeleton, and the 1.85 m one from
+    // their T-pose), the notice says what the beholder looks for and how to
+    // match anew. Actors within 4 % of its height (1.70, 1.82 m) are taken
+    // for its actor, their lengths then followed by the trackers.
+    for scale in [0.92, 0.95, 1.06, 8.0 / 7.0] {
+        let options = MotionOptions {
+            scale,
+            ..MotionOptions::default()
+        };
+        let second_actor = Motion::load("builtin:walk", None, options).unwrap();
+        let mut second = calibrated_core(true);
+        second.resume_with_skeleton(saved_first[0], Duration::ZERO);
+        let (effects, states) = run(&mut second, &second_actor, 400..520, 1);
+        assert!(
+            states.iter().all(|s| *s == TrackingState::Lost),
+            "scale {scale}: {} learned: {states:?}",
+            saved(&effects).len()
+        );
+        assert!(saved(&effects).is_empty(), "scale {scale}");
+        assert_eq!(second.notice(), Some(&Notice::Resuming), "scale {scale}");
+        assert!(Notice::Resuming.text().contains("a T-pose matches anew"));
+
+        // Their T-pose is matched and their own skeleton learned and saved.
+        let (effects, states) = run(&mut second, &second_actor, 0..40, 200);
+        assert_eq!(
+            states.last(),
+            Some(&TrackingState::Tracking),
+            "scale {scale}"
+        );
+        let learned = saved(&effects);
+        assert_eq!(learned.len(), 1, "scale {scale}: {learned:?}");
+        let ratio: Vec<f64> = learned[0]
+            .lengths
+            .iter()
+            .zip(saved_first[0].lengths)
+            .map(|(b, a)| b / a)
+            .collect();
+        assert!(
+            ratio.iter().all(|r| (r - scale).abs() < 0.03),
+            "scale {scale}: the second actor's lengths over the first's: {ratio:?}"
+        );
+        assert_eq!(second.notice(), None, "scale {scale}");
+    }
+}

@@ -19,6 +19,40 @@ fn whole(pose: JointMap<Option<Point3<f64>>>) -> Option<JointMap<Point3<f64>>> {
     pose.complete()
 }
 
+/// How far the median of a pose's segment lengths over a saved
+/// skeleton's may be from one for the pose to be of the skeleton's actor.
+const SAME_ACTOR_SCALE: f64 = 0.04;
+/// ... and the root mean square of its segments' differences from the
+/// skeleton's, metres.
+const SAME_ACTOR_RMS_M: f64 = 0.025;
+
+/// Whether `pose` is of the actor `skeleton` was learned from: the median
+/// of its segments' lengths over the skeleton's within [`SAME_ACTOR_SCALE`]
+/// of one, and its segments within [`SAME_ACTOR_RMS_M`] of the skeleton's
+/// (root mean square). The reacquisition's tolerance is per segment, and
+/// alone it let another actor be tracked with the saved skeleton: a
+/// shorter actor's points labelled as the skeleton has them (ring6, the
+/// walk: RMS 28 to 29 mm at the right labels of a 1.61 m actor for a 1.75
+/// m skeleton, median 0.92; 39.5 mm at wrong ones, median 0.98), where the
+/// actor it was learned from gave 16 mm.
+fn same_actor(skeleton: &SegmentLengths, pose: &JointMap<Point3<f64>>) -> bool {
+    let lengths = SegmentLengths::from_pose(pose).lengths;
+    let mut ratios: Vec<f64> = lengths
+        .iter()
+        .zip(skeleton.lengths)
+        .map(|(l, saved)| l / saved)
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    let mean_square_m2 = lengths
+        .iter()
+        .zip(skeleton.lengths)
+        .map(|(l, saved)| (l - saved).powi(2))
+        .sum::<f64>()
+        / lengths.len() as f64;
+    (ratios[ratios.len() / 2] - 1.0).abs() <= SAME_ACTOR_SCALE
+        && mean_square_m2.sqrt() <= SAME_ACTOR_RMS_M
+}
+
 /// The threeway points and the twoway points above the floor: two rays of
 /// mirrored markers (left and right foot, seen by two cameras) also meet in
 /// the body's middle plane, some below the floor, where the lowest point
@@ -170,14 +204,16 @@ impl Labeller for TrackingLabeller {
                     // tracker starts from a whole pose, as from a T-pose):
                     // from the threeway points, else with the twoway ones
                     // too (a walking actor's foot is often seen by two
-                    // cameras only); else a T-pose that does not fit it
-                    // (another actor), matched and learned.
+                    // cameras only), and only of the actor it was learned
+                    // from ([`same_actor`]); else a T-pose (another actor),
+                    // matched and learned.
                     let reacquired = tracking::reacquire(&three, &skeleton, tolerance)
                         .and_then(whole)
                         .or_else(|| {
                             let all = with_twoway(&three, intersections);
                             tracking::reacquire(&all, &skeleton, tolerance).and_then(whole)
-                        });
+                        })
+                        .filter(|pose| same_actor(&skeleton, pose));
                     if let Some(pose) = reacquired {
                         self.start_tracking(skeleton, pose);
                         measured = JointMap::splat(true);
