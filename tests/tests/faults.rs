@@ -148,10 +148,11 @@ fn a_killed_spotter_goes_offline_and_a_restarted_one_contributes_again() {
     let restarted = Instant::now();
     studio.start_spotter(3, true);
     // Measured 33 to 100 ms (a debug build's start, connect, a trigger);
-    // held at 0.3 s, a process start on a shared machine.
+    // held at 1 s: a process start on a shared CI machine took more than
+    // twice the 0.16 s of the beholder's below.
     studio.wait_for(
         "rays of the restarted spotter 3",
-        Duration::from_millis(300),
+        Duration::from_millis(1000),
         |r| {
             matches!(&r.envelope.message, Message::Debug(d) if d.rays.iter().any(|x| x.spotter_id == 3))
         },
@@ -195,8 +196,11 @@ fn a_killed_and_restarted_beholder_finds_its_spotters_again() {
     let restarted = Instant::now();
     // As a supervisor (systemd, the demo) restarts it: matching at once.
     studio.start_beholder(&["--match-on-start"]);
-    // Measured 0.12 to 0.16 s; held at 0.4 s.
-    let back = studio.wait_for("all six spotters back", Duration::from_millis(400), |r| {
+    // Measured 0.12 to 0.16 s here, idle or beside two busy loops; a CI
+    // run took more than 0.4 s (a process start on a shared machine), so
+    // held at 1 s: a reconnect that backs off or waits for a spotter's
+    // restart takes seconds.
+    let back = studio.wait_for("all six spotters back", Duration::from_millis(1000), |r| {
         matches!(&r.envelope.message, Message::Status(s)
             if s.daemon == DaemonKind::Beholder && counter(s, CounterName::SpottersOnline) == Some(6))
     });
@@ -296,9 +300,10 @@ fn a_restarted_beholder_resumes_with_the_saved_skeleton_without_a_t_pose() {
     );
     // Measured: 0.24 s (the beholder's start and the spotters' reconnect
     // 0.16 s, then the first frame where every marker is seen by two
-    // cameras or more fits the saved skeleton); 2x for a shared machine.
+    // cameras or more fits the saved skeleton); held at 1.2 s, as the
+    // restart above, for a process start on a shared CI machine.
     assert!(
-        back <= Duration::from_millis(500),
+        back <= Duration::from_millis(1200),
         "tracking again after {back:?}"
     );
     let start = Instant::now();
