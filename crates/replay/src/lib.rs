@@ -93,8 +93,9 @@ pub fn replay(
     exports: Exports<'_>,
 ) -> Result<ReplaySummary, OfflineError> {
     let mut frames = RecordingFrames::open(recording, read)?.with_alignment(alignment);
-    let mut take: Vec<mimikry_body::Partial> = Vec::new();
-    let mut bvh_take: Vec<Observed> = Vec::new();
+    // The joints of each frame for the exports: the C3D takes the measured
+    // ones, the BVH those and the placed ones.
+    let mut take: Vec<Observed> = Vec::new();
     let mut triggers: Vec<u64> = Vec::new();
     let mut processor = Processor::new(*processing, Method::Production);
     processor.start_matching();
@@ -125,8 +126,7 @@ pub fn replay(
         let time_s = rf.instant_unix_ns.saturating_sub(t0) as f64 * 1e-9;
         csv.write(&out, time_s)?;
         if exports.bvh.is_some() || exports.c3d.is_some() {
-            take.push(JointMap::from(out.joints).map(|j| j.measured.then(|| j.position_m.into())));
-            bvh_take.push(observed(&out));
+            take.push(observed(&out));
             triggers.push(rf.trigger_unix_ns);
         }
         summary.frames += 1;
@@ -162,13 +162,14 @@ pub fn replay(
         move |source| OfflineError::Export { path, source }
     };
     if let Some(path) = exports.c3d {
-        let bytes =
-            mimikry_export::c3d::write_c3d(&JOINT_NAMES, &take, fps).map_err(export_err(path))?;
+        let measured: Vec<mimikry_body::Partial> = take.iter().map(|o| o.measured).collect();
+        let bytes = mimikry_export::c3d::write_c3d(&JOINT_NAMES, &measured, fps)
+            .map_err(export_err(path))?;
         std::fs::write(path, bytes).map_err(write_err(path))?;
     }
     if let Some(path) = exports.bvh {
         let (text, _first) =
-            mimikry_export::bvh::write_bvh(&bvh_take, fps).map_err(export_err(path))?;
+            mimikry_export::bvh::write_bvh(&take, fps).map_err(export_err(path))?;
         std::fs::write(path, text).map_err(write_err(path))?;
     }
     if let Some((path, mut f)) = debug {
