@@ -9,14 +9,21 @@ use super::*;
 use crate::config::{BeholderConfig, DeadlineMode};
 use crate::core::Core;
 
-#[test]
-fn a_frame_closes_when_every_spotter_delivered_or_at_its_deadline() {
+/// A core with a fixed 12 ms frame deadline that two spotters said hello
+/// to at time zero.
+fn fixed_12_ms_with_two_spotters() -> Core {
     let mut cfg = BeholderConfig::default();
     cfg.timing.deadline = DeadlineMode::Fixed;
     cfg.timing.frame_deadline_ms = 12.0;
     let mut c = Core::new(cfg, EPOCH, false);
     feed(&mut c, hello(1, true), b"h1", Duration::ZERO);
     feed(&mut c, hello(2, true), b"h2", Duration::ZERO);
+    c
+}
+
+#[test]
+fn a_frame_closes_when_every_spotter_delivered_or_at_its_deadline() {
+    let mut c = fixed_12_ms_with_two_spotters();
     let mut out = Vec::new();
     c.trigger_sent(1, 100 * MS, 1_000, vec![], &mut out);
     c.trigger_sent(2, 116 * MS, 2_000, vec![], &mut out);
@@ -109,13 +116,8 @@ fn rays_after_their_frame_closed_lengthen_the_deadline() {
 
 #[test]
 fn the_core_says_when_it_next_needs_the_time() {
-    let mut cfg = BeholderConfig::default();
-    cfg.timing.deadline = DeadlineMode::Fixed;
-    cfg.timing.frame_deadline_ms = 12.0;
-    let mut c = Core::new(cfg, EPOCH, false);
+    let mut c = fixed_12_ms_with_two_spotters();
     let just_before = |t: Duration| t - Duration::from_nanos(1);
-    feed(&mut c, hello(1, true), b"h1", Duration::ZERO);
-    feed(&mut c, hello(2, true), b"h2", Duration::ZERO);
     // The hellos are told at once.
     assert_eq!(c.poll_timeout(), Duration::ZERO);
     assert_eq!(statuses(&poll(&mut c, Duration::ZERO)).len(), 1);

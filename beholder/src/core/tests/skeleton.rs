@@ -75,21 +75,28 @@ fn saved(effects: &[Effect]) -> Vec<mimikry_body::SegmentLengths> {
         .collect()
 }
 
-#[test]
-fn a_learned_skeleton_is_saved_at_the_match_and_a_resumed_core_tracks_without_a_t_pose() {
-    let walk = Motion::load("builtin:walk", None, MotionOptions::default()).unwrap();
+/// A core that matches `actor`'s T-pose, tracks them and saves the
+/// skeleton it learned: the one skeleton saved.
+fn learned_from_t_pose(actor: &Motion) -> mimikry_body::SegmentLengths {
     let mut first = calibrated_core(true);
-    let (effects, states) = run(&mut first, &walk, 0..40, 1);
+    let (effects, states) = run(&mut first, actor, 0..40, 1);
     assert_eq!(states.last(), Some(&TrackingState::Tracking));
     let skeletons = saved(&effects);
     assert_eq!(skeletons.len(), 1, "saved once: {skeletons:?}");
+    skeletons[0]
+}
+
+#[test]
+fn a_learned_skeleton_is_saved_at_the_match_and_a_resumed_core_tracks_without_a_t_pose() {
+    let walk = Motion::load("builtin:walk", None, MotionOptions::default()).unwrap();
+    let skeleton = learned_from_t_pose(&walk);
 
     // Restarted mid-walk, far from the T-pose: re-acquired within a second
     // (the first frame where three cameras see every marker as the
     // skeleton has them), then tracked; the skeleton not saved again; the
     // notice said and cleared.
     let mut second = calibrated_core(true);
-    second.resume_with_skeleton(skeletons[0], Duration::ZERO);
+    second.resume_with_skeleton(skeleton, Duration::ZERO);
     assert_eq!(second.tracking_state(), TrackingState::Lost);
     assert_eq!(second.notice(), Some(&Notice::Resuming));
     let (effects, states) = run(&mut second, &walk, 400..460, 1);
@@ -112,10 +119,7 @@ fn a_learned_skeleton_is_saved_at_the_match_and_a_resumed_core_tracks_without_a_
 #[test]
 fn a_saved_skeleton_of_another_actor_is_never_tracked_and_their_t_pose_matches_anew() {
     let first_actor = Motion::load("builtin:walk", None, MotionOptions::default()).unwrap();
-    let mut first = calibrated_core(true);
-    let (effects, _) = run(&mut first, &first_actor, 0..40, 1);
-    let saved_first = saved(&effects);
-    assert_eq!(saved_first.len(), 1);
+    let saved_first = learned_from_t_pose(&first_actor);
 
     // A restarted beholder holds the first actor's skeleton (1.75 m); a
     // shorter or a taller actor walks in (1.61, 1.66, 1.85 and 2.0 m):
@@ -131,7 +135,7 @@ fn a_saved_skeleton_of_another_actor_is_never_tracked_and_their_t_pose_matches_a
         };
         let second_actor = Motion::load("builtin:walk", None, options).unwrap();
         let mut second = calibrated_core(true);
-        second.resume_with_skeleton(saved_first[0], Duration::ZERO);
+        second.resume_with_skeleton(saved_first, Duration::ZERO);
         let (effects, states) = run(&mut second, &second_actor, 400..520, 1);
         assert!(
             states.iter().all(|s| *s == TrackingState::Lost),
@@ -154,7 +158,7 @@ fn a_saved_skeleton_of_another_actor_is_never_tracked_and_their_t_pose_matches_a
         let ratio: Vec<f64> = learned[0]
             .lengths
             .iter()
-            .zip(saved_first[0].lengths)
+            .zip(saved_first.lengths)
             .map(|(b, a)| b / a)
             .collect();
         assert!(
