@@ -340,6 +340,12 @@ impl Studio {
         let output = ctx.socket(zmq::SUB).expect("a SUB socket");
         output.set_subscribe(b"").expect("subscribe");
         output.set_rcvhwm(100_000).expect("high-water mark");
+        // After a beholder's restart this observer is back within about
+        // 10 ms, not ZeroMQ's 100-200 ms: the restarted beholder's first
+        // Statuses (its spotters registering again, 0.14 s after it binds)
+        // went to no one when it reconnected later, and the next came a
+        // second later (a test failure, not the beholder's).
+        output.set_reconnect_ivl(10).expect("reconnect interval");
         output.connect(&port(3)).expect("connect");
         let mut s = Studio {
             dir,
@@ -448,6 +454,23 @@ impl Studio {
             child.kill().ok();
             child.wait().ok();
         }
+    }
+
+    /// Kills the beholder (SIGKILL) and keeps it down for `down`, reading
+    /// and dropping what it sent before it died and was not read yet, so
+    /// that what is read next is a restarted beholder's alone (CI runs
+    /// took such leftovers, a Status and a tracked frame, for the new
+    /// process's). Returns how many there were.
+    pub fn kill_beholder_for(&mut self, down: std::time::Duration) -> usize {
+        Studio::kill(&mut self.beholder);
+        let killed = std::time::Instant::now();
+        let mut leftover = 0;
+        while let Some(wait) = down.checked_sub(killed.elapsed()) {
+            if self.next(wait).is_some() {
+                leftover += 1;
+            }
+        }
+        leftover
     }
 
     /// The next output message within `timeout`, if it decodes.

@@ -191,15 +191,16 @@ fn a_killed_and_restarted_beholder_finds_its_spotters_again() {
     let _one = SERIAL.lock();
     let mut studio = Studio::start(17290, 6, RATE_HZ, "");
     studio.calibrate_and_track();
-    Studio::kill(&mut studio.beholder);
-    std::thread::sleep(Duration::from_millis(500));
+    studio.kill_beholder_for(Duration::from_millis(500));
     let restarted = Instant::now();
     // As a supervisor (systemd, the demo) restarts it: matching at once.
     studio.start_beholder(&["--match-on-start"]);
-    // Measured 0.12 to 0.16 s here, idle or beside two busy loops; a CI
-    // run took more than 0.4 s (a process start on a shared machine), so
-    // held at 1 s: a reconnect that backs off or waits for a spotter's
-    // restart takes seconds.
+    // Measured 0.15 to 0.16 s (the beholder's log: registered 0.14 s after
+    // it binds). A CI run failed at 0.4 s: this test's subscriber came
+    // back after the Status that said so, and the next came a second later
+    // (it now reconnects within 10 ms: the Studio). Held at 1 s: a
+    // reconnect that backs off or waits for a spotter's restart takes
+    // seconds.
     let back = studio.wait_for("all six spotters back", Duration::from_millis(1000), |r| {
         matches!(&r.envelope.message, Message::Status(s)
             if s.daemon == DaemonKind::Beholder && counter(s, CounterName::SpottersOnline) == Some(6))
@@ -257,19 +258,8 @@ fn a_restarted_beholder_resumes_with_the_saved_skeleton_without_a_t_pose() {
         matches!(&r.envelope.message, Message::Joints(j)
             if (tpose_frames + 90..natural - 300).contains(&(take_frame(j) % natural)))
     });
-    Studio::kill(&mut studio.beholder);
-    // Half a second down. What the killed beholder sent before it died and
-    // this test had not read yet is read and dropped here, so the restarted
-    // one is judged by its own messages only (a CI run took such a
-    // leftover tracked frame, 0.7 ms after the restart, for the new
-    // process's).
-    let down = Instant::now();
-    let mut leftover = 0;
-    while let Some(wait) = Duration::from_millis(500).checked_sub(down.elapsed()) {
-        if studio.next(wait).is_some() {
-            leftover += 1;
-        }
-    }
+    // Half a second down, judged by the restarted one's messages alone.
+    let leftover = studio.kill_beholder_for(Duration::from_millis(500));
     println!("{leftover} messages of the killed beholder read after its death");
     let restarted = Instant::now();
     // As systemd restarts it: no --match-on-start, nobody asks for a match.
