@@ -164,10 +164,10 @@ else
     do_or_say "enable the SSH server" systemctl_enable_ssh
 fi
 
-step "rpicam-apps and the spotter's runtime libraries (OpenCV ${opencv:0:1}.${opencv:1}: core, imgproc, features2d, calib3d)"
+step "rpicam-apps and the spotter's runtime libraries (OpenCV ${opencv:0:1}.${opencv:1}: core, imgproc, features2d, calib3d; ZeroMQ)"
 missing=()
 for package in rpicam-apps-lite "libopencv-core$opencv" "libopencv-imgproc$opencv" \
-    "libopencv-features2d$opencv" "libopencv-calib3d$opencv"; do
+    "libopencv-features2d$opencv" "libopencv-calib3d$opencv" libzmq5; do
     if dpkg-query --admindir="$root/var/lib/dpkg" -W -f='${Status}' "$package" 2>/dev/null \
         | grep -q "install ok installed"; then
         echo "   ok: $package is installed"

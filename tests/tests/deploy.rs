@@ -70,6 +70,8 @@ fn preparing_a_pi_image_is_idempotent_and_the_dry_run_changes_nothing() {
         "would add pi to i2c",
         "would enable the SSH server",
         "sudo apt-get install rpicam-apps-lite libopencv-core406 libopencv-imgproc406",
+        // The system's ZeroMQ, which the spotter links (.cargo/config.toml).
+        "libopencv-calib3d406 libzmq5",
         "dry run: nothing changed",
         "spotter probe",
     ] {

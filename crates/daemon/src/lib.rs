@@ -149,4 +149,16 @@ mod tests {
     fn the_clock_is_after_2020() {
         assert!(unix_ns() > 1_577_836_800_000_000_000);
     }
+
+    /// On Linux the daemons link the system's libzmq (.cargo/config.toml),
+    /// which has CURVE; the copy zmq-sys would build has not.
+    #[cfg(all(
+        target_os = "linux",
+        any(target_arch = "x86_64", target_arch = "aarch64")
+    ))]
+    #[test]
+    fn the_linked_zeromq_is_the_systems_with_curve() {
+        assert_eq!(zmq::has("curve"), Some(true), "libzmq {:?}", zmq::version());
+        assert!(zmq::CurveKeyPair::new().is_ok());
+    }
 }
