@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 use mimikry_recording::ReadOptions;
 use mimikry_replay::{rays_csv, replay};
 
+mod keys;
 mod send;
 use send::{Action, acknowledgements};
 
@@ -134,6 +135,16 @@ enum Command {
         #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
         l_frame_height_mm: f64,
     },
+    /// The studio's CURVE keys: the beholder's pair, a pair per client and
+    /// the allow list with their roles (not yet used by the sockets).
+    Keys {
+        /// What to do.
+        #[command(subcommand)]
+        action: keys::KeysAction,
+        /// The keys directory.
+        #[arg(long, global = true, default_value = "keys")]
+        dir: PathBuf,
+    },
     /// Print the default configuration (every key, documented).
     PrintDefaultConfig,
 }
@@ -180,6 +191,12 @@ fn main() {
 
 fn real_main(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Keys { action, dir } => {
+            for line in keys::run(&action, &dir)? {
+                println!("{line}");
+            }
+            Ok(())
+        }
         Command::PrintDefaultConfig => {
             print!("{}", BeholderConfig::default_toml());
             Ok(())

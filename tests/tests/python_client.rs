@@ -76,3 +76,52 @@ fn python_client_prints_the_joints_of_a_replay() {
     }
     assert!(tracked > 100, "{tracked} of 120 frames tracked");
 }
+
+/// `beholder keys` makes files that pyzmq's own certificate reader takes
+/// and that work as CURVE keys in libzmq: a server with the beholder's
+/// pair and pyzmq's allow list of the listed clients' keys receives from
+/// each listed client and nothing from a removed one.
+#[test]
+fn python_reads_the_studio_keys_and_admits_only_the_listed_clients() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let keys = dir.path().join("keys");
+    let beholder_keys = |args: &[&str]| {
+        let out = mimikry_system_tests::run_ok(
+            Command::new(binary("beholder"))
+                .arg("keys")
+                .args(args)
+                .arg("--dir")
+                .arg(&keys),
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    beholder_keys(&["init"]);
+    beholder_keys(&["add", "cam1", "--role", "spotter"]);
+    beholder_keys(&["add", "mimic", "--role", "operator"]);
+    beholder_keys(&["add", "stranger", "--role", "viewer"]);
+    beholder_keys(&["remove", "stranger"]);
+    let listed = beholder_keys(&["list"]);
+    let admitted: Vec<&str> = listed
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert_eq!(admitted, ["cam1", "mimic"], "{listed}");
+    let mut args = vec![keys.display().to_string(), "--admit".into()];
+    args.extend(admitted.iter().map(|s| s.to_string()));
+    args.extend(["--connect", "cam1", "mimic", "stranger"].map(String::from));
+    let out = mimikry_system_tests::run_checker("curve_keys.py", &args);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        stdout.lines().collect::<Vec<_>>(),
+        [
+            "cam1 delivered cam1",
+            "mimic delivered mimic",
+            "stranger refused"
+        ]
+    );
+}

@@ -2,8 +2,9 @@
 //! one place: a TOML config loaded with one error type, logging set up the
 //! same way (one variable, `MIMIKRY_LOG`; colour only on a terminal), the
 //! stop flag raised by SIGINT and SIGTERM, and the wall clock in
-//! nanoseconds since the Unix epoch; and [`send`], one command to a
-//! running beholder with its acknowledgements.
+//! nanoseconds since the Unix epoch; [`send`], one command to a
+//! running beholder with its acknowledgements; and [`keys`], the studio's
+//! CURVE key files and the allow list of clients with their roles.
 
 #![forbid(unsafe_code)]
 
@@ -15,6 +16,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::de::DeserializeOwned;
 
+pub mod keys;
 pub mod send;
 
 /// Why a configuration cannot be used. Every variant names the file; a
