@@ -3,7 +3,7 @@
 //! client and the allow list of clients with their roles (`clients.toml`).
 //! The files are `mimikry_daemon::keys`'s.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{Context, Result};
 use clap::Subcommand;
@@ -155,14 +155,13 @@ fn make_private_dir(dir: &Path) -> Result<()> {
 /// Writes the allow list through a temporary file and a rename, so that a
 /// beholder reading it meanwhile sees the old list or the new one.
 fn write_list(path: &Path, list: &AllowList) -> Result<()> {
-    let tmp: PathBuf = path.with_extension("toml.tmp");
     let text = format!(
         "# The clients this studio's beholder admits (beholder keys add/remove).\n{}",
         list.to_toml()
             .with_context(|| format!("writing {}", path.display()))?
     );
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+    mimikry_daemon::write_replacing(path, &text)
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 #[cfg(test)]

@@ -49,9 +49,7 @@ pub(super) fn save(path: &Path, skeleton: &SegmentLengths) -> Result<(), String>
          # marker-to-marker lengths, metres. Read at start to re-acquire the\n\
          # actor without a T-pose; delete the file to forget the actor.\n\n{body}"
     );
-    let tmp = path.with_extension("toml.tmp");
-    std::fs::write(&tmp, text)
-        .and_then(|()| std::fs::rename(&tmp, path))
+    mimikry_daemon::write_replacing(path, &text)
         .map_err(|e| format!("cannot save the skeleton to {}: {e}", path.display()))
 }
 

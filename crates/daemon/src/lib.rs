@@ -106,6 +106,15 @@ pub fn stop_on_signals() -> std::io::Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
+/// Writes `text` to `path` through `path` with the extension `.toml.tmp`
+/// and a rename, so that a reader meanwhile finds the old file or the new
+/// one, never half of one (the saved skeleton, the allow list).
+pub fn write_replacing(path: &Path, text: &str) -> std::io::Result<()> {
+    let tmp = path.with_extension("toml.tmp");
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(&tmp, path)
+}
+
 /// Wall clock, nanoseconds since the Unix epoch (0 before 1970).
 pub fn unix_ns() -> u64 {
     SystemTime::now()
